@@ -1,0 +1,12 @@
+"""dem_drum: DEM of glass beads in a horizontal, completely water-filled rotating tube.
+
+Reproduces and extends Breu, Kruelle & Rehberg, "Pattern formation in a rotating aqueous
+suspension" (the seed).  SI units throughout.  Nothing here calls ``ti.init`` at import.
+"""
+
+__version__ = "0.1.0"
+
+from .config import Config, ConfigError, load_config  # noqa: E402,F401
+from .errors import DemDrumError, InputError, UnstableError  # noqa: E402,F401
+
+__all__ = ["Config", "ConfigError", "load_config", "DemDrumError", "InputError", "UnstableError", "__version__"]

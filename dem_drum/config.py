@@ -1,0 +1,569 @@
+"""Typed, validated configuration loaded from YAML.
+
+Every section is a frozen dataclass; the loader is generic:
+
+* unknown keys are errors (``ConfigError`` naming the dotted key and the file),
+* values are checked against the annotated type (``int`` is accepted for ``float``,
+  lists for tuples, nothing else is coerced: ``"1e-3"`` as a string for a float is an error),
+* each section's ``validate()`` rejects unphysical values,
+* ``--set dotted.key=value`` overrides (value parsed as YAML) are applied before validation.
+
+All quantities are SI (m, kg, s, Hz, Pa s).  The resolved configuration (``to_dict``) is
+written next to every output so that a result can always be traced back to its inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Optional, Union
+
+import yaml
+
+from .errors import DemDrumError
+
+__all__ = [
+    "ConfigError",
+    "Tube",
+    "Bead",
+    "Fluid",
+    "SingleParticle",
+    "Contact",
+    "Forces",
+    "Rotation",
+    "Initial",
+    "TimeStepping",
+    "Neighbor",
+    "Output",
+    "Config",
+    "load_config",
+    "config_from_dict",
+    "parse_overrides",
+    "dump_config",
+]
+
+
+class ConfigError(DemDrumError, ValueError):
+    """A bad configuration value.  ``str(err)`` is a one-line message naming the key
+    (dotted path) and, when known, the file."""
+
+    exit_code = 2
+
+    def __init__(self, key: str, message: str, source: Optional[str] = None):
+        self.key = key
+        self.message = message
+        self.source = source
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = f"{self.source}: " if self.source else ""
+        k = f"'{self.key}'" if self.key else "config"
+        return f"{where}{k}: {self.message}"
+
+    def with_source(self, source: str) -> "ConfigError":
+        return ConfigError(self.key, self.message, source)
+
+
+def _require(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise ConfigError(key, message)
+
+
+def _positive(value: float, key: str) -> None:
+    _require(math.isfinite(value) and value > 0, key, f"must be a positive finite number, got {value!r}")
+
+
+def _nonneg(value: float, key: str) -> None:
+    _require(math.isfinite(value) and value >= 0, key, f"must be a non-negative finite number, got {value!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Tube:
+    """The tube: inner radius R, length L (between the end plugs, or the axial period when
+    ``periodic``), wall roughness δ (seed: the bead sits at R̃ = R − r − δ; δ floors the gap
+    that enters Brenner's factor)."""
+
+    radius: float = 0.011865
+    length: float = 0.400
+    roughness: float = 1.0e-6
+    periodic: bool = False
+
+    def validate(self, p: str) -> None:
+        _positive(self.radius, f"{p}.radius")
+        _positive(self.length, f"{p}.length")
+        _positive(self.roughness, f"{p}.roughness")
+
+
+@dataclass(frozen=True)
+class Bead:
+    """Glass beads: mean radius r, density ρ_p, and the radius range of the batch
+    (seed: diameters 280–300 µm) used for uncertainty estimates and polydisperse packs."""
+
+    radius: float = 145e-6
+    density: float = 2450.0
+    radius_min: Optional[float] = None
+    radius_max: Optional[float] = None
+    polydisperse: bool = False
+
+    def validate(self, p: str) -> None:
+        _positive(self.radius, f"{p}.radius")
+        _positive(self.density, f"{p}.density")
+        if self.radius_min is not None:
+            _positive(self.radius_min, f"{p}.radius_min")
+            _require(self.radius_min <= self.radius, f"{p}.radius_min", "must not exceed bead.radius")
+        if self.radius_max is not None:
+            _positive(self.radius_max, f"{p}.radius_max")
+            _require(self.radius_max >= self.radius, f"{p}.radius_max", "must not be below bead.radius")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """The fluid (water): density ρ_f, dynamic viscosity η, and the model of its motion.
+
+    ``model: rigid`` — the fluid is in rigid-body rotation with the tube at every instant
+    (the seed's assumption).  When the frequency changes, a real tube spins up in
+    R²/(j₁² ν) ≈ 9.6 s (infinitely long tube); ``spinup_time`` > 0 lets the fluid's angular
+    velocity relax towards the wall's with that time constant instead of following it at once.
+    ``viscosity_range`` (optional) is used for uncertainty estimates (temperature).
+    """
+
+    density: float = 998.2
+    viscosity: float = 1.0016e-3
+    model: str = "rigid"
+    spinup_time: float = 0.0
+    viscosity_range: Optional[tuple[float, float]] = None
+
+    def validate(self, p: str) -> None:
+        _positive(self.density, f"{p}.density")
+        _positive(self.viscosity, f"{p}.viscosity")
+        _require(self.model in ("rigid",), f"{p}.model", f"unknown fluid model {self.model!r} (known: rigid)")
+        _nonneg(self.spinup_time, f"{p}.spinup_time")
+        if self.viscosity_range is not None:
+            _require(len(self.viscosity_range) == 2, f"{p}.viscosity_range", "must be [min, max]")
+            lo, hi = self.viscosity_range
+            _positive(lo, f"{p}.viscosity_range")
+            _positive(hi, f"{p}.viscosity_range")
+            _require(lo <= self.viscosity <= hi, f"{p}.viscosity_range", "must bracket fluid.viscosity")
+
+
+@dataclass(frozen=True)
+class SingleParticle:
+    """The seed's single-particle model (section 'Discussion and conclusion'):
+    frequency scan for d_max(f), the root solve for f_c and the integrator settings."""
+
+    f_min: float = 2.0
+    f_max: float = 5.0
+    n_frequencies: int = 61
+    method: str = "exp-rk4"
+    rtol: float = 1e-8
+    plot_frequencies: tuple[float, ...] = (3.0, 3.642, 4.5)
+    max_time: float = 5.0
+
+    def validate(self, p: str) -> None:
+        _nonneg(self.f_min, f"{p}.f_min")
+        _positive(self.f_max, f"{p}.f_max")
+        _require(self.f_max > self.f_min, f"{p}.f_max", "must exceed single_particle.f_min")
+        _require(self.n_frequencies >= 3, f"{p}.n_frequencies", "must be at least 3")
+        _positive(self.rtol, f"{p}.rtol")
+        _require(self.rtol < 1e-2, f"{p}.rtol", "must be below 1e-2")
+        _positive(self.max_time, f"{p}.max_time")
+        for f in self.plot_frequencies:
+            _nonneg(f, f"{p}.plot_frequencies")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Contact law for bead–bead and bead–wall contacts.
+
+    ``model: hooke`` — linear spring–dashpot with tangential history spring and Coulomb limit
+    (LAMMPS ``gran/hooke/history``): k_n = ``stiffness`` [N/m], k_t = ``tangential_ratio``·k_n,
+    γ_n from the ``restitution`` e, γ_t = ``tangential_damping_ratio``·γ_n.
+    ``model: hertz`` — Hertz–Mindlin with ``youngs_modulus`` E and ``poisson_ratio`` ν.
+    The default restitution 0.1 models wet impacts at St ≈ 3 (< St_c ≈ 10, Joseph et al. 2001,
+    Gondret et al. 2002: nearly no rebound).
+    """
+
+    model: str = "hooke"
+    stiffness: float = 3.0
+    tangential_ratio: float = 2.0 / 7.0
+    tangential_damping_ratio: float = 0.5
+    restitution: float = 0.1
+    friction: float = 0.5
+    wall_friction: float = 0.5
+    youngs_modulus: float = 6.3e10
+    poisson_ratio: float = 0.22
+
+    def validate(self, p: str) -> None:
+        _require(self.model in ("hooke", "hertz"), f"{p}.model", f"unknown contact model {self.model!r} (known: hooke, hertz)")
+        _positive(self.stiffness, f"{p}.stiffness")
+        _nonneg(self.tangential_ratio, f"{p}.tangential_ratio")
+        _nonneg(self.tangential_damping_ratio, f"{p}.tangential_damping_ratio")
+        _require(0 < self.restitution <= 1, f"{p}.restitution", f"must be in (0, 1], got {self.restitution!r}")
+        _nonneg(self.friction, f"{p}.friction")
+        _nonneg(self.wall_friction, f"{p}.wall_friction")
+        _positive(self.youngs_modulus, f"{p}.youngs_modulus")
+        _require(-1 < self.poisson_ratio < 0.5, f"{p}.poisson_ratio", "must be in (-1, 0.5)")
+
+
+@dataclass(frozen=True)
+class Forces:
+    """Which terms a run is composed of (each a separate, testable term; disabled terms are
+    not compiled).  Defaults reproduce the seed's model: gravity less buoyancy (eq. 4),
+    Stokes drag (eq. 5) with Brenner's factor (eqs. 6–7) against the rigidly rotating fluid,
+    centrifugal buoyancy (eq. 8)."""
+
+    contacts: bool = True
+    gravity: bool = True
+    drag: bool = True
+    brenner: bool = True
+    centrifugal_buoyancy: bool = True
+    schiller_naumann: bool = False
+    added_mass: bool = False
+
+    def validate(self, p: str) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """Rotation schedule f(t) of the tube.
+
+    ``kind``:
+      * ``constant`` — f = ``frequency``;
+      * ``steps`` — ``steps`` is a list of [frequency_hz, duration_s]; the seed's quasi-static
+        sweep is such a list;
+      * ``quench`` — ``frequency`` until ``quench_time``, then ``final_frequency``.
+    Changes of f are ramps limited to ``max_angular_acceleration`` (the seed's motor: 1047 s⁻²).
+    """
+
+    kind: str = "constant"
+    frequency: float = 3.5
+    final_frequency: float = 3.5
+    quench_time: float = 0.0
+    steps: tuple[tuple[float, float], ...] = ()
+    max_angular_acceleration: float = 1047.0
+
+    def validate(self, p: str) -> None:
+        _require(self.kind in ("constant", "steps", "quench"), f"{p}.kind",
+                 f"unknown rotation kind {self.kind!r} (known: constant, steps, quench)")
+        _nonneg(self.frequency, f"{p}.frequency")
+        _nonneg(self.final_frequency, f"{p}.final_frequency")
+        _nonneg(self.quench_time, f"{p}.quench_time")
+        _positive(self.max_angular_acceleration, f"{p}.max_angular_acceleration")
+        if self.kind == "steps":
+            _require(len(self.steps) > 0, f"{p}.steps", "must list at least one [frequency, duration] pair")
+        for i, st in enumerate(self.steps):
+            _require(len(st) == 2, f"{p}.steps[{i}]", "must be [frequency_hz, duration_s]")
+            _nonneg(st[0], f"{p}.steps[{i}]")
+            _positive(st[1], f"{p}.steps[{i}]")
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state of the DEM.
+
+    ``kind``: ``monolayer`` (beads on the wall at ``packing_fraction`` of hexagonal close
+    packing, the seed's state at 4 Hz), ``suspension`` (random, non-overlapping, in the bulk),
+    ``bed`` (a settled-looking dense pack at the bottom), ``file`` (positions from an .npz with
+    ``positions`` [and optionally ``radius``/``diameter``]).  The bead count is ``n_beads`` or,
+    when that is 0, follows from ``volume_fraction`` of the tube volume.  ``seed`` makes it
+    reproducible.
+    """
+
+    kind: str = "monolayer"
+    n_beads: int = 0
+    volume_fraction: float = 0.025
+    packing_fraction: float = 0.85
+    seed: int = 1
+    file: Optional[str] = None
+    co_rotating: bool = True
+
+    def validate(self, p: str) -> None:
+        _require(self.kind in ("monolayer", "suspension", "bed", "file"), f"{p}.kind",
+                 f"unknown initial kind {self.kind!r} (known: monolayer, suspension, bed, file)")
+        _require(self.n_beads >= 0, f"{p}.n_beads", "must be >= 0")
+        _require(0 < self.volume_fraction < 0.64, f"{p}.volume_fraction",
+                 f"must be in (0, 0.64) (random close packing), got {self.volume_fraction!r}")
+        _require(0 < self.packing_fraction <= 1, f"{p}.packing_fraction",
+                 f"must be in (0, 1] of hexagonal close packing, got {self.packing_fraction!r}")
+        if self.kind == "file":
+            _require(self.file is not None, f"{p}.file", "is required when initial.kind is 'file'")
+
+
+@dataclass(frozen=True)
+class TimeStepping:
+    """Time stepping: ``dt`` = ``auto`` picks dt = ``safety``·t_c with t_c the contact
+    duration of the stiffest contact (documented in dem_drum.dem.timestep); a number is used
+    as given but refused when above the stable limit.  ``duration`` is the simulated time."""
+
+    dt: Union[float, str] = "auto"
+    safety: float = 0.02
+    duration: float = 1.0
+
+    def validate(self, p: str) -> None:
+        if isinstance(self.dt, str):
+            _require(self.dt == "auto", f"{p}.dt", f"must be a positive number or 'auto', got {self.dt!r}")
+        else:
+            _positive(self.dt, f"{p}.dt")
+        _require(0 < self.safety <= 0.2, f"{p}.safety", f"must be in (0, 0.2], got {self.safety!r}")
+        _positive(self.duration, f"{p}.duration")
+
+
+@dataclass(frozen=True)
+class Neighbor:
+    """Neighbour search: Verlet list with ``skin`` (in bead diameters) rebuilt when a bead has
+    moved more than half the skin; ``max_neighbors`` slots per bead; ``sort_every`` rebuilds
+    between spatial re-sorts of the bead arrays."""
+
+    skin: float = 0.3
+    max_neighbors: int = 32
+    sort_every: int = 20
+
+    def validate(self, p: str) -> None:
+        _positive(self.skin, f"{p}.skin")
+        _require(self.max_neighbors >= 4, f"{p}.max_neighbors", "must be at least 4")
+        _require(self.sort_every >= 1, f"{p}.sort_every", "must be at least 1")
+
+
+@dataclass(frozen=True)
+class Output:
+    """Output cadences (simulated seconds, Dedalus' ``sim_dt``): time series every
+    ``cadence``, bead snapshots every ``snapshot_cadence``, checkpoints every
+    ``checkpoint_cadence``; the axial profile has ``bins`` bins (the seed's camera: 512)."""
+
+    cadence: float = 0.01
+    snapshot_cadence: float = 0.1
+    checkpoint_cadence: float = 10.0
+    bins: int = 512
+
+    def validate(self, p: str) -> None:
+        _positive(self.cadence, f"{p}.cadence")
+        _positive(self.snapshot_cadence, f"{p}.snapshot_cadence")
+        _positive(self.checkpoint_cadence, f"{p}.checkpoint_cadence")
+        _require(self.bins >= 2, f"{p}.bins", "must be at least 2")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole scene.  ``gravity`` is |g| in m/s² (gravity points along −y; the tube axis is z)."""
+
+    tube: Tube = field(default_factory=Tube)
+    bead: Bead = field(default_factory=Bead)
+    fluid: Fluid = field(default_factory=Fluid)
+    gravity: float = 9.81
+    single_particle: SingleParticle = field(default_factory=SingleParticle)
+    contact: Contact = field(default_factory=Contact)
+    forces: Forces = field(default_factory=Forces)
+    rotation: Rotation = field(default_factory=Rotation)
+    initial: Initial = field(default_factory=Initial)
+    time: TimeStepping = field(default_factory=TimeStepping)
+    neighbor: Neighbor = field(default_factory=Neighbor)
+    output: Output = field(default_factory=Output)
+    precision: str = "f64"
+
+    def validate(self, p: str = "") -> None:
+        _nonneg(self.gravity, "gravity")
+        _require(self.precision in ("f32", "f64"), "precision", f"must be 'f32' or 'f64', got {self.precision!r}")
+        # cross-section physical consistency
+        R, r, d = self.tube.radius, self.bead.radius, self.tube.roughness
+        _require(r < R, "bead.radius", f"must be smaller than tube.radius ({r!r} >= {R!r})")
+        _require(d < R - r, "tube.roughness", f"must be smaller than tube.radius - bead.radius ({d!r} >= {R - r!r})")
+        if self.bead.radius_max is not None:
+            _require(self.bead.radius_max < R - d, "bead.radius_max", "must be smaller than tube.radius - tube.roughness")
+        if not self.tube.periodic:
+            _require(2 * r < self.tube.length, "tube.length", "must exceed the bead diameter")
+
+    # convenience -------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        return _to_plain(self)
+
+    def replace(self, **overrides: Any) -> "Config":
+        """Return a copy with dotted-key overrides applied (and validated)."""
+        return config_from_dict(_apply_overrides(self.to_dict(), overrides))
+
+
+# --------------------------------------------------------------------------------------------
+# Generic loader
+# --------------------------------------------------------------------------------------------
+
+
+def _to_plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [_to_plain(x) for x in obj]
+    return obj
+
+
+def _type_name(tp: Any) -> str:
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true/false"
+    if tp is str:
+        return "a string"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        # try non-None alternatives in order; str last so numbers win
+        alts = [a for a in args if a is not type(None)]
+        alts.sort(key=lambda a: a is str)
+        for a in alts:
+            try:
+                return _convert(a, value, key)
+            except ConfigError as e:
+                errors.append(e.message)
+        raise ConfigError(key, f"expected {' or '.join(_type_name(a) for a in alts)}, got {value!r}")
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(key, f"expected a mapping (section), got {value!r}")
+        return _build(tp, value, key)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(key, f"expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(key, f"expected a list of {len(args)} items, got {value!r}")
+        return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"expected a number, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(key, f"must be finite, got {value!r}")
+        return v
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(key, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"expected true/false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"expected a string, got {value!r}")
+        return value
+    raise ConfigError(key, f"unsupported type {tp!r}")  # pragma: no cover
+
+
+def _build(cls: type, data: dict, prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if k not in names:
+            known = ", ".join(sorted(names))
+            raise ConfigError(key, f"unknown key (known here: {known})")
+        kwargs[k] = _convert(hints[k], v, key)
+    obj = cls(**kwargs)
+    if prefix:  # sections validate themselves; Config validates cross-section rules last
+        obj.validate(prefix)
+    return obj
+
+
+def config_from_dict(data: Optional[dict], source: Optional[str] = None) -> Config:
+    """Build and validate a Config from a plain mapping (as read from YAML)."""
+    try:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError("", "the top level must be a mapping of sections")
+        cfg = _build(Config, data, "")
+        cfg.validate()
+        return cfg
+    except ConfigError as e:
+        raise e.with_source(source) if source else e
+
+
+def _apply_overrides(data: dict, overrides: dict) -> dict:
+    import copy
+
+    data = copy.deepcopy(data) if data else {}
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node = data
+        for part in parts[:-1]:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(dotted, f"'{part}' is not a section")
+            node = nxt
+        node[parts[-1]] = value
+    return data
+
+
+def parse_overrides(items: Optional[list[str]]) -> dict:
+    """Parse ``["a.b=1", "c=[1, 2]"]`` into ``{"a.b": 1, "c": [1, 2]}`` (values as YAML)."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(item, "--set expects dotted.key=value", "--set")
+        k, v = item.split("=", 1)
+        k = k.strip()
+        if not k:
+            raise ConfigError(item, "--set expects dotted.key=value", "--set")
+        try:
+            out[k] = yaml.safe_load(v) if v.strip() else None
+        except yaml.YAMLError:
+            raise ConfigError(k, f"value {v!r} is not valid YAML", "--set") from None
+    return out
+
+
+def load_config(path: Union[str, os.PathLike, None], overrides: Optional[dict] = None) -> Config:
+    """Load a YAML file (or the defaults when ``path`` is None), apply dotted overrides,
+    validate.  Raises ConfigError with a one-line message naming the key and the file."""
+    source = str(path) if path is not None else "<defaults>"
+    data: dict = {}
+    if path is not None:
+        if not os.path.exists(path):
+            raise ConfigError("", "file not found", source)
+        if os.path.isdir(path):
+            raise ConfigError("", "is a directory, not a YAML file", source)
+        try:
+            with open(path, "r", encoding="utf-8") as fh:
+                data = yaml.safe_load(fh)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            line = f" at line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError("", f"invalid YAML{line}", source) from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError("", f"cannot read: {e}", source) from None
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError("", "the top level must be a mapping of sections", source)
+    if overrides:
+        try:
+            data = _apply_overrides(data, overrides)
+        except ConfigError as e:
+            raise e.with_source(source) from None
+    return config_from_dict(data, source)
+
+
+def dump_config(cfg: Config) -> str:
+    """The resolved configuration as YAML text."""
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=False)
