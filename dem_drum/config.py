@@ -306,7 +306,7 @@ class TimeStepping:
     as given but refused when above the stable limit.  ``duration`` is the simulated time."""
 
     dt: Union[float, str] = "auto"
-    safety: float = 0.02
+    safety: float = 0.05
     duration: float = 1.0
 
     def validate(self, p: str) -> None:
