@@ -1,0 +1,156 @@
+"""Brenner's wall factor (seed eq. 6–7): exact series, closed form, Taichi form."""
+
+import math
+import time
+import warnings
+from decimal import Decimal, getcontext
+
+import numpy as np
+import pytest
+
+from dem_drum.brenner import (
+    NEAR_C0,
+    NEAR_COEFFS,
+    brenner_factor,
+    brenner_factor_nb,
+    brenner_series,
+    fit_closed_form,
+)
+
+
+def brenner_decimal(eps: float, prec: int = 50) -> float:
+    """Seed eq. 6 literally (no rearrangement), in ``prec``-digit decimal arithmetic, which
+    resolves the near-wall cancellation by brute precision."""
+    getcontext().prec = prec
+    e = Decimal(repr(float(eps)))
+    c = 1 + e
+    a = (c + (c * c - 1).sqrt()).ln()
+
+    def sinh(x):
+        ex = x.exp()
+        return (ex - 1 / ex) / 2
+
+    sa, s2a = sinh(a), sinh(2 * a)
+    tol = Decimal(10) ** (-(prec - 10))
+    tot, n = Decimal(0), 1
+    while True:
+        k = 2 * n + 1
+        num = 2 * sinh(k * a) + k * s2a
+        den = 4 * sinh((Decimal(n) + Decimal(1) / 2) * a) ** 2 - k * k * sa * sa
+        t = Decimal(n * (n + 1)) / Decimal((2 * n - 1) * (2 * n + 3)) * (num / den - 1)
+        tot += t
+        if n > 3 and t < tol * tot:
+            return float(Decimal(4) / Decimal(3) * sa * tot)
+        n += 1
+
+
+@pytest.mark.parametrize("eps", [1e-4, 1e-3, 1e-2, 0.1, 0.5, 1.0, 2.0, 10.0, 1e2, 1e4])
+def test_series_matches_literal_formula_in_high_precision(eps):
+    ref = brenner_decimal(eps)
+    assert brenner_series(eps, 1.0) == pytest.approx(ref, rel=1e-12)
+    assert brenner_factor(eps, 1.0) == pytest.approx(ref, rel=1e-12)
+
+
+def test_closed_form_against_series_over_full_range():
+    eps = np.logspace(-7, 4, 3001)
+    r = 145e-6
+    ref = brenner_series(eps * r, r)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lam = brenner_factor(eps * r, r)
+    rel = np.abs(lam / ref - 1)
+    assert rel.max() < 1e-6  # the issue's requirement
+    assert rel.max() < 1e-12  # what the fit actually achieves
+    nb = np.array([brenner_factor_nb(e * r, r) for e in eps[::10]])
+    assert np.abs(nb / ref[::10] - 1).max() < 1e-12
+
+
+@pytest.mark.parametrize("eps, value, tol", [(0.1, 11.459, 5e-4), (0.01, 101.90, 5e-5), (1.0, 2.1255, 5e-5)])
+def test_tabulated_values(eps, value, tol):
+    # Brenner (1961) table / physics.md
+    assert brenner_factor(eps * 1e-4, 1e-4) == pytest.approx(value, rel=tol)
+
+
+def test_near_wall_asymptote_cox_brenner():
+    eps = np.logspace(-7, -4, 20)
+    lam = brenner_series(eps, 1.0)
+    cb = 1 / eps + 0.2 * np.log(1 / eps) + 0.9713
+    # λ − (Cox–Brenner) = O(ε ln ε): tiny in absolute terms
+    assert np.all(np.abs(lam - cb) < 1e-4 + 0.1 * eps * np.log(1 / eps))
+    assert NEAR_C0 == pytest.approx(0.9713, abs=1e-4)
+    assert NEAR_COEFFS[0][0] == pytest.approx(-1.0 / 21.0, rel=1e-4)  # Cox & Brenner's ε ln ε term
+
+
+def test_far_field_asymptote():
+    h_over_r = np.logspace(2, 6, 9)  # centre distance / radius
+    lam = brenner_series(h_over_r - 1.0, 1.0)
+    u = 1 / h_over_r
+    first = 1 + 9 / 8 * u
+    assert np.all(np.abs(lam - first) < 2 * u**2)  # next term is (81/64) u²
+    second = 1 + 9 / 8 * u + (9 / 8 * u) ** 2
+    assert np.all(np.abs(lam - second) < u**3 + 4e-16)  # u³ coefficient (9/8)³ − 1/2 ≈ 0.92
+
+
+def test_limits_and_broadcasting():
+    assert brenner_factor(0.0, 1.0) == math.inf
+    assert brenner_factor(math.inf, 1.0) == 1.0
+    out = brenner_factor(np.array([[1e-3], [1.0]]), np.array([1.0, 2.0]))
+    assert out.shape == (2, 2)
+    assert out[0, 1] == pytest.approx(brenner_factor(1e-3, 2.0))
+    assert isinstance(brenner_factor(1e-5, 1e-4), float)
+    with pytest.raises(ValueError):
+        brenner_factor(-1e-6, 1e-4)
+    with pytest.raises(ValueError):
+        brenner_factor(np.nan, 1e-4)
+    with pytest.raises(ValueError):
+        brenner_factor(1e-6, 0.0)
+    # monotone: closer to the wall → larger drag
+    eps = np.logspace(-7, 4, 2000)
+    assert np.all(np.diff(brenner_factor(eps, 1.0)) < 0)
+
+
+def test_million_gaps_fast_and_warning_free():
+    rng = np.random.default_rng(0)
+    gaps = 145e-6 * 10 ** rng.uniform(-7, 4, 1_000_000)
+    brenner_factor(gaps[:10], 145e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t0 = time.perf_counter()
+        lam = brenner_factor(gaps, 145e-6)
+        dt = time.perf_counter() - t0
+    assert np.all(np.isfinite(lam)) and np.all(lam >= 1.0)
+    assert dt < 5.0  # generous on a contended machine; typically ≈ 0.1 s
+
+
+def test_fit_reproduces_stored_coefficients():
+    c0, near, far, err = fit_closed_form(n_near=200, n_far=200)
+    assert err < 1e-11
+    assert c0 == pytest.approx(NEAR_C0, abs=1e-8)
+    assert near[0][0] == pytest.approx(NEAR_COEFFS[0][0], rel=1e-3)
+
+
+@pytest.mark.parametrize("fp_name, tol", [("f64", 1e-12), ("f32", 1e-5)])
+def test_taichi_form_against_numpy(fp_name, tol):
+    ti = pytest.importorskip("taichi")
+    from dem_drum.brenner import brenner_factor_ti
+
+    fp = getattr(ti, fp_name)
+    ti.init(arch=ti.cpu, default_fp=fp, offline_cache=False)
+    n = 2000
+    gap = ti.field(fp, n)
+    out = ti.field(fp, n)
+
+    @ti.kernel
+    def evaluate(r: fp):
+        for i in gap:
+            out[i] = brenner_factor_ti(gap[i], r)
+
+    r = 145e-6
+    eps = np.logspace(-7, 4, n)
+    gap.from_numpy((eps * r).astype(np.float64 if fp_name == "f64" else np.float32))
+    evaluate(r)
+    g = gap.to_numpy().astype(np.float64)
+    r_used = float(np.float32(r)) if fp_name == "f32" else r
+    ref = brenner_factor(g, r_used)
+    rel = np.abs(out.to_numpy().astype(np.float64) / ref - 1)
+    assert rel.max() < tol
