@@ -88,7 +88,7 @@ def test_far_field_asymptote():
     first = 1 + 9 / 8 * u
     assert np.all(np.abs(lam - first) < 2 * u**2)  # next term is (81/64) u²
     second = 1 + 9 / 8 * u + (9 / 8 * u) ** 2
-    assert np.all(np.abs(lam - second) < u**3 + 4e-16)  # u³ coefficient (9/8)³ − 1/2 ≈ 0.92
+    assert np.all(np.abs(lam - second) < u**3 + 1e-14)  # u³ coefficient (9/8)³ − 1/2 ≈ 0.92; + rounding
 
 
 def test_limits_and_broadcasting():
