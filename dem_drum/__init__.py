@@ -8,5 +8,20 @@ __version__ = "0.1.0"
 
 from .config import Config, ConfigError, load_config  # noqa: E402,F401
 from .errors import DemDrumError, InputError, UnstableError  # noqa: E402,F401
+from .analysis import (  # noqa: E402,F401
+    a_rms,
+    axial_profile,
+    critical_frequency_from_growth,
+    dominant_wavenumber,
+    end_accumulation_index,
+    fit_growth_rate,
+    mode_amplitude,
+    power_spectrum,
+    ring_count_and_spacing,
+    transmitted_intensity,
+)
 
-__all__ = ["Config", "ConfigError", "load_config", "DemDrumError", "InputError", "UnstableError", "__version__"]
+__all__ = ["Config", "ConfigError", "load_config", "DemDrumError", "InputError", "UnstableError", "__version__",
+            "a_rms", "axial_profile", "critical_frequency_from_growth", "dominant_wavenumber",
+            "end_accumulation_index", "fit_growth_rate", "mode_amplitude", "power_spectrum",
+            "ring_count_and_spacing", "transmitted_intensity"]

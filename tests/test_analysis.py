@@ -1,0 +1,374 @@
+"""Known-answer tests of dem_drum.analysis (no DEM needed)."""
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from dem_drum import analysis as an
+from dem_drum.errors import InputError
+
+L = 0.40  # the seed's tube [m]
+BIN_Q = 2 * np.pi / L  # one DFT bin, 15.7 rad/m = 0.157 cm^-1
+
+
+def sample_modulated(rng, n, length, q, amp, phase=0.0):
+    """n bead z-positions with density ∝ 1 + amp·cos(q z + phase) on [0, length]."""
+    out = np.empty(0)
+    while out.size < n:
+        z = rng.uniform(0, length, 2 * n)
+        keep = rng.uniform(0, 1 + amp, z.size) < 1 + amp * np.cos(q * z + phase)
+        out = np.concatenate([out, z[keep]])
+    return out[:n]
+
+
+# ---------------------------------------------------------------- profiles
+
+
+def test_axial_profile_counts_and_edges():
+    z = np.array([0.0, 0.0001, 0.2, 0.39999, 0.4, -1e-9])
+    p = an.axial_profile(z, L, bins=4)
+    assert p.tolist() == [3, 0, 1, 2]
+    assert p.sum() == z.size
+    pp = an.axial_profile(np.array([0.41, -0.05]), L, bins=4, periodic=True)
+    assert pp.tolist() == [1, 0, 0, 1]
+    with pytest.raises(ValueError):
+        an.axial_profile([np.nan], L)
+    with pytest.raises(ValueError):
+        an.axial_profile([0.1], -1.0)
+
+
+def test_rebin_profile():
+    p = np.arange(8)
+    assert an.rebin_profile(p, 4).tolist() == [6, 22]
+    with pytest.raises(ValueError):
+        an.rebin_profile(p, 3)
+
+
+# ---------------------------------------------------------------- spectra
+
+
+def test_power_spectrum_parseval_and_sinusoid():
+    n = 512
+    zc = (np.arange(n) + 0.5) * L / n
+    k = 12
+    a = 3.0
+    p = 10 + a * np.cos(2 * np.pi * k * zc / L + 0.3)
+    q, P = an.power_spectrum(p, L)
+    assert q[1] == pytest.approx(BIN_Q)
+    assert P.sum() == pytest.approx(p.var(), rel=1e-12)
+    assert np.argmax(P) == k
+    assert P[k] == pytest.approx(a * a / 2, rel=1e-10)
+    assert P[0] == 0
+
+
+@pytest.mark.parametrize("q_true", [149.0, 319.0, 9.37 * BIN_Q])
+def test_dominant_wavenumber_sub_bin_from_beads(q_true):
+    """Beads drawn with a prescribed wavenumber (off the DFT grid): q within 0.1 bin."""
+    rng = np.random.default_rng(7)
+    z = sample_modulated(rng, 100_000, L, q_true, 0.4, phase=1.1)
+    p = an.axial_profile(z, L)
+    q = an.dominant_wavenumber(p, L)
+    assert abs(q - q_true) < 0.1 * BIN_Q, (q, q_true)
+
+
+def test_dominant_wavenumber_band_and_constant():
+    n = 512
+    zc = (np.arange(n) + 0.5) * L / n
+    p = np.cos(149.0 * zc) + 0.5 * np.cos(319.0 * zc)
+    assert abs(an.dominant_wavenumber(p, L) - 149.0) < 0.05 * BIN_Q
+    # restricting the band finds the second mode
+    assert abs(an.dominant_wavenumber(p, L, q_min=250.0) - 319.0) < 0.05 * BIN_Q
+    assert math.isnan(an.dominant_wavenumber(np.ones(n), L))
+    with pytest.raises(ValueError):
+        an.dominant_wavenumber(p, L, q_min=1e6)
+
+
+def test_nearest_allowed_q():
+    assert an.nearest_allowed_q(149.0, L, periodic=False) == 149.0
+    assert an.nearest_allowed_q(149.0, L, periodic=True) == pytest.approx(9 * BIN_Q)  # 9.49 bins → 9
+    assert an.nearest_allowed_q(1.0, 0.02, periodic=True) == pytest.approx(2 * np.pi / 0.02)
+
+
+def test_a_rms_amplitude_plus_shot_noise():
+    """A_rms² = (amp·n̄)²/2 + shot noise n̄ for beads with density n̄(1 + amp cos qz)."""
+    rng = np.random.default_rng(3)
+    n, amp, bins = 200_000, 0.3, 512
+    z = sample_modulated(rng, n, L, 149.0, amp)
+    p = an.axial_profile(z, L, bins)
+    nbar = n / bins
+    expected = math.sqrt((amp * nbar) ** 2 / 2 + nbar)
+    assert an.a_rms(p) == pytest.approx(expected, rel=0.03)
+    assert an.a_rms(p, subtract_shot_noise=True) == pytest.approx(amp * nbar / math.sqrt(2), rel=0.03)
+    assert an.a_rms(p, relative=True) == pytest.approx(expected / nbar, rel=0.03)
+    # homogeneous: Poisson level
+    p0 = an.axial_profile(rng.uniform(0, L, n), L, bins)
+    assert an.a_rms(p0) == pytest.approx(an.poisson_a_rms(n, bins), rel=0.1)
+    # works row-wise
+    both = an.a_rms(np.stack([p, p0]))
+    assert both.shape == (2,) and both[0] > both[1]
+
+
+def test_mode_amplitude_tracks_one_mode():
+    n = 512
+    zc = (np.arange(n) + 0.5) * L / n
+    t = np.linspace(0, 10, 21)
+    a_t = 0.1 * np.exp(0.2 * t)
+    k = 9
+    profiles = 5 + a_t[:, None] * np.cos(2 * np.pi * k * zc / L + 0.7)[None, :] + 0.3 * np.cos(2 * np.pi * 20 * zc / L)  # another grid mode: orthogonal
+    amp = an.mode_amplitude(profiles, L, 2 * np.pi * k / L)
+    np.testing.assert_allclose(amp, a_t, rtol=1e-6, atol=2e-3)
+    # off-grid: the seed's 1.49 cm^-1, estimate within 10 % without window
+    p = 5 + 2.0 * np.cos(149.0 * zc)
+    assert an.mode_amplitude(p, L, 149.0) == pytest.approx(2.0, rel=0.1)
+    assert an.mode_amplitude(p, L, 149.0, relative=True) == pytest.approx(0.4, rel=0.1)
+
+
+def test_end_accumulation_index_signed():
+    rng = np.random.default_rng(5)
+    hom = an.axial_profile(rng.uniform(0, L, 50_000), L)
+    assert abs(an.end_accumulation_index(hom)) < 0.02
+    right = an.axial_profile(rng.uniform(0.3, 0.4, 10_000), L)  # heap of extent L/4 at z = L
+    left = an.axial_profile(rng.uniform(0.0, 0.1, 10_000), L)
+    assert an.end_accumulation_index(right) == pytest.approx(0.75, abs=0.01)
+    assert an.end_accumulation_index(left) == pytest.approx(-0.75, abs=0.01)
+    rings = an.axial_profile(sample_modulated(rng, 50_000, L, 2 * np.pi * 10 / L, 0.9), L)
+    assert abs(an.end_accumulation_index(rings)) < 0.02
+
+
+def test_ring_count_and_spacing():
+    rng = np.random.default_rng(11)
+    spacing = 0.0423  # the seed's q_low rings
+    z = sample_modulated(rng, 100_000, L, 2 * np.pi / spacing, 0.9)
+    st = an.ring_count_and_spacing(an.axial_profile(z, L), L)
+    assert st.count == 10  # cos(2πz/spacing) on 40 cm: maxima at 0, 4.23 cm, …, 38.1 cm
+    assert st.spacing == pytest.approx(spacing, rel=0.03)
+    hom = an.axial_profile(rng.uniform(0, L, 100_000), L)
+    assert an.ring_count_and_spacing(hom, L).count <= 1
+    # periodic tube with exactly 4 rings
+    zp = sample_modulated(rng, 20_000, 0.08, 2 * np.pi * 4 / 0.08, 0.9, phase=0.3)
+    sp = an.ring_count_and_spacing(an.axial_profile(zp, 0.08, 128), 0.08, periodic=True, smoothing=1e-3)
+    assert sp.count == 4 and sp.spacing == pytest.approx(0.02, rel=0.05)
+
+
+# ---------------------------------------------------------------- transmitted light
+
+
+def _monolayer_on_wall(rng, n, R, r, length):
+    """Random non-ordered beads on the tube wall at distance R - r from the axis."""
+    phi = rng.uniform(0, 2 * np.pi, n)
+    rho = R - r
+    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), rng.uniform(0, length, n)])
+
+
+def test_transmitted_intensity_homogeneous_is_one():
+    rng = np.random.default_rng(2)
+    R, r = 0.011865, 145e-6
+    pos = _monolayer_on_wall(rng, 300_000, R, r, L)
+    inten, raw = an.transmitted_intensity(pos, r, R, L, return_raw=True)
+    assert inten.shape == (512,)
+    assert np.mean(inten) == pytest.approx(1.0, abs=0.003)
+    # shot noise of a random layer: std(coverage) = α √(n_pix), α = one shadow / pixel area
+    dz, w = L / 512, 5 * L / 512
+    n_pix = np.sum(np.abs(pos[:, 0]) < w / 2) / 512
+    alpha = math.pi * r * r / (dz * w)
+    assert an.a_rms(inten) == pytest.approx(alpha * math.sqrt(n_pix), rel=0.15)
+    assert np.all(raw < 1) and np.all(raw > 0)
+    # a zero-rotation reference taken from another homogeneous state also gives ≈ 1
+    _, raw_ref = an.transmitted_intensity(_monolayer_on_wall(rng, 300_000, R, r, L), r, R, L, return_raw=True)
+    assert np.mean(an.transmitted_intensity(pos, r, R, L, reference=raw_ref)) == pytest.approx(1.0, abs=0.02)
+
+
+def test_transmitted_intensity_single_bead_beer_lambert():
+    """One bead fully inside one pixel of the strip: I = exp(-κ π r² / (Δz w))."""
+    R, r, bins = 0.01, 1e-4, 64
+    dz = L / bins
+    w = 2e-3
+    zc = 10.5 * dz
+    pos = np.array([[0.0, R - r, zc]])
+    raw = an.transmitted_intensity(pos, r, R, L, bins, reference=None, strip_width=w)
+    expect = math.exp(-math.pi * r * r / (dz * w))
+    assert raw[10] == pytest.approx(expect, rel=1e-12)
+    assert np.all(raw[np.arange(bins) != 10] == 1.0)
+    half = an.transmitted_intensity(pos, r, R, L, bins, reference=None, extinction=0.5, strip_width=w)
+    assert half[10] == pytest.approx(math.sqrt(expect), rel=1e-12)
+    # beads away from the strip (seen edge-on at the side of the tube) cast no shadow in it
+    side = an.transmitted_intensity(np.array([[R - r, 0.0, zc]]), r, R, L, bins, reference=None, strip_width=w)
+    assert np.all(side == 1.0)
+    with pytest.raises(ValueError):
+        an.transmitted_intensity(np.array([[2 * R, 0, zc]]), r, R, L, bins)
+
+
+def test_transmitted_intensity_rings_are_dark():
+    rng = np.random.default_rng(4)
+    R, r = 0.011865, 145e-6
+    n = 200_000
+    pos = _monolayer_on_wall(rng, n, R, r, L)
+    pos[:, 2] = sample_modulated(rng, n, L, 149.0, 0.9)
+    inten = an.transmitted_intensity(pos, r, R, L)
+    counts = an.axial_profile(pos[:, 2], L)
+    assert np.corrcoef(inten, counts)[0, 1] < -0.8
+    assert abs(an.dominant_wavenumber(an.optical_depth(inten), L) - 149.0) < 0.2 * BIN_Q
+
+
+# ---------------------------------------------------------------- growth rate and f_c
+
+
+def _growth_series(seed, sigma=0.08, noise_floor=2e-4, a0=1e-4, a_sat=0.5):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 120, 601)
+    s = a0 * np.exp(sigma * t)
+    s = s / (1 + (s / a_sat) ** 4) ** 0.25
+    noise = (rng.normal(0, 1, t.size) + 1j * rng.normal(0, 1, t.size)) * noise_floor / np.sqrt(2)
+    return t, np.abs(s + noise) * np.exp(rng.normal(0, 0.02, t.size))
+
+
+def test_fit_growth_rate_recovers_sigma():
+    """Exponential growth out of a noise floor into saturation: σ within its error bar, the
+    window excludes the floor and the plateau."""
+    pulls = []
+    for seed in range(8):
+        t, A = _growth_series(seed)
+        g = an.fit_growth_rate(t, A)
+        assert g.significant
+        assert g.sigma == pytest.approx(0.08, rel=0.015)
+        assert abs(g.sigma - 0.08) < 5 * g.sigma_err
+        assert g.t_end < 110  # the plateau (A = a_sat from t ≈ 107 s) is excluded
+        pulls.append(abs(g.sigma - 0.08) / g.sigma_err)
+    # the error bar is a fair scale (N(0,1) would give a median |pull| of 0.67; the window
+    # ends where saturation just becomes detectable, a small bias towards lower σ)
+    assert np.median(pulls) < 1.5
+
+
+def test_fit_growth_rate_with_given_errors_and_decay():
+    rng = np.random.default_rng(9)
+    t = np.linspace(0, 30, 61)
+    true = 2.0 * np.exp(-0.1 * t)
+    rel = 0.03
+    A = true * np.exp(rng.normal(0, rel, t.size))
+    g = an.fit_growth_rate(t, A, A_err=rel * A)
+    assert abs(g.sigma + 0.1) < 3 * g.sigma_err
+    assert g.t_start == 0 and g.t_end == 30  # a pure exponential: the whole series
+    assert g.A0 == pytest.approx(2.0, rel=0.05)
+
+
+def test_fit_growth_rate_no_growth():
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 60, 301)
+    A = 0.01 * np.exp(rng.normal(0, 0.1, t.size))
+    g = an.fit_growth_rate(t, A)
+    assert not g.significant
+    assert abs(g.sigma) < 3 * g.sigma_err
+    with pytest.raises(ValueError):
+        an.fit_growth_rate(t[:3], A[:3])
+    with pytest.raises(ValueError):
+        an.fit_growth_rate(t[::-1], A)
+
+
+def test_critical_frequency_parabola_root():
+    """σ(f) = −k (f − f_c)(f − f_2) with the seed's f_c = 3.641 Hz: the high-f root."""
+    fc_true, f2 = 3.641, 3.2
+    f = np.linspace(3.40, 3.65, 11)
+    e = np.full(f.size, 0.003)
+    exact = -0.5 * (f - fc_true) * (f - f2)
+    fit = an.critical_frequency_from_growth(f, exact, e)
+    assert fit.f_c == pytest.approx(fc_true, abs=1e-9)
+    pulls = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        s = exact + rng.normal(0, 1, f.size) * e
+        fc, fc_err = an.critical_frequency_from_growth(f, s, e)
+        pulls.append((fc - fc_true) / fc_err)
+    pulls = np.array(pulls)
+    # the propagated error is a fair standard deviation: pulls ~ N(0, 1)
+    assert 0.5 < pulls.std() < 1.6
+    assert abs(pulls.mean()) < 0.8
+    fit = an.critical_frequency_from_growth(f, exact + 0.001, e, bootstrap=200)
+    assert fit.f_c_err_bootstrap == pytest.approx(fit.f_c_err, rel=0.3)
+    # a straight line works too
+    lin = an.critical_frequency_from_growth(f, 0.2 * (3.6 - f), e, degree=1)
+    assert lin.f_c == pytest.approx(3.6, abs=1e-9)
+
+
+def test_critical_frequency_no_falling_root():
+    f = np.linspace(3.4, 3.6, 6)
+    fit = an.critical_frequency_from_growth(f, 0.1 + (f - 3.5) ** 2, np.full(6, 0.01))
+    assert math.isnan(fit.f_c)
+    with pytest.raises(ValueError):
+        an.critical_frequency_from_growth(f, f, -np.ones(6))
+
+
+# ---------------------------------------------------------------- reading output
+
+
+def write_fake_output(path, profiles, t, frequency, length=L, periodic=False, config_yaml=None,
+                      positions=None, radius=1.45e-4, schema="dem_drum.output", version=1, complete=True):
+    """An HDF5 file following docs/hdf5_schema.md (version 1)."""
+    profiles = np.asarray(profiles)
+    bins = profiles.shape[1]
+    with h5py.File(path, "w") as fh:
+        fh.attrs["schema"] = schema
+        fh.attrs["schema_version"] = version
+        fh.attrs["dem_drum_version"] = "test"
+        fh.attrs["created"] = "2026-01-01T00:00:00"
+        fh.attrs["n_beads"] = int(profiles[0].sum())
+        fh.attrs["tube_radius"] = 0.011865
+        fh.attrs["tube_length"] = length
+        fh.attrs["periodic"] = periodic
+        if config_yaml is not None:
+            fh.attrs["config_yaml"] = config_yaml
+        if complete is not None:
+            fh.attrs["complete"] = complete
+        g = fh.create_group("timeseries")
+        n = len(t)
+        g.create_dataset("t", data=np.asarray(t, float), maxshape=(None,))
+        g.create_dataset("step", data=np.arange(n, dtype=np.int64), maxshape=(None,))
+        g.create_dataset("frequency", data=np.asarray(frequency, float), maxshape=(None,))
+        d = g.create_dataset("profile", data=profiles.astype(np.int32), maxshape=(None, bins))
+        d.attrs["bin_edges"] = np.linspace(0, length, bins + 1)
+        d.attrs["length"] = length
+        for k in ("kinetic_energy", "max_overlap", "mean_wall_gap"):
+            g.create_dataset(k, data=np.zeros(n), maxshape=(None,))
+        g.create_dataset("contact_count", data=np.zeros(n, np.int64), maxshape=(None,))
+        s = fh.create_group("snapshots")
+        if positions is not None:
+            positions = np.asarray(positions, np.float32)
+            s.create_dataset("t", data=np.asarray(t[: len(positions)], float))
+            s.create_dataset("step", data=np.arange(len(positions), dtype=np.int64))
+            s.create_dataset("position", data=positions)
+            s.create_dataset("velocity", data=np.zeros_like(positions))
+            s.create_dataset("radius", data=np.full(positions.shape[1], radius))
+
+
+def test_read_output_roundtrip_and_errors(tmp_path):
+    rng = np.random.default_rng(0)
+    prof = np.stack([an.axial_profile(rng.uniform(0, L, 1000), L, 64) for _ in range(5)])
+    p = tmp_path / "out.h5"
+    write_fake_output(p, prof, np.arange(5) * 0.1, np.full(5, 3.5), config_yaml="tube: {length: 0.4}\n")
+    d = an.read_output(p)
+    assert d["timeseries"]["profile"].shape == (5, 64)
+    assert an.output_length(d) == pytest.approx(L)
+    assert d["config"] is not None and d["config"].tube.length == 0.4
+    with pytest.raises(InputError, match="not found"):
+        an.read_output(tmp_path / "missing.h5")
+    (tmp_path / "junk.h5").write_text("not hdf5")
+    with pytest.raises(InputError, match="not an HDF5"):
+        an.read_output(tmp_path / "junk.h5")
+    write_fake_output(tmp_path / "other.h5", prof, np.arange(5) * 0.1, np.full(5, 3.5), schema="something")
+    with pytest.raises(InputError, match="not a dem_drum output"):
+        an.read_output(tmp_path / "other.h5")
+    write_fake_output(tmp_path / "v2.h5", prof, np.arange(5) * 0.1, np.full(5, 3.5), version=2)
+    with pytest.raises(InputError, match="schema_version"):
+        an.read_output(tmp_path / "v2.h5")
+
+
+def test_profile_summary_is_json_ready():
+    rng = np.random.default_rng(0)
+    p = an.axial_profile(sample_modulated(rng, 50_000, L, 149.0, 0.8), L)
+    s = an.profile_summary(p, L, q_mode=149.0)
+    json.dumps(s)
+    assert abs(s["q_dominant"] - 149.0) < 0.2 * BIN_Q
+    assert s["a_rms_relative"] > 5 * s["a_rms_poisson_relative"]
+    assert s["ring_count"] in (9, 10)
