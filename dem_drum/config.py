@@ -201,6 +201,9 @@ class Contact:
     wall_friction: float = 0.5
     youngs_modulus: float = 6.3e10
     poisson_ratio: float = 0.22
+    #: bead–wall damping as LAMMPS' ``fix wall/gran`` with the pair's γ_n per unit mass
+    #: (wall damping ratio √2·ζ); false: the wall γ_n is chosen so wall impacts rebound with e too
+    lammps_wall_damping: bool = False
 
     def validate(self, p: str) -> None:
         _require(self.model in ("hooke", "hertz"), f"{p}.model", f"unknown contact model {self.model!r} (known: hooke, hertz)")
@@ -308,6 +311,9 @@ class TimeStepping:
     dt: Union[float, str] = "auto"
     safety: float = 0.05
     duration: float = 1.0
+    #: largest expected impact speed [m/s] for the Hertz time-step rule; 0 = estimated
+    #: (Stokes settling speed, wall speed at the schedule's largest f, 0.1 m/s)
+    impact_velocity: float = 0.0
 
     def validate(self, p: str) -> None:
         if isinstance(self.dt, str):
@@ -316,16 +322,18 @@ class TimeStepping:
             _positive(self.dt, f"{p}.dt")
         _require(0 < self.safety <= 0.2, f"{p}.safety", f"must be in (0, 0.2], got {self.safety!r}")
         _positive(self.duration, f"{p}.duration")
+        _nonneg(self.impact_velocity, f"{p}.impact_velocity")
 
 
 @dataclass(frozen=True)
 class Neighbor:
     """Neighbour search: Verlet list with ``skin`` (in bead diameters) rebuilt when a bead has
-    moved more than half the skin; ``max_neighbors`` slots per bead; ``sort_every`` rebuilds
+    moved more than half the skin; ``max_neighbors`` initial slots per bead (grown automatically
+    when a bead has more neighbours, never silently truncated); ``sort_every`` rebuilds
     between spatial re-sorts of the bead arrays."""
 
     skin: float = 0.3
-    max_neighbors: int = 32
+    max_neighbors: int = 16
     sort_every: int = 20
 
     def validate(self, p: str) -> None:
