@@ -1,0 +1,143 @@
+"""``dem-drum run``, ``dem-drum export`` and ``dem-drum bench``: the many-bead DEM."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import pathlib
+import time
+
+log = logging.getLogger(__name__)
+
+
+def _add_arch(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arch", choices=("cpu", "gpu"), default="cpu",
+                   help="Taichi backend: cpu (default, all cores) or gpu (CUDA)")
+    p.add_argument("--debug", action="store_true",
+                   help="debug mode: Taichi bounds checks and per-step containment checks (slow)")
+
+
+def register(sub) -> None:
+    from ..cli import add_config_args
+
+    p = sub.add_parser(
+        "run", help="run the many-bead DEM scene CONFIG, writing OUT.h5 (+ OUT.yaml, OUT.ckpt.h5)",
+        description=("Run the discrete-element simulation described by CONFIG: beads in the rotating, "
+                     "water-filled tube, with the rotation schedule, initial state and output cadences of the "
+                     "config.  Writes the HDF5 output OUT.h5 (schema: docs/hdf5_schema.md), the resolved "
+                     "config OUT.yaml and a checkpoint OUT.ckpt.h5.  Ctrl-C writes a checkpoint and stops; "
+                     "--resume continues exactly where it stopped (or extends a finished run when "
+                     "time.duration is raised)."))
+    add_config_args(p)
+    p.add_argument("-o", "--output", metavar="OUT.h5", default=None,
+                   help="output file (default: out/<config name>.h5)")
+    _add_arch(p)
+    p.add_argument("--resume", action="store_true", help="continue from OUT.ckpt.h5, appending to OUT.h5")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5 (never done otherwise)")
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar (it shows simulated time, steps/s and particle-steps/s)")
+    p.set_defaults(func=_run)
+
+    e = sub.add_parser(
+        "export", help="export the snapshots of OUT.h5 as VTU files + PVD/XDMF time series for ParaView",
+        description=("Write one .vtu file per bead snapshot of OUT.h5 (points with radius, velocity and speed), "
+                     "a .pvd collection of them and an .xdmf time series that reads OUT.h5 directly; open "
+                     "either in ParaView (e.g. with the 'Point Gaussian' representation, scale by radius)."))
+    e.add_argument("h5", metavar="OUT.h5", help="a dem-drum run output")
+    e.add_argument("-o", "--output", metavar="DIR", default=None, help="output directory (default: OUT_vtk/)")
+    e.add_argument("--overwrite", action="store_true", help="replace existing exported files")
+    e.set_defaults(func=_export)
+
+    b = sub.add_parser(
+        "bench", help="time the DEM on CONFIG's initial state: particle-steps per second after warm-up",
+        description=("Build CONFIG's initial state and engine, run --warmup steps (compilation, first "
+                     "neighbour lists), then time --steps steps at the schedule's initial frequency and "
+                     "report particle-steps/s.  --json prints {n, steps, seconds, particle_steps_per_s, "
+                     "arch, threads, precision, dt}."))
+    add_config_args(b)
+    b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
+    b.add_argument("--warmup", type=int, default=None, metavar="W",
+                   help="untimed steps before (default: min(S, 200))")
+    b.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    _add_arch(b)
+    b.set_defaults(func=_bench)
+
+
+def _default_output(config: str) -> pathlib.Path:
+    return pathlib.Path("out") / (pathlib.Path(config).stem + ".h5")
+
+
+def _run(args) -> int:
+    from ..cli import load_from_args
+    from ..dem.runner import run
+
+    cfg = load_from_args(args)
+    out = pathlib.Path(args.output) if args.output else _default_output(args.config)
+    path = run(cfg, out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+               progress=args.progress, debug=args.debug)
+    print(f"wrote {path}")
+    return 0
+
+
+def _export(args) -> int:
+    from ..dem.io import export_vtk
+
+    res = export_vtk(args.h5, args.output, overwrite=args.overwrite)
+    print(f"wrote {len(res['vtu'])} VTU files, {res['pvd']} and {res['xdmf']}")
+    return 0
+
+
+def _threads(arch: str):
+    try:
+        from taichi.lang import impl
+
+        if arch == "cpu":
+            return int(impl.current_cfg().cpu_max_num_threads)
+    except Exception:  # noqa: BLE001 - informative only
+        pass
+    return None
+
+
+def _bench(args) -> int:
+    from ..cli import load_from_args
+    from ..config import ConfigError
+    from ..dem.initial import initial_state
+    from ..dem.schedule import RotationSchedule
+
+    if args.steps < 1:
+        raise ConfigError("--steps", f"must be at least 1, got {args.steps}")
+    warm = min(args.steps, 200) if args.warmup is None else args.warmup
+    if warm < 0:
+        raise ConfigError("--warmup", f"must be >= 0, got {warm}")
+    cfg = load_from_args(args)
+    sched = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+    state = initial_state(cfg, sched)
+    n = len(state["radius"])
+    from ..dem.engine import Engine
+
+    t0 = time.perf_counter()
+    eng = Engine(cfg, n, arch=args.arch, debug=args.debug)
+    eng.set_state(state)
+    dt = eng.dt
+    if warm:
+        ww, wf = sched.step_arrays(0, warm, dt)
+        eng.advance(ww, wf)
+    eng.positions()  # synchronise (the GPU runs asynchronously)
+    t_setup = time.perf_counter() - t0
+    ww, wf = sched.step_arrays(warm, args.steps, dt)
+    t1 = time.perf_counter()
+    eng.advance(ww, wf)
+    eng.positions()
+    sec = time.perf_counter() - t1
+    eng.check_finite()
+    res = dict(n=n, steps=args.steps, seconds=sec, particle_steps_per_s=n * args.steps / sec,
+               arch=args.arch, threads=_threads(args.arch), precision=cfg.precision, dt=dt,
+               warmup_steps=warm, setup_seconds=t_setup)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"{n} beads, {args.steps} steps (dt = {dt:.3g} s) in {sec:.3f} s: "
+              f"{res['particle_steps_per_s']:.4g} particle-steps/s "
+              f"[{args.arch}, {res['threads']} threads, {cfg.precision}; setup+warm-up {t_setup:.1f} s]")
+    return 0

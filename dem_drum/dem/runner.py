@@ -1,0 +1,271 @@
+"""The simulation loop: ``run(cfg, out_path, …)``.
+
+1. Build the rotation schedule (bad schedules fail before anything is written), the initial
+   state (``dem_drum.dem.initial``) and the :class:`~dem_drum.dem.engine.Engine`.
+2. Advance in chunks between output events.  Events are counted in steps: with the engine's
+   time step dt, the time series is written every n_out = round(``output.cadence``/dt) steps,
+   snapshots every round(``output.snapshot_cadence``/dt), checkpoints every
+   round(``output.checkpoint_cadence``/dt) (cadences are simulated seconds, like Dedalus'
+   ``sim_dt``), and once more at the end of the run.  The simulated time is t = k·dt (never
+   accumulated).  Chunk boundaries are also placed at multiples of a fixed chunk length that
+   depends only on N (≈ 2e6/N steps, 10…2000), so the sequence of ``Engine.advance`` calls is
+   the same for an uninterrupted and a resumed run.
+3. At every time-series row: ``Engine.check_finite()`` (non-finite state → UnstableError,
+   exit 3), the axial profile (``output.bins`` bins over [0, L]) and ``Engine.observables()``.
+4. A progress bar (tqdm, stderr) with simulated time, steps/s and particle-steps/s.
+5. Ctrl-C (SIGINT) sets a flag; at the next chunk boundary the runner writes a checkpoint,
+   closes the output (``complete`` stays False) and re-raises KeyboardInterrupt (the CLI exits
+   with 130 and one line; ``--resume`` continues).  A second Ctrl-C aborts at once (the last
+   regular checkpoint stays valid).
+6. ``resume=True`` continues from ``OUT.ckpt.h5``: the engine's full state is restored, the
+   output is reopened in append mode and rows written after the checkpoint are dropped, so the
+   result is identical to an uninterrupted run.  The config must equal the checkpoint's except
+   for the keys in :data:`RESUME_MUTABLE` (e.g. a longer ``time.duration`` extends a finished
+   run); anything else is refused with the differing keys named.
+
+Files: ``OUT.h5`` (``docs/hdf5_schema.md``), ``OUT.ckpt.h5`` (atomic), ``OUT.yaml`` (the
+resolved config).  An existing ``OUT.h5`` or checkpoint is never overwritten unless
+``overwrite=True``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import pathlib
+import signal
+import threading
+import time as _time
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..config import Config, config_from_dict, dump_config
+from ..errors import InputError
+from .initial import initial_state
+from .io import OutputWriter, axial_profile, checkpoint_path, config_path, read_checkpoint, write_checkpoint
+from .schedule import RotationSchedule
+
+__all__ = ["run", "RESUME_MUTABLE", "chunk_length", "config_differences"]
+
+log = logging.getLogger(__name__)
+
+#: dotted keys that may differ between a checkpoint's config and the one a resume runs with
+RESUME_MUTABLE = ("time.duration", "output.cadence", "output.snapshot_cadence", "output.checkpoint_cadence",
+                  "single_particle")
+
+
+def chunk_length(n_beads: int) -> int:
+    """Steps per ``Engine.advance`` call between events: ≈ 2e6/N, clipped to [10, 2000]
+    (about a second of wall time per chunk at 2e6 particle-steps/s)."""
+    return int(min(2000, max(10, 2_000_000 // max(n_beads, 1))))
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(_flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def config_differences(a: Config, b: Config, ignore=RESUME_MUTABLE) -> list[str]:
+    """Dotted keys whose values differ between two configs, except those under ``ignore``."""
+    fa, fb = _flatten(a.to_dict()), _flatten(b.to_dict())
+    diff = []
+    for k in sorted(set(fa) | set(fb)):
+        if any(k == p or k.startswith(p + ".") for p in ignore):
+            continue
+        if fa.get(k) != fb.get(k):
+            diff.append(k)
+    return diff
+
+
+def _steps(cadence: float, dt: float) -> int:
+    return max(1, int(round(cadence / dt)))
+
+
+class _SigintFlag:
+    """First SIGINT sets ``.set``; a second one raises KeyboardInterrupt at once.  Installed only
+    in the main thread; restores the previous handler on exit."""
+
+    def __init__(self):
+        self.set = False
+        self._old = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        if self.set:
+            raise KeyboardInterrupt
+        self.set = True
+        log.warning("interrupt: writing a checkpoint at the next chunk boundary (Ctrl-C again to abort)")
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def _default_engine(cfg, n, arch, debug):
+    from .engine import Engine
+
+    return Engine(cfg, n, arch=arch, debug=debug)
+
+
+def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
+        progress: bool = False, debug: bool = False,
+        callback: Optional[Callable[[int, float], None]] = None,
+        engine_factory: Optional[Callable] = None) -> pathlib.Path:
+    """Run the scene ``cfg`` and write ``out_path`` (see the module docstring).
+
+    ``callback(step, t)`` is called after every chunk (a hook for tests and drivers; raising
+    KeyboardInterrupt from it behaves like Ctrl-C).  ``engine_factory(cfg, n, arch, debug)``
+    replaces the Taichi engine (tests).  Returns the output path."""
+    out = pathlib.Path(out_path)
+    ckpt = checkpoint_path(out)
+    yml = config_path(out)
+    factory = engine_factory or _default_engine
+    schedule = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+
+    if resume:
+        if not out.exists():
+            raise InputError(f"{out}: --resume needs an existing output (file not found)")
+        if not ckpt.exists():
+            raise InputError(f"{ckpt}: --resume needs the checkpoint (file not found)")
+        ck = read_checkpoint(ckpt)
+        import yaml
+
+        old = config_from_dict(yaml.safe_load(ck["config_yaml"]), f"{ckpt}:config_yaml")
+        diff = config_differences(old, cfg)
+        if diff:
+            shown = ", ".join(diff[:6]) + (" …" if len(diff) > 6 else "")
+            raise InputError(f"{ckpt}: cannot resume with a different config (differs in: {shown}; "
+                             f"only {', '.join(RESUME_MUTABLE)} may change)")
+        state = ck["state"]
+        n = int(np.asarray(state["radius"]).shape[0]) if "radius" in state else int(ck["attrs"]["n_beads"])
+        eng = factory(cfg, n, arch, debug)
+        if not math.isclose(eng.dt, ck["dt"], rel_tol=0, abs_tol=0):
+            raise InputError(f"{ckpt}: the engine's time step {eng.dt!r} differs from the checkpoint's {ck['dt']!r}")
+        eng.set_state(state)
+        step0 = ck["step"]
+        dt = eng.dt
+        writer = OutputWriter(out, mode="append", truncate_step=step0)
+        # rows that only existed because the previous run ended off-cadence
+        n_out, n_snap = _steps(cfg.output.cadence, dt), _steps(cfg.output.snapshot_cadence, dt)
+        if step0 % n_out:
+            writer.truncate_after(step0 - 1, groups=("timeseries",))
+        if step0 % n_snap:
+            writer.truncate_after(step0 - 1, groups=("snapshots",))
+        log.info("resuming %s at step %d (t = %.6g s)", out, step0, step0 * dt)
+    else:
+        existing = [p for p in (out, ckpt) if p.exists()]
+        if existing and not overwrite:
+            raise InputError(f"{existing[0]}: exists; give --overwrite to replace it or --resume to continue")
+        state = initial_state(cfg, schedule)
+        n = len(state["radius"])
+        eng = factory(cfg, n, arch, debug)
+        eng.set_state(state)
+        dt = eng.dt
+        out.parent.mkdir(parents=True, exist_ok=True)
+        for p in existing:
+            p.unlink()
+        writer = OutputWriter(out, cfg, state["radius"], mode="create", dt=dt, attrs={"arch": arch})
+        step0 = 0
+    yml.write_text(dump_config(cfg), encoding="utf-8")
+
+    n_total = int(round(cfg.time.duration / dt))
+    n_out = _steps(cfg.output.cadence, dt)
+    n_snap = _steps(cfg.output.snapshot_cadence, dt)
+    n_ckpt = _steps(cfg.output.checkpoint_cadence, dt)
+    chunk = chunk_length(n)
+    L, periodic, bins = cfg.tube.length, cfg.tube.periodic, cfg.output.bins
+    log.info("%d beads, dt = %.4g s, %d steps to t = %g s; output every %d, snapshots every %d, "
+             "checkpoints every %d steps", n, dt, n_total, cfg.time.duration, n_out, n_snap, n_ckpt)
+
+    def record(k: int) -> None:
+        t = k * dt
+        eng.check_finite()
+        obs = eng.observables()
+        prof = axial_profile(eng.positions()[:, 2], L, bins, periodic)
+        writer.append_row(t, k, schedule.frequency(t), prof, obs, schedule.omega_fluid(t) / (2 * math.pi))
+
+    def snapshot(k: int) -> None:
+        st = eng.get_state()
+        writer.append_snapshot(k * dt, k, st["position"], st["velocity"])
+
+    def checkpoint(k: int) -> None:
+        write_checkpoint(ckpt, eng.get_state(), step=k, t=k * dt, dt=dt, cfg=cfg,
+                         extra={"n_beads": n, "schedule_kind": schedule.kind})
+
+    def nxt(k: int, every: int) -> int:
+        return (k // every + 1) * every
+
+    bar = None
+    k = step0
+    wall0 = _time.perf_counter()
+    try:
+        if step0 == 0:
+            record(0)
+            snapshot(0)
+            writer.flush()
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_total, initial=step0, unit="step", dynamic_ncols=True, leave=True,
+                       desc=out.name, smoothing=0.1)
+        with _SigintFlag() as sig:
+            while k < n_total:
+                k1 = min(nxt(k, n_out), nxt(k, n_snap), nxt(k, n_ckpt), nxt(k, chunk), n_total)
+                ww, wf = schedule.step_arrays(k, k1 - k, dt)
+                eng.advance(ww, wf)
+                k = k1
+                wrote = False
+                if k % n_out == 0 or k == n_total:
+                    record(k)
+                    wrote = True
+                if k % n_snap == 0 or k == n_total:
+                    snapshot(k)
+                    wrote = True
+                if wrote:
+                    writer.flush()
+                if k % n_ckpt == 0 and k < n_total:
+                    checkpoint(k)
+                if bar is not None:
+                    el = max(_time.perf_counter() - wall0, 1e-9)
+                    sps = (k - step0) / el
+                    bar.set_postfix_str(f"t={k * dt:.4f}s f={schedule.frequency(k * dt):.3f}Hz "
+                                        f"{sps:.3g} steps/s {sps * n:.3g} particle-steps/s", refresh=False)
+                    bar.update(k - bar.n)
+                if callback is not None:
+                    try:
+                        callback(k, k * dt)
+                    except KeyboardInterrupt:
+                        sig.set = True
+                if sig.set and k < n_total:
+                    checkpoint(k)
+                    writer.close(complete=False)
+                    log.warning("interrupted at t = %.6g s (step %d): checkpoint %s written; continue with --resume",
+                                k * dt, k, ckpt)
+                    raise KeyboardInterrupt
+        checkpoint(k)
+        el = _time.perf_counter() - wall0
+        writer.f.attrs["wall_seconds"] = float(el)
+        if k > step0:
+            writer.f.attrs["particle_steps_per_s"] = float((k - step0) * n / max(el, 1e-9))
+        writer.close(complete=True)
+        log.info("finished %s: %d steps of %d beads in %.3g s wall (%.3g particle-steps/s)", out, k - step0, n,
+                 el, (k - step0) * n / max(el, 1e-9))
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer.f is not None:
+            writer.close(complete=False)
+    return out

@@ -1,0 +1,320 @@
+"""HDF5 output, checkpoints, the run loop (resume exactness, Ctrl-C, never overwrite) and the
+VTU/XDMF export.  The loop is exercised with a small deterministic numpy stand-in for the
+Taichi engine (same API), so these tests are fast and exact; tests against the real engine are
+in test_cli_run.py."""
+
+import math
+import pathlib
+import signal
+import xml.etree.ElementTree as ET
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from dem_drum.config import config_from_dict
+from dem_drum.errors import InputError, UnstableError
+from dem_drum.dem import io as dio
+from dem_drum.dem.runner import config_differences, run
+
+
+class FakeEngine:
+    """Pure-numpy stand-in: beads relax towards the rigidly rotating fluid under drag and fall
+    under gravity; the wall is a hard constraint (projection).  Deterministic, with a step
+    counter and a 'history' array so that get_state/set_state round trips are non-trivial."""
+
+    def __init__(self, cfg, n, arch="cpu", debug=False):
+        self.cfg, self.n = cfg, n
+        self.dt = 1e-4
+        self.R = cfg.tube.radius
+        self.L = cfg.tube.length
+        self.s = None
+        self.poison_at = None  # step at which the state turns non-finite
+
+    def set_state(self, st):
+        s = {k: np.array(v, copy=True) for k, v in st.items()}
+        s.setdefault("step", np.array(0, dtype=np.int64))
+        s.setdefault("history", np.zeros((self.n, 2)))
+        self.s = s
+
+    def get_state(self):
+        return {k: np.array(v, copy=True) for k, v in self.s.items()}
+
+    def advance(self, ww, wf):
+        assert ww.dtype == np.float64 and wf.shape == ww.shape
+        x, v, r = self.s["position"], self.s["velocity"], self.s["radius"]
+        for w in wf:
+            vf = w * np.stack([-x[:, 1], x[:, 0], np.zeros(self.n)], 1)
+            v += (vf - v) * (self.dt / 0.01) + np.array([0, -9.81 * 0.6, 0]) * self.dt
+            x += v * self.dt
+            rho = np.hypot(x[:, 0], x[:, 1])
+            lim = self.R - r
+            out = rho > lim
+            x[out, :2] *= (lim[out] / rho[out])[:, None]
+            x[:, 2] = np.mod(x[:, 2], self.L)
+            self.s["history"][:, 0] += 1.0
+            self.s["step"] = self.s["step"] + 1
+            if self.poison_at is not None and int(self.s["step"]) >= self.poison_at:
+                x[0, 0] = np.nan
+
+    def positions(self):
+        return self.s["position"].copy()
+
+    def observables(self):
+        v = self.s["velocity"]
+        rho = np.hypot(self.s["position"][:, 0], self.s["position"][:, 1])
+        return dict(kinetic_energy=float(0.5 * np.sum(v * v)), max_overlap=0.0, contact_count=0,
+                    mean_wall_gap=float(np.mean(self.R - rho - self.s["radius"])))
+
+    def check_finite(self):
+        if not np.all(np.isfinite(self.s["position"])):
+            raise UnstableError("non-finite state")
+
+
+def fake(cfg, n, arch, debug):
+    return FakeEngine(cfg, n, arch, debug)
+
+
+def scene(duration=0.02, **over):
+    d = {"tube": {"length": 0.002, "periodic": True},
+         "initial": {"kind": "monolayer", "n_beads": 200},
+         "rotation": {"kind": "quench", "frequency": 4.0, "final_frequency": 3.0, "quench_time": 0.005},
+         "time": {"duration": duration},
+         "output": {"cadence": 0.001, "snapshot_cadence": 0.005, "checkpoint_cadence": 0.01, "bins": 64}}
+    cfg = config_from_dict(d)
+    return cfg.replace(**over) if over else cfg
+
+
+def test_hdf5_round_trip_and_schema(tmp_path):
+    cfg = scene()
+    out = run(cfg, tmp_path / "r.h5", engine_factory=fake)
+    d = dio.read_output(out)
+    a = d["attrs"]
+    assert a["schema"] == "dem_drum.output" and a["schema_version"] == 1 and a["complete"] is True
+    assert a["n_beads"] == 200 and a["periodic"] is True
+    assert a["tube_radius"] == cfg.tube.radius and a["tube_length"] == cfg.tube.length
+    assert d["config"] == cfg
+    assert config_from_dict(yaml.safe_load((tmp_path / "r.yaml").read_text())) == cfg
+    ts = d["timeseries"]
+    n_rows = 20 + 1  # t = 0, 1 ms, ..., 20 ms
+    for k in ("t", "step", "frequency", "fluid_frequency", "kinetic_energy", "max_overlap",
+              "contact_count", "mean_wall_gap"):
+        assert ts[k].shape == (n_rows,), k
+    assert ts["profile"].shape == (n_rows, 64) and ts["profile"].dtype == np.int32
+    assert np.all(ts["profile"].sum(axis=1) == 200)
+    assert np.array_equal(ts["step"], np.arange(0, 201, 10))
+    assert np.array_equal(ts["t"], ts["step"] * 1e-4)
+    assert ts["frequency"][0] == 4.0 and ts["frequency"][-1] == pytest.approx(3.0)
+    assert ts["bin_edges"].shape == (65,) and ts["bin_edges"][-1] == cfg.tube.length
+    sn = d["snapshots"]
+    assert sn["position"].shape == (5, 200, 3) and sn["position"].dtype == np.float32
+    assert np.array_equal(sn["step"], [0, 50, 100, 150, 200])
+    assert sn["radius"].shape == (200,)
+    # the final snapshot equals the checkpoint's state (float32 rounding)
+    ck = dio.read_checkpoint(dio.checkpoint_path(out))
+    assert ck["step"] == 200 and ck["t"] == pytest.approx(0.02)
+    assert np.array_equal(sn["position"][-1], ck["state"]["position"].astype(np.float32))
+    # t and step are dimension scales of the time series, all datasets resizable
+    with h5py.File(out) as f:
+        ke = f["timeseries/kinetic_energy"]
+        assert ke.maxshape == (None,) and ke.chunks is not None
+        assert [s.name for s in ke.dims[0].values()] == ["/timeseries/t", "/timeseries/step"]
+        assert f["snapshots/position"].maxshape == (None, 200, 3)
+
+
+def test_never_overwrite(tmp_path):
+    cfg = scene(duration=0.002)
+    out = tmp_path / "r.h5"
+    run(cfg, out, engine_factory=fake)
+    before = out.read_bytes()
+    with pytest.raises(InputError, match="exists"):
+        run(cfg, out, engine_factory=fake)
+    assert out.read_bytes() == before
+    run(cfg.replace(**{"initial.seed": 5}), out, overwrite=True, engine_factory=fake)
+    assert dio.read_output(out)["config"].initial.seed == 5
+    # a stray checkpoint alone also blocks a fresh run
+    out2 = tmp_path / "s.h5"
+    dio.checkpoint_path(out2).write_bytes(b"x")
+    with pytest.raises(InputError, match="ckpt"):
+        run(cfg, out2, engine_factory=fake)
+
+
+def _final(out):
+    d = dio.read_output(out)
+    ck = dio.read_checkpoint(dio.checkpoint_path(out))
+    return d, ck
+
+
+def _assert_same(d1, ck1, d2, ck2):
+    assert ck1["step"] == ck2["step"]
+    assert set(ck1["state"]) == set(ck2["state"])
+    for k in ck1["state"]:
+        assert np.array_equal(ck1["state"][k], ck2["state"][k]), k
+        assert ck1["state"][k].dtype == ck2["state"][k].dtype
+    for k in d1["timeseries"]:
+        assert np.array_equal(d1["timeseries"][k], d2["timeseries"][k]), k
+    for k in d1["snapshots"]:
+        assert np.array_equal(d1["snapshots"][k], d2["snapshots"][k]), k
+
+
+def test_resume_extends_exactly(tmp_path):
+    full = run(scene(duration=0.02), tmp_path / "full.h5", engine_factory=fake)
+    part = run(scene(duration=0.01), tmp_path / "part.h5", engine_factory=fake)
+    assert dio.read_output(part)["attrs"]["complete"] is True
+    run(scene(duration=0.02), part, resume=True, engine_factory=fake)
+    d2, ck2 = _final(part)
+    assert d2["attrs"]["complete"] is True
+    _assert_same(*_final(full), d2, ck2)
+
+
+def test_resume_after_off_cadence_end(tmp_path):
+    # the first run ends between output instants: its extra final rows must not survive a resume
+    full = run(scene(duration=0.02), tmp_path / "full.h5", engine_factory=fake)
+    part = run(scene(duration=0.0123), tmp_path / "part.h5", engine_factory=fake)
+    assert dio.read_output(part)["timeseries"]["step"][-1] == 123
+    run(scene(duration=0.02), part, resume=True, engine_factory=fake)
+    _assert_same(*_final(full), *_final(part))
+
+
+@pytest.mark.parametrize("how", ["hook", "sigint"])
+def test_ctrl_c_writes_checkpoint_and_resumes_exactly(tmp_path, how):
+    full = run(scene(), tmp_path / "full.h5", engine_factory=fake)
+    out = tmp_path / "int.h5"
+
+    def cb(step, t):
+        if step == 70:
+            if how == "hook":
+                raise KeyboardInterrupt
+            signal.raise_signal(signal.SIGINT)  # handled by the runner: checkpoint at this boundary
+
+    with pytest.raises(KeyboardInterrupt):
+        run(scene(), out, engine_factory=fake, callback=cb)
+    ck = dio.read_checkpoint(dio.checkpoint_path(out))
+    assert ck["step"] == 70
+    d = dio.read_output(out)
+    assert d["attrs"]["complete"] is False
+    assert d["timeseries"]["step"][-1] == 70
+    # the default SIGINT handler is back
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    run(scene(), out, resume=True, engine_factory=fake)
+    _assert_same(*_final(full), *_final(out))
+
+
+def test_resume_after_crash_drops_rows_beyond_checkpoint(tmp_path):
+    full = run(scene(), tmp_path / "full.h5", engine_factory=fake)
+    out = tmp_path / "crash.h5"
+
+    def boom(step, t):
+        if step == 150:
+            raise RuntimeError("simulated crash")
+
+    with pytest.raises(RuntimeError):
+        run(scene(), out, engine_factory=fake, callback=boom)
+    assert dio.read_checkpoint(dio.checkpoint_path(out))["step"] == 100  # checkpoint_cadence 10 ms
+    assert dio.read_output(out)["timeseries"]["step"][-1] == 150
+    run(scene(), out, resume=True, engine_factory=fake)
+    _assert_same(*_final(full), *_final(out))
+
+
+def test_resume_refuses_a_different_config(tmp_path):
+    out = run(scene(duration=0.005), tmp_path / "r.h5", engine_factory=fake)
+    with pytest.raises(InputError, match=r"differs in: rotation\.final_frequency"):
+        run(scene(duration=0.01, **{"rotation.final_frequency": 3.2}), out, resume=True, engine_factory=fake)
+    with pytest.raises(InputError, match="not found"):
+        run(scene(), tmp_path / "none.h5", resume=True, engine_factory=fake)
+    # output cadences and the duration may change
+    assert config_differences(scene(), scene(duration=9.0, **{"output.cadence": 0.002})) == []
+    assert config_differences(scene(), scene(**{"output.bins": 32})) == ["output.bins"]
+
+
+def test_unstable_state_stops_with_error_and_incomplete_file(tmp_path):
+    def poisoned(cfg, n, arch, debug):
+        e = FakeEngine(cfg, n)
+        e.poison_at = 35
+        return e
+
+    out = tmp_path / "bad.h5"
+    with pytest.raises(UnstableError):
+        run(scene(), out, engine_factory=poisoned)
+    d = dio.read_output(out)
+    assert d["attrs"]["complete"] is False
+    assert np.all(np.isfinite(d["timeseries"]["kinetic_energy"]))  # no NaN row was written
+    assert d["timeseries"]["step"][-1] == 30
+
+
+def test_spinup_fluid_frequency_recorded(tmp_path):
+    out = run(scene(**{"fluid.spinup_time": 0.01}), tmp_path / "s.h5", engine_factory=fake)
+    ts = dio.read_output(out)["timeseries"]
+    i = np.searchsorted(ts["t"], 0.015)  # after the 6 ms ramp 4 -> 3 Hz
+    assert ts["frequency"][i] == pytest.approx(3.0)
+    assert 3.0 < ts["fluid_frequency"][i] < 4.0  # the fluid lags the wall after the quench
+
+
+def test_checkpoint_atomic_round_trip(tmp_path):
+    p = tmp_path / "c.ckpt.h5"
+    st = {"position": np.random.default_rng(1).normal(size=(5, 3)), "step": np.int64(7),
+          "flags": np.arange(4, dtype=np.int32), "nested": {"a": np.float32(1.5)}, "name": "x"}
+    dio.write_checkpoint(p, st, step=7, t=7e-4, dt=1e-4, cfg=scene())
+    dio.write_checkpoint(p, st, step=7, t=7e-4, dt=1e-4, cfg=scene())  # replaces atomically
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["c.ckpt.h5"]  # no temp file left
+    ck = dio.read_checkpoint(p)
+    assert ck["step"] == 7 and ck["dt"] == 1e-4
+    assert np.array_equal(ck["state"]["position"], st["position"])
+    assert ck["state"]["flags"].dtype == np.int32 and ck["state"]["nested"]["a"].dtype == np.float32
+    assert ck["state"]["name"] == "x"
+
+
+def test_read_errors(tmp_path):
+    with pytest.raises(InputError, match="not found"):
+        dio.read_output(tmp_path / "missing.h5")
+    junk = tmp_path / "junk.h5"
+    junk.write_text("hello")
+    with pytest.raises(InputError, match="not an HDF5 file"):
+        dio.read_output(junk)
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = 1
+    with pytest.raises(InputError, match="not a dem_drum.output file"):
+        dio.read_output(other)
+    out = run(scene(duration=0.002), tmp_path / "v.h5", engine_factory=fake)
+    with h5py.File(out, "r+") as f:
+        f.attrs["schema_version"] = 99
+    with pytest.raises(InputError, match="schema version 99"):
+        dio.read_output(out)
+    with pytest.raises(InputError, match="not a dem_drum.checkpoint"):
+        dio.read_checkpoint(other)
+
+
+def test_export_vtu_pvd_xdmf(tmp_path):
+    import meshio
+
+    out = run(scene(duration=0.01), tmp_path / "e.h5", engine_factory=fake)
+    res = dio.export_vtk(out, tmp_path / "vtk")
+    assert len(res["vtu"]) == 3
+    sn = dio.read_output(out)["snapshots"]
+    m = meshio.read(res["vtu"][-1])
+    assert np.allclose(m.points, sn["position"][-1], rtol=0, atol=1e-9)
+    assert np.allclose(m.point_data["radius"], sn["radius"])
+    assert m.point_data["velocity"].shape == (200, 3)
+    pvd = ET.parse(res["pvd"]).getroot()
+    files = [e.get("file") for e in pvd.iter("DataSet")]
+    assert files == [p.name for p in res["vtu"]]
+    assert [float(e.get("timestep")) for e in pvd.iter("DataSet")] == pytest.approx(list(sn["t"]))
+    x = ET.parse(res["xdmf"]).getroot()
+    grids = [g for g in x.iter("Grid") if g.get("GridType") == "Uniform"]
+    assert len(grids) == 3
+    ref = [d.text for d in x.iter("DataItem") if d.get("Format") == "HDF"][0]
+    h5rel, ds = ref.split(":")
+    assert (pathlib.Path(res["xdmf"]).parent / h5rel).resolve() == out.resolve() and ds == "/snapshots/position"
+    with pytest.raises(InputError, match="exists"):
+        dio.export_vtk(out, tmp_path / "vtk")
+    dio.export_vtk(out, tmp_path / "vtk", overwrite=True)
+
+
+def test_axial_profile():
+    z = np.array([0.0, 0.1, 0.25, 0.999, 1.0, 1.5])
+    p = dio.axial_profile(z, 1.0, 4, periodic=True)
+    assert list(p) == [3, 1, 1, 1]  # 1.0 -> 0.0, 1.5 -> 0.5
+    p = dio.axial_profile(z, 1.0, 4, periodic=False)
+    assert list(p) == [2, 1, 0, 3]
