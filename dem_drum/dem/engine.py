@@ -1,0 +1,712 @@
+r"""The Taichi DEM engine: N soft spheres in the rotating, water-filled tube.
+
+Usage (SI units throughout)::
+
+    from dem_drum.dem.engine import Engine
+    eng = Engine(cfg, n_beads, arch="cpu", debug=False)
+    eng.set_state(state)                  # position, velocity, angular_velocity (N,3), radius (N,)
+    eng.advance(omega_wall, omega_fluid)  # one value per step [rad/s]
+    eng.observables(); eng.positions(); eng.get_state(); eng.check_finite()
+
+What is compiled follows the config (``ti.static`` on its flags): bead–bead contacts only when
+``forces.contacts`` and N ≥ 2 (otherwise no neighbour grid at all), end-plug contacts only for
+a closed tube, the Brenner factor only with ``forces.brenner``, drag/gravity/centrifugal
+buoyancy/Schiller–Naumann/added mass only when enabled.  The tube wall and the end plugs
+are always present (they confine the beads).
+
+State layout: structure of arrays (one Taichi field per quantity).  Beads live in *slots*;
+``slot_bead[s]`` is the original index of the bead in slot s (the identity unless the arrays
+were re-sorted); every public array (``positions()``, ``get_state()['position']`` …) is in
+the original bead order.
+"""
+
+
+
+import logging
+import math
+from typing import Optional
+
+import numpy as np
+
+from ..errors import DemDrumError, UnstableError
+from .backend import init_taichi, real_type
+from .timestep import STABLE_FRACTION, bead_mass, choose_dt, contact_parameters, contact_time
+
+__all__ = ["Engine", "STATE_KEYS"]
+
+log = logging.getLogger(__name__)
+
+#: keys of ``get_state()``; the first four are all ``set_state`` needs
+STATE_KEYS = ("position", "velocity", "angular_velocity", "radius",
+              "slot_bead", "force", "torque", "wall_history", "plug_history",
+              "nbr_count", "nbr_index", "nbr_history", "x_ref",
+              "step", "last_omega_fluid", "dt")
+
+#: in debug mode a bead counts as having left the tube when |x_⊥| + r > R + DEBUG_TOL·r
+DEBUG_TOL = 0.2
+#: loops over fewer beads than this run serially (a parallel launch costs ~50 µs on 2 busy cores)
+SERIAL_BELOW = 1024
+#: without bead–bead contacts and up to this many beads, ``advance`` runs all steps in one launch
+MULTISTEP_MAX = 4096
+
+
+class Engine:
+    """Soft-sphere DEM of ``n_beads`` beads for the scene ``cfg`` (a :class:`dem_drum.config.Config`).
+
+    ``arch``: 'cpu' or 'gpu' (CUDA).  ``debug``: check every step that no bead has left the
+    tube (UnstableError naming the bead and step).  Raises UnstableError when a user-set
+    ``time.dt`` exceeds the stable limit."""
+
+    def __init__(self, cfg, n_beads: int, arch: str = "cpu", debug: bool = False):
+        import taichi as ti
+
+        if int(n_beads) < 1:
+            raise DemDrumError(f"the DEM needs at least one bead, got n_beads = {n_beads}")
+        self.cfg = cfg
+        self.n = int(n_beads)
+        self.arch = arch
+        self.debug = bool(debug)
+        init_taichi(arch, cfg.precision, debug=False)
+        self.real = real_type(cfg.precision)
+        self.params = contact_parameters(cfg)
+        self.pair_contacts = bool(cfg.forces.contacts) and self.n >= 2
+        self.periodic = bool(cfg.tube.periodic)
+        self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
+        self.step = 0
+        self.last_omega_fluid = math.nan
+        self.vlist = None
+        self._have_state = False
+        self._kver = -1
+        self._alloc_bead_fields()
+
+    # ------------------------------------------------------------------ setup
+    def _cfg_r_min(self):
+        b = self.cfg.bead
+        return b.radius_min if (b.polydisperse and b.radius_min is not None) else b.radius
+
+    def _alloc_bead_fields(self):
+        import taichi as ti
+
+        n, real = self.n, self.real
+        fb = ti.FieldsBuilder()
+        self.pos = ti.Vector.field(3, real)
+        self.vel = ti.Vector.field(3, real)
+        self.angv = ti.Vector.field(3, real)
+        self.force = ti.Vector.field(3, real)
+        self.torque = ti.Vector.field(3, real)
+        self.hwall = ti.Vector.field(3, real)
+        self.rad = ti.field(real)
+        self.orig = ti.field(ti.i32)
+        self.ovl = ti.field(real)        # per-bead largest overlap (observables only)
+        self.ccnt = ti.field(ti.i32)     # per-bead contact count (observables only)
+        fb.dense(ti.i, n).place(self.pos, self.vel, self.angv, self.force, self.torque, self.hwall,
+                                self.rad, self.orig, self.ovl, self.ccnt)
+        self.hplug = ti.Vector.field(3, real)
+        fb.dense(ti.ij, (n, 1 if self.periodic else 2)).place(self.hplug)
+        self.rebuild_flag = ti.field(ti.i32)
+        self.bad_bead = ti.field(ti.i32)
+        self.nonfinite = ti.field(ti.i32)
+        self.bad_step = ti.field(ti.i32)
+        fb.place(self.rebuild_flag, self.bad_bead, self.nonfinite, self.bad_step)
+        self._tree = fb.finalize()
+
+    def _setup_neighbors(self, radius: np.ndarray):
+        from .neighbor import VerletList, make_cell_grid
+
+        if not self.pair_contacts:
+            return
+        skin = self.cfg.neighbor.skin * 2.0 * self.cfg.bead.radius
+        r_max = float(radius.max())
+        grid = make_cell_grid(self.cfg.tube.radius, self.cfg.tube.length, self.periodic, r_max, skin)
+        if self.vlist is not None:
+            if self.vlist.grid == grid:
+                return
+            self.vlist.destroy()
+        self.vlist = VerletList(self.n, grid, self.cfg.neighbor.max_neighbors, skin, self.real,
+                                self.pos, self.rad, self.orig)
+        self._kver = -1
+
+    # ------------------------------------------------------------------ kernels
+    def _build_kernels(self):
+        import taichi as ti
+
+        from . import laws, terms
+
+        cfg, p = self.cfg, self.params
+        n, real = self.n, self.real
+        pos, vel, angv, force, torque = self.pos, self.vel, self.angv, self.force, self.torque
+        rad, hwall, hplug, orig = self.rad, self.hwall, self.hplug, self.orig
+        ovl, ccnt = self.ovl, self.ccnt
+        rebuild_flag, bad_bead, nonfinite = self.rebuild_flag, self.bad_bead, self.nonfinite
+        F = cfg.forces
+        PAIRS = self.pair_contacts
+        PERIODIC = self.periodic
+        HERTZ = p.model == "hertz"
+        DRAG, BRENNER = bool(F.drag), bool(F.drag and F.brenner)
+        GRAV, CB = bool(F.gravity), bool(F.centrifugal_buoyancy)
+        SN, AM = bool(F.drag and F.schiller_naumann), bool(F.added_mass)
+        DEBUG = self.debug
+        R = cfg.tube.radius
+        DELTA = cfg.tube.roughness
+        RC = R - DELTA                       # contact surface of the wall
+        L = cfg.tube.length
+        HALF_L = 0.5 * L
+        RHO_P, RHO_F = cfg.bead.density, cfg.fluid.density
+        ETA, G = cfg.fluid.viscosity, cfg.gravity
+        CM = terms.ADDED_MASS_COEFFICIENT
+        KN, KT = p.kn, p.kt
+        GN, GT, GNW, GTW = p.gamma_n, p.gamma_t, p.gamma_n_wall, p.gamma_t_wall
+        MU, MUW = p.mu, p.mu_wall
+        ES, GS, ZETA = p.e_star, p.g_star, p.zeta
+        # Hertz wall damping: ζ for the wall (same e) or √2·ζ as LAMMPS would give
+        ZETAW = ZETA * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
+        TOL = DEBUG_TOL
+        SER = n < SERIAL_BELOW
+        MULTI = (not PAIRS) and n <= MULTISTEP_MAX
+        bad_step = self.bad_step
+        if BRENNER:
+            from ..brenner import brenner_factor_ti
+        else:
+            brenner_factor_ti = None
+        if PAIRS:
+            vl = self.vlist
+            nbr, hist, ncnt, xref = vl.nbr, vl.hist, vl.ncnt, vl.xref
+            half_skin2 = (0.5 * vl.skin) ** 2
+        else:
+            nbr = hist = ncnt = xref = None
+            half_skin2 = 0.0
+
+        @ti.func
+        def mass_of(r):
+            return RHO_P * terms.bead_volume(r)
+
+        @ti.func
+        def normal_and_tangential(ov, vn, vtr, n_, xi, meff, rstar, gn, gt, mu, zeta, h, upd):
+            """One contact: (normal force scalar, tangential force, new history)."""
+            fn = ov * 0.0
+            kt = ov * 0.0
+            ct = ov * 0.0
+            if ti.static(HERTZ):
+                fn, sn = laws.hertz_normal(ov, vn, ES, rstar, meff, zeta)
+                kt = laws.hertz_tangential_stiffness(ov, GS, rstar)
+                ct = laws.hertz_damping(kt, meff, zeta)
+            else:
+                fn = laws.hooke_normal(ov, vn, KN, meff * gn)
+                kt = KT + ov * 0.0
+                ct = meff * gt
+            fs, xn = laws.tangential_history(xi, vtr, n_, kt, ct, mu * ti.abs(fn), h, upd)
+            return fn, fs, xn
+
+        @ti.func
+        def wall_contact(i, x, v, w, r, m, omw, h, upd):
+            """Cylinder wall (contact surface at R − δ, rotating with ω_wall) on bead i."""
+            f = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            t = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            rho = ti.sqrt(x[0] * x[0] + x[1] * x[1])
+            ov = r + rho - RC
+            if ov > 0.0 and rho > 0.0:
+                n_ = ti.Vector([-x[0] / rho, -x[1] / rho, 0.0], dt=real)
+                s = RC / rho
+                vw = ti.Vector([-omw * x[1] * s, omw * x[0] * s, 0.0], dt=real)
+                vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                if upd:
+                    hwall[i] = xn
+                f = fn * n_ + fs
+                t = -r * n_.cross(fs)
+            elif upd:
+                hwall[i] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            return f, t, ov
+
+        @ti.func
+        def plug_contact(i, side, x, v, w, r, m, omw, h, upd):
+            """End plug z = 0 (side 0, normal +z) or z = L (side 1, normal −z), rotating with the tube."""
+            f = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            t = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            sgn = 1.0 - 2.0 * side
+            ov = r - x[2]
+            if ti.static(side == 1):
+                ov = x[2] + r - L
+            if ov > 0.0:
+                n_ = ti.Vector([0.0, 0.0, sgn], dt=real)
+                vw = ti.Vector([-omw * x[1], omw * x[0], 0.0], dt=real)
+                vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                if upd:
+                    hplug[i, side] = xn
+                f = fn * n_ + fs
+                t = -r * n_.cross(fs)
+            elif upd:
+                hplug[i, side] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            return f, t, ov
+
+        @ti.func
+        def pair_delta(xi, xj):
+            d = xi - xj
+            if ti.static(PERIODIC):
+                if d[2] > HALF_L:
+                    d[2] -= L
+                elif d[2] < -HALF_L:
+                    d[2] += L
+            return d
+
+        @ti.func
+        def contact_forces(i, omw, h, upd, observe):
+            x, v, w, r = pos[i], vel[i], angv[i], rad[i]
+            m = mass_of(r)
+            f = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            t = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            omax = -r
+            cc = 0
+            if ti.static(PAIRS):
+                for k in range(ncnt[i]):
+                    j = nbr[i, k]
+                    d = pair_delta(x, pos[j])
+                    rj = rad[j]
+                    rsum = r + rj
+                    r2 = d.dot(d)
+                    if r2 < rsum * rsum:
+                        dist = ti.sqrt(r2)
+                        n_ = d / dist
+                        ov = rsum - dist
+                        omax = ti.max(omax, ov)
+                        cc += 1
+                        if not observe:
+                            mj = mass_of(rj)
+                            meff = m * mj / (m + mj)
+                            vn, vtr = laws.contact_velocity(n_, v - vel[j], r * w + rj * angv[j])
+                            fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hist[i, k], meff, r * rj / rsum,
+                                                               GN, GT, MU, ZETA, h, upd)
+                            if upd:
+                                hist[i, k] = xn
+                            f += fn * n_ + fs
+                            t += -r * n_.cross(fs)
+                    elif upd and not observe:
+                        hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+            upd_w = upd and not observe
+            fw, tw, ow = wall_contact(i, x, v, w, r, m, omw, h, upd_w)
+            f += fw
+            t += tw
+            omax = ti.max(omax, ow)
+            if ti.static(not PERIODIC):
+                for side in ti.static(range(2)):
+                    fp, tp, op = plug_contact(i, side, x, v, w, r, m, omw, h, upd_w)
+                    f += fp
+                    t += tp
+                    omax = ti.max(omax, op)
+            return f, t, omax, cc
+
+        @ti.func
+        def force_one(i, omw, h):
+            f, t, omax, cc = contact_forces(i, omw, h, True, False)
+            force[i] = f
+            torque[i] = t
+
+        @ti.kernel
+        def k_forces(omw: real, h: real, upd: ti.i32):
+            ti.loop_config(serialize=SER)
+            for i in range(n):
+                f, t, omax, cc = contact_forces(i, omw, h, upd != 0, False)
+                force[i] = f
+                torque[i] = t
+
+        @ti.kernel
+        def k_observe(omw: real):
+            ti.loop_config(serialize=SER)
+            for i in range(n):
+                f, t, omax, cc = contact_forces(i, omw, 0.0, False, True)
+                ovl[i] = ti.max(omax, 0.0)
+                ccnt[i] = cc
+
+        @ti.func
+        def kick(i, h2, omf, alf):
+            """Half kick over h2: translational with drag integrated exactly, rotational explicit."""
+            x, v, r = pos[i], vel[i], rad[i]
+            vol = terms.bead_volume(r)
+            m = RHO_P * vol
+            minert = m
+            if ti.static(AM):
+                minert = m + CM * RHO_F * vol
+            fb = force[i]
+            if ti.static(GRAV):
+                fb += terms.gravity_buoyancy(vol, RHO_P, RHO_F, G)
+            if ti.static(CB):
+                fb += terms.centrifugal_buoyancy(x, vol, RHO_F, omf)
+            if ti.static(AM):
+                fb += terms.added_mass_force(x, vol, RHO_F, omf, alf, CM)
+            if ti.static(DRAG):
+                lam = 1.0 + r * 0.0
+                if ti.static(BRENNER):
+                    lam = brenner_factor_ti(terms.wall_gap(x, r, R, DELTA), r)
+                vf = terms.fluid_velocity(x, omf)
+                c = terms.stokes_drag_coefficient(r, ETA, lam)
+                if ti.static(SN):
+                    re = 2.0 * r * RHO_F * (v - vf).norm() / ETA
+                    c *= terms.schiller_naumann(re)
+                vel[i] = terms.exponential_kick(v, vf, fb, c, minert, h2)
+            else:
+                vel[i] = v + fb * (h2 / minert)
+            angv[i] += torque[i] * (h2 / (0.4 * m * r * r))
+
+        @ti.func
+        def drift(i, h):
+            x = pos[i] + h * vel[i]
+            if ti.static(PERIODIC):
+                x[2] -= L * ti.floor(x[2] / L)
+                if x[2] >= L:  # rounding of x − L·floor(x/L) for x just below 0
+                    x[2] -= L
+            pos[i] = x
+            if ti.static(PAIRS):
+                d = pair_delta(x, xref[i])
+                if d.dot(d) > half_skin2:
+                    ti.atomic_max(rebuild_flag[None], 1)
+            if ti.static(DEBUG):
+                rho = ti.sqrt(x[0] * x[0] + x[1] * x[1])
+                out = rho + rad[i] > R + TOL * rad[i]
+                if ti.static(not PERIODIC):
+                    out = out or x[2] < 0.0 or x[2] > L
+                if out:
+                    ti.atomic_min(bad_bead[None], i)
+
+        @ti.kernel
+        def k_kick_drift(h2: real, h: real, omf: real, alf: real):
+            ti.loop_config(serialize=SER)
+            for i in range(n):
+                kick(i, h2, omf, alf)
+                drift(i, h)
+
+        @ti.kernel
+        def k_kick_kick_drift(h2: real, h: real, omf0: real, alf0: real, omf: real, alf: real):
+            """Second half kick of step s fused with the first half kick + drift of step s+1
+            (per-bead work only, so the arithmetic is exactly that of the unfused kernels)."""
+            ti.loop_config(serialize=SER)
+            for i in range(n):
+                kick(i, h2, omf0, alf0)
+                kick(i, h2, omf, alf)
+                drift(i, h)
+
+        @ti.kernel
+        def k_kick(h2: real, omf: real, alf: real):
+            ti.loop_config(serialize=SER)
+            for i in range(n):
+                kick(i, h2, omf, alf)
+
+        @ti.kernel
+        def k_steps(ow: ti.types.ndarray(dtype=ti.f64, ndim=1), of: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                    al: ti.types.ndarray(dtype=ti.f64, ndim=1), nsteps: ti.i32, h2: real, h: real, step0: ti.i32):
+            """All steps in one launch (scenes without bead–bead contacts and few beads)."""
+            ti.loop_config(serialize=True)
+            for s in range(nsteps):
+                if bad_bead[None] >= n:
+                    omf = ti.cast(of[s], real)
+                    alf = ti.cast(al[s], real)
+                    for i in range(n):
+                        kick(i, h2, omf, alf)
+                        drift(i, h)
+                    if bad_bead[None] < n:
+                        bad_step[None] = step0 + s + 1
+                    for i in range(n):
+                        force_one(i, ti.cast(ow[s], real), h)
+                    for i in range(n):
+                        kick(i, h2, omf, alf)
+
+        @ti.kernel
+        def k_finite():
+            for i in range(n):
+                s = pos[i].sum() + vel[i].sum() + angv[i].sum()
+                if ti.math.isnan(s) or ti.math.isinf(s):
+                    ti.atomic_min(nonfinite[None], i)
+
+        self._k_forces, self._k_observe = k_forces, k_observe
+        self._k_kick_drift, self._k_kick, self._k_finite = k_kick_drift, k_kick, k_finite
+        self._k_kkd, self._k_steps = k_kick_kick_drift, (k_steps if MULTI else None)
+        self._kver = self.vlist.version if self.vlist is not None else 0
+
+    def _ensure_kernels(self):
+        ver = self.vlist.version if self.vlist is not None else 0
+        if self._kver != ver:
+            self._build_kernels()
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, state: dict) -> None:
+        """Load a state: ``position``, ``velocity``, ``angular_velocity`` (N,3), ``radius`` (N,)
+        in the original bead order [SI]; with the remaining keys of :func:`get_state` the
+        engine continues bit-identically.  With only the four, the neighbour list is built and
+        the contact forces are evaluated (without advancing the tangential springs)."""
+        n = self.n
+        arrs = {}
+        for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
+            if key not in state:
+                raise DemDrumError(f"set_state: missing '{key}'")
+            a = np.asarray(state[key], dtype=np.float64)
+            if a.shape != shape:
+                raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
+            if not np.all(np.isfinite(a)):
+                raise DemDrumError(f"set_state: '{key}' has non-finite values")
+            arrs[key] = a
+        radius = arrs["radius"]
+        if np.any(radius <= 0):
+            raise DemDrumError("set_state: radii must be positive")
+        full = "slot_bead" in state
+        slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
+        if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
+            raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
+        # the time step follows the actual radii (auto) / is re-checked (user dt)
+        if full and "dt" in state:
+            dt_saved = float(state["dt"])
+        else:
+            dt_saved = None
+        dt_new = choose_dt(self.cfg, radius)
+        if dt_saved is not None:
+            self.dt = dt_saved
+        elif dt_new != self.dt:
+            if self.step:
+                log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
+            self.dt = dt_new
+        self._check_inside(arrs["position"], radius)
+        np_real = np.float32 if self.cfg.precision == "f32" else np.float64
+        self.orig.from_numpy(slot.astype(np.int32))
+        self.pos.from_numpy(arrs["position"][slot].astype(np_real))
+        self.vel.from_numpy(arrs["velocity"][slot].astype(np_real))
+        self.angv.from_numpy(arrs["angular_velocity"][slot].astype(np_real))
+        self.rad.from_numpy(radius[slot].astype(np_real))
+        self._setup_neighbors(radius)
+        self._ensure_kernels()
+        self.rebuild_flag[None] = 0
+        self.bad_bead[None] = n
+        self.nonfinite[None] = n
+        if full:
+            cap = int(np.asarray(state["nbr_index"]).shape[1]) if self.pair_contacts else 0
+            if self.pair_contacts and cap != self.vlist.cap:
+                self.vlist.grow(cap) if cap > self.vlist.cap else None
+                if cap != self.vlist.cap:
+                    raise DemDrumError("set_state: neighbour-slot count of the state does not match the engine")
+                self._ensure_kernels()
+            self.force.from_numpy(np.asarray(state["force"]).astype(np_real))
+            self.torque.from_numpy(np.asarray(state["torque"]).astype(np_real))
+            self.hwall.from_numpy(np.asarray(state["wall_history"]).astype(np_real))
+            self.hplug.from_numpy(np.asarray(state["plug_history"]).astype(np_real))
+            if self.pair_contacts:
+                self.vlist.ncnt.from_numpy(np.asarray(state["nbr_count"]).astype(np.int32))
+                self.vlist.nbr.from_numpy(np.asarray(state["nbr_index"]).astype(np.int32))
+                self.vlist.hist.from_numpy(np.asarray(state["nbr_history"]).astype(np_real))
+                self.vlist.xref.from_numpy(np.asarray(state["x_ref"]).astype(np_real))
+                self.vlist.build_cells()
+            self.step = int(state["step"])
+            self.last_omega_fluid = float(state["last_omega_fluid"])
+        else:
+            self.hwall.fill(0.0)
+            self.hplug.fill(0.0)
+            if self.pair_contacts:
+                self.vlist.hist.fill(0.0)
+                self.vlist.rebuild(fresh=True)
+            omw = 2.0 * math.pi * self.cfg.rotation.frequency
+            self._k_forces(omw, self.dt, 0)
+            self.step = 0
+            self.last_omega_fluid = math.nan
+        self._have_state = True
+
+    def _check_inside(self, x, r):
+        R, L = self.cfg.tube.radius, self.cfg.tube.length
+        rho = np.hypot(x[:, 0], x[:, 1])
+        bad = np.nonzero(rho + r > R + 1e-12)[0]
+        if bad.size:
+            raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall (|x_perp| + r = "
+                               f"{rho[bad[0]] + r[bad[0]]:.6g} m > R = {R:.6g} m)")
+        if not self.periodic:
+            bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
+            if bad.size:
+                raise DemDrumError(f"set_state: bead {int(bad[0])} lies beyond an end plug (z = {x[bad[0], 2]:.6g} m, L = {L:.6g} m)")
+        elif np.any((x[:, 2] < 0) | (x[:, 2] >= L)):
+            # periodic: wrap silently is fine, but keep the exact state reproducible: refuse
+            bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] >= L))[0]
+            raise DemDrumError(f"set_state: bead {int(bad[0])} has z = {x[bad[0], 2]:.6g} m outside the period [0, L)")
+
+    def get_state(self) -> dict:
+        """The full state as numpy arrays (see :data:`STATE_KEYS`): public arrays in the original
+        bead order, internal ones (forces, contact histories, neighbour list) in slot order."""
+        self._need_state()
+        slot = self.orig.to_numpy().astype(np.int64)
+        out = {}
+        for key, fld in (("position", self.pos), ("velocity", self.vel), ("angular_velocity", self.angv)):
+            a = np.empty((self.n, 3), dtype=np.float64)
+            a[slot] = fld.to_numpy().astype(np.float64)
+            out[key] = a
+        r = np.empty(self.n, dtype=np.float64)
+        r[slot] = self.rad.to_numpy().astype(np.float64)
+        out["radius"] = r
+        out["slot_bead"] = slot
+        out["force"] = self.force.to_numpy()
+        out["torque"] = self.torque.to_numpy()
+        out["wall_history"] = self.hwall.to_numpy()
+        out["plug_history"] = self.hplug.to_numpy()
+        if self.pair_contacts:
+            out["nbr_count"] = self.vlist.ncnt.to_numpy()
+            out["nbr_index"] = self.vlist.nbr.to_numpy()
+            out["nbr_history"] = self.vlist.hist.to_numpy()
+            out["x_ref"] = self.vlist.xref.to_numpy()
+        else:
+            out["nbr_count"] = np.zeros(self.n, np.int32)
+            out["nbr_index"] = np.zeros((self.n, 0), np.int32)
+            out["nbr_history"] = np.zeros((self.n, 0, 3))
+            out["x_ref"] = np.zeros((self.n, 3))
+        out["step"] = np.int64(self.step)
+        out["last_omega_fluid"] = np.float64(self.last_omega_fluid)
+        out["dt"] = np.float64(self.dt)
+        return out
+
+    def _need_state(self):
+        if not self._have_state:
+            raise DemDrumError("the engine has no state yet: call set_state first")
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, omega_wall, omega_fluid) -> None:
+        """Advance len(omega_wall) steps of ``self.dt``; ``omega_wall[s]``, ``omega_fluid[s]``
+        [rad/s] are the tube's and the fluid's angular velocities during step s.
+
+        One step (velocity-Verlet-like splitting; F_c the stored contact force/torque):
+
+        1. half kick over dt/2 at x_n: v ← exact solution of m dv/dt = F_c + F_body(x_n) −
+           c(x_n)(v − v_f(x_n)) with everything but v frozen (``terms.exponential_kick``;
+           F_body = gravity less buoyancy + centrifugal buoyancy [+ added-mass terms]),
+           ω_p ← ω_p + T_c dt/(2I), I = 2/5 m r²;
+        2. drift x ← x + dt·v (wrapped on a periodic axis); flag a neighbour rebuild when a
+           bead moved more than half the skin since the last build;
+        3. rebuild the neighbour list if flagged (history transferred by partner id);
+        4. contact forces/torques at x_{n+1} with the half-step velocities (bead–bead, wall,
+           end plugs; the tangential springs advance by v_tr·dt), wall velocity ω_wall ẑ × x_c;
+        5. half kick over dt/2 at x_{n+1} with the new contact forces.
+
+        With drag off this is velocity Verlet (second order, symplectic for conservative
+        forces); with drag, Strang splitting of the exactly integrated linear drag and the
+        drift (second order).  The angular acceleration ω̇_f entering the added-mass term is
+        (ω_f[s] − ω_f[s−1])/dt.  No host–device copies of bead data happen inside the loop;
+        per step the host reads one integer (the rebuild flag)."""
+        import taichi as ti  # noqa: F401
+
+        self._need_state()
+        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
+        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
+        if ow.shape != of.shape:
+            raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
+        if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
+            raise DemDrumError("advance: non-finite angular velocity")
+        if ow.size == 0:
+            return
+        self._ensure_kernels()
+        dt = self.dt
+        h2 = 0.5 * dt
+        prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
+        alpha = np.diff(np.concatenate(([prev], of))) / dt
+        if self._k_steps is not None:
+            self._k_steps(ow, of, alpha, ow.size, h2, dt, self.step)
+            self.step += ow.size
+            if self.debug:
+                b = int(self.bad_bead[None])
+                if b < self.n:
+                    self.step = int(self.bad_step[None])
+                    self._raise_left(b)
+        else:
+            self._advance_loop(ow, of, alpha)
+        self.last_omega_fluid = float(of[-1])
+        self.check_finite()
+
+    def _advance_loop(self, ow, of, alpha):
+        dt = self.dt
+        h2 = 0.5 * dt
+        ow_l, of_l, al_l = ow.tolist(), of.tolist(), alpha.tolist()
+        flag = self.rebuild_flag
+        vl = self.vlist if self.pair_contacts else None
+        debug = self.debug
+        nsteps = len(ow_l)
+        for s in range(nsteps):
+            if s == 0:
+                self._k_kick_drift(h2, dt, of_l[0], al_l[0])
+            else:
+                self._k_kkd(h2, dt, of_l[s - 1], al_l[s - 1], of_l[s], al_l[s])
+            if debug:
+                b = int(self.bad_bead[None])
+                if b < self.n:
+                    self.step += 1
+                    self._raise_left(b)
+            if vl is not None and flag[None]:
+                flag[None] = 0
+                vl.rebuild()
+                if vl.version != self._kver:
+                    self._build_kernels()
+            self._k_forces(ow_l[s], dt, 1)
+            self.step += 1
+        self._k_kick(h2, of_l[-1], al_l[-1])
+
+    def _raise_left(self, slot):
+        bead = int(self.orig[slot])
+        x = self.pos[slot]
+        raise UnstableError(
+            f"bead {bead} left the tube at step {self.step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
+            f"reduce time.dt or raise contact.stiffness")
+
+    def check_finite(self) -> None:
+        """Raise UnstableError if any position/velocity/angular velocity is non-finite."""
+        self._need_state()
+        self.nonfinite[None] = self.n
+        self._k_finite()
+        b = int(self.nonfinite[None])
+        if b < self.n:
+            raise UnstableError(
+                f"non-finite state of bead {int(self.orig[b])} at step {self.step}: the integration blew up; "
+                f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
+
+    # ------------------------------------------------------------------ output
+    def positions(self) -> np.ndarray:
+        """(N, 3) positions [m], float64, original bead order."""
+        self._need_state()
+        slot = self.orig.to_numpy().astype(np.int64)
+        a = np.empty((self.n, 3), dtype=np.float64)
+        a[slot] = self.pos.to_numpy().astype(np.float64)
+        return a
+
+    def observables(self, omega_wall: Optional[float] = None) -> dict:
+        """kinetic_energy (translational + rotational) [J], translational_energy [J],
+        max_overlap (bead–bead or bead–wall/plug) [m], contact_count (bead–bead contacts),
+        wall_contact_count, mean_wall_gap ⟨R − |x_⊥| − r⟩ [m]."""
+        self._need_state()
+        self._ensure_kernels()
+        self._k_observe(0.0 if omega_wall is None else float(omega_wall))
+        x = self.pos.to_numpy().astype(np.float64)
+        v = self.vel.to_numpy().astype(np.float64)
+        w = self.angv.to_numpy().astype(np.float64)
+        r = self.rad.to_numpy().astype(np.float64)
+        m = self.cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
+        et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
+        er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
+        ov = self.ovl.to_numpy()
+        cc = self.ccnt.to_numpy()
+        rho = np.hypot(x[:, 0], x[:, 1])
+        gap = self.cfg.tube.radius - rho - r
+        wall_touch = int(np.count_nonzero(r + rho - (self.cfg.tube.radius - self.cfg.tube.roughness) > 0))
+        return {
+            "kinetic_energy": et + er,
+            "translational_energy": et,
+            "max_overlap": float(ov.max()) if ov.size else 0.0,
+            "contact_count": int(cc.sum()) // 2,
+            "wall_contact_count": wall_touch,
+            "mean_wall_gap": float(gap.mean()),
+        }
+
+    # ------------------------------------------------------------------ info
+    def bytes_per_bead(self) -> float:
+        """Device memory per bead [bytes] (fields of the state, list, cells/N)."""
+        rb = 4 if self.cfg.precision == "f32" else 8
+        per = 6 * 3 * rb + rb + 4 + rb + 4 + (1 if self.periodic else 2) * 3 * rb
+        if self.vlist is not None:
+            per += self.vlist.bytes_per_bead()
+        return per
+
+    def close(self) -> None:
+        """Free the Taichi fields (the engine is unusable afterwards)."""
+        if self.vlist is not None:
+            self.vlist.destroy()
+        try:
+            self._tree.destroy()
+        except Exception:  # pragma: no cover
+            pass

@@ -1,0 +1,338 @@
+r"""Neighbour search for the DEM: a cell list built by counting sort, and a Verlet list with a
+skin that carries the tangential contact history.
+
+Algorithm (all O(N) apart from the cell array, which is O(tube volume / cell volume)):
+
+1. *Cells.*  The tube's bounding box [−R, R]² × [0, L] is cut into cubes of edge at least the
+   list cutoff r_c = 2 r_max + s (s = ``neighbor.skin``·2r̄ the skin); a periodic axis uses
+   n_z = ⌊L/r_c⌋ cells of edge L/n_z.  Each bead's cell index is computed, beads are counted
+   per cell (integer atomics: order-independent), an exclusive prefix sum (two-level: blocks
+   of 1024 cells in parallel, the block totals serially) gives each cell's start, beads are
+   scattered and then each cell's short bead list is insertion-sorted by slot index — so the
+   cell list, and everything built from it, is bit-for-bit deterministic.
+2. *Verlet list.*  Each bead i scans the 27 cells around its own (all n_z cells once when
+   n_z < 3) in a fixed order and records every j ≠ i with |x_i − x_j| < r_i + r_j + s (minimum
+   image along a periodic axis) in its own row: a *full* list, each pair appears in both rows,
+   so each bead sums its own forces in a fixed order without atomics (deterministic) and the
+   antisymmetric pair law gives Newton's third law exactly.
+3. *History transfer.*  Before a rebuild the rows are rewritten in terms of the beads'
+   *original* ids; a new entry (i, j) takes over the tangential spring that i's old row held
+   for j's original id (or zero).  Row slots ``cap`` are fixed per bead; a bead with more
+   neighbours leaves its old row untouched, the list is grown (``cap`` → needed + 4) and only
+   the unfinished rows are redone — never a silent loss.
+4. *Trigger.*  The engine rebuilds when the largest displacement since the last build
+   exceeds s/2 (tested per bead, flagged with an integer atomic: deterministic).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from ..config import ConfigError
+
+__all__ = ["CellGrid", "make_cell_grid", "VerletList"]
+
+log = logging.getLogger(__name__)
+
+SCAN_BLOCK = 1024
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    """Regular cell grid over the tube's bounding box (SI)."""
+
+    nx: int
+    ny: int
+    nz: int
+    hx: float         # cell edge in x = y [m]
+    hz: float         # cell edge in z [m]
+    x0: float         # lower corner in x and y (−R) [m]
+    length: float     # L [m]
+    periodic: bool
+    cutoff: float     # list cutoff for the largest pair, 2 r_max + skin [m]
+
+    @property
+    def n_cells(self) -> int:
+        return self.nx * self.ny * self.nz
+
+    @property
+    def nz_stencil(self) -> int:
+        """Cells visited along z: 3, or all n_z of them (once each) on a short periodic axis."""
+        return 3 if (self.nz >= 3 or not self.periodic) else self.nz
+
+
+def make_cell_grid(tube_radius: float, length: float, periodic: bool, r_max: float, skin: float) -> CellGrid:
+    """Cells of edge ≥ 2 r_max + skin covering [−R, R]² × [0, L]."""
+    cut = 2.0 * r_max + skin
+    nx = max(1, int(math.floor(2.0 * tube_radius / cut)))
+    hx = 2.0 * tube_radius / nx
+    if periodic:
+        if length < 2.0 * cut:
+            raise ConfigError("tube.length", f"a periodic tube must be at least twice the neighbour cutoff "
+                              f"(2·(2 r_max + skin) = {2 * cut:.4g} m) long, got {length:.4g} m")
+        nz = max(1, int(math.floor(length / cut)))
+    else:
+        nz = max(1, int(math.floor(length / cut)))
+    hz = length / nz
+    return CellGrid(nx=nx, ny=nx, nz=nz, hx=hx, hz=hz, x0=-tube_radius, length=length,
+                    periodic=periodic, cutoff=cut)
+
+
+class VerletList:
+    """Cell list + full Verlet list with per-slot tangential history (see module docstring).
+
+    Fields (``n`` beads, ``cap`` slots): ``nbr`` (n, cap) i32 slot index of the neighbour,
+    ``ncnt`` (n,) entries used, ``hist`` (n, cap) 3-vector tangential spring [m] of the
+    contact with that neighbour, ``xref`` (n,) positions at the last build."""
+
+    def __init__(self, n: int, grid: CellGrid, capacity: int, skin: float, real, pos, rad, orig):
+        self.n = int(n)
+        self.grid = grid
+        self.cap = int(capacity)
+        self.skin = float(skin)
+        self.real = real
+        self.pos, self.rad, self.orig = pos, rad, orig
+        self.version = 0          # bumped whenever nbr/hist are reallocated
+        self.rebuilds = 0
+        self.grows = 0
+        nb = (grid.n_cells + SCAN_BLOCK - 1) // SCAN_BLOCK
+        self._nblocks = nb
+        fb = ti.FieldsBuilder()
+        self.ncnt = ti.field(ti.i32)
+        self.rowdone = ti.field(ti.i32)
+        self.xref = ti.Vector.field(3, real)
+        self.cell_of = ti.field(ti.i32)
+        self.cell_beads = ti.field(ti.i32)
+        fb.dense(ti.i, self.n).place(self.ncnt, self.rowdone, self.xref, self.cell_of, self.cell_beads)
+        self.cell_count = ti.field(ti.i32)
+        self.cell_fill = ti.field(ti.i32)
+        fb.dense(ti.i, grid.n_cells).place(self.cell_count, self.cell_fill)
+        self.cell_start = ti.field(ti.i32)
+        fb.dense(ti.i, grid.n_cells + 1).place(self.cell_start)
+        self.block_off = ti.field(ti.i32)
+        fb.dense(ti.i, nb + 1).place(self.block_off)
+        self.maxcnt = ti.field(ti.i32)
+        fb.place(self.maxcnt)
+        self._tree = fb.finalize()
+        self._list_tree = None
+        self._alloc_list(self.cap)
+        self._build_cell_kernels()
+        self._build_list_kernels()
+
+    # ---------------------------------------------------------------- allocation
+    def _alloc_list(self, cap):
+        fb = ti.FieldsBuilder()
+        self.nbr = ti.field(ti.i32)
+        self.hist = ti.Vector.field(3, self.real)
+        fb.dense(ti.ij, (self.n, cap)).place(self.nbr, self.hist)
+        self._list_tree = fb.finalize()
+        self.cap = cap
+
+    def grow(self, new_cap: int) -> None:
+        """Reallocate the rows with ``new_cap`` slots, keeping their content."""
+        old_nbr, old_hist, old_tree, old_cap = self.nbr, self.hist, self._list_tree, self.cap
+        self._alloc_list(new_cap)
+        nbr, hist = self.nbr, self.hist
+
+        @ti.kernel
+        def copy_rows():
+            for i, k in ti.ndrange(self.n, old_cap):
+                nbr[i, k] = old_nbr[i, k]
+                hist[i, k] = old_hist[i, k]
+
+        copy_rows()
+        old_tree.destroy()
+        self.version += 1
+        self.grows += 1
+        self._build_list_kernels()
+        log.info("neighbour list grown from %d to %d slots per bead", old_cap, new_cap)
+
+    def destroy(self):
+        for t in (self._list_tree, self._tree):
+            try:
+                t.destroy()
+            except Exception:  # pragma: no cover - taichi already reset
+                pass
+
+    def bytes_per_bead(self) -> float:
+        rb = 4 if self.real == ti.f32 else 8
+        per = 4 * 4 + 3 * rb + self.cap * (4 + 3 * rb)
+        per += (self.grid.n_cells * 3 * 4 + self._nblocks * 4) / max(self.n, 1)
+        return per
+
+    # ---------------------------------------------------------------- kernels
+    def _build_cell_kernels(self):
+        g = self.grid
+        n, real = self.n, self.real
+        pos, ncell = self.pos, g.n_cells
+        cell_of, cell_count, cell_fill = self.cell_of, self.cell_count, self.cell_fill
+        cell_start, cell_beads, block_off = self.cell_start, self.cell_beads, self.block_off
+        nx, ny, nz, hx, hz, x0 = g.nx, g.ny, g.nz, g.hx, g.hz, g.x0
+        nb = self._nblocks
+        B = SCAN_BLOCK
+
+        @ti.kernel
+        def assign():
+            for c in range(ncell):
+                cell_count[c] = 0
+                cell_fill[c] = 0
+            for i in range(n):
+                x = pos[i]
+                cx = ti.min(ti.max(int(ti.floor((x[0] - x0) / hx)), 0), nx - 1)
+                cy = ti.min(ti.max(int(ti.floor((x[1] - x0) / hx)), 0), ny - 1)
+                cz = ti.min(ti.max(int(ti.floor(x[2] / hz)), 0), nz - 1)
+                c = (cz * ny + cy) * nx + cx
+                cell_of[i] = c
+                ti.atomic_add(cell_count[c], 1)
+
+        @ti.kernel
+        def scan():
+            for b in range(nb):
+                acc = 0
+                for c in range(b * B, ti.min((b + 1) * B, ncell)):
+                    cell_start[c] = acc
+                    acc += cell_count[c]
+                block_off[b + 1] = acc
+            ti.loop_config(serialize=True)
+            for b in range(1):
+                block_off[0] = 0
+                for q in range(nb):
+                    block_off[q + 1] += block_off[q]
+            for c in range(ncell):
+                cell_start[c] += block_off[c // B]
+            cell_start[ncell] = n
+
+        @ti.kernel
+        def scatter():
+            for i in range(n):
+                c = cell_of[i]
+                p = ti.atomic_add(cell_fill[c], 1)
+                cell_beads[cell_start[c] + p] = i
+            for c in range(ncell):
+                a, e = cell_start[c], cell_start[c + 1]
+                for p in range(a + 1, e):
+                    v = cell_beads[p]
+                    q = p - 1
+                    while q >= a and cell_beads[q] > v:
+                        cell_beads[q + 1] = cell_beads[q]
+                        q -= 1
+                    cell_beads[q + 1] = v
+
+        self._k_assign, self._k_scan, self._k_scatter = assign, scan, scatter
+
+    def _build_list_kernels(self):
+        g = self.grid
+        n, real, cap = self.n, self.real, self.cap
+        pos, rad, orig = self.pos, self.rad, self.orig
+        nbr, hist, ncnt, rowdone, xref = self.nbr, self.hist, self.ncnt, self.rowdone, self.xref
+        cell_of, cell_start, cell_beads, maxcnt = self.cell_of, self.cell_start, self.cell_beads, self.maxcnt
+        nx, ny, nz = g.nx, g.ny, g.nz
+        L = g.length
+        periodic = g.periodic
+        nzs = g.nz_stencil
+        skin = self.skin
+        half_L = 0.5 * L
+
+        @ti.kernel
+        def rows_to_orig():
+            for i in range(n):
+                rowdone[i] = 0
+                for k in range(ncnt[i]):
+                    nbr[i, k] = orig[nbr[i, k]]
+            maxcnt[None] = 0
+
+        @ti.kernel
+        def fill():
+            for i in range(n):
+                if rowdone[i] == 0:
+                    xi = pos[i]
+                    ri = rad[i]
+                    c = cell_of[i]
+                    cx = c % nx
+                    cy = (c // nx) % ny
+                    cz = c // (nx * ny)
+                    ids = ti.Vector([0] * cap, dt=ti.i32)
+                    cnt = 0
+                    for dzi in ti.static(range(nzs)):
+                        czz = cz + dzi - 1
+                        if ti.static(nzs < 3):
+                            czz = dzi
+                        ok_z = True
+                        if ti.static(periodic):
+                            if czz < 0:
+                                czz += nz
+                            if czz >= nz:
+                                czz -= nz
+                        else:
+                            ok_z = czz >= 0 and czz < nz
+                        if ok_z:
+                            for dy in ti.static(range(-1, 2)):
+                                cyy = cy + dy
+                                if cyy >= 0 and cyy < ny:
+                                    for dx in ti.static(range(-1, 2)):
+                                        cxx = cx + dx
+                                        if cxx >= 0 and cxx < nx:
+                                            c2 = (czz * ny + cyy) * nx + cxx
+                                            for p in range(cell_start[c2], cell_start[c2 + 1]):
+                                                j = cell_beads[p]
+                                                if j != i:
+                                                    d = xi - pos[j]
+                                                    if ti.static(periodic):
+                                                        if d[2] > half_L:
+                                                            d[2] -= L
+                                                        elif d[2] < -half_L:
+                                                            d[2] += L
+                                                    cut = ri + rad[j] + skin
+                                                    if d.dot(d) < cut * cut:
+                                                        if cnt < cap:
+                                                            ids[cnt] = j
+                                                        cnt += 1
+                    if cnt <= cap:
+                        hs = ti.Matrix([[0.0] * 3] * cap, dt=real)
+                        nold = ncnt[i]
+                        for k in range(cnt):
+                            oj = orig[ids[k]]
+                            for q in range(nold):
+                                if nbr[i, q] == oj:
+                                    h = hist[i, q]
+                                    hs[k, 0] = h[0]
+                                    hs[k, 1] = h[1]
+                                    hs[k, 2] = h[2]
+                                    break
+                        for k in range(cnt):
+                            nbr[i, k] = ids[k]
+                            hist[i, k] = ti.Vector([hs[k, 0], hs[k, 1], hs[k, 2]])
+                        for k in range(cnt, cap):
+                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
+                        ncnt[i] = cnt
+                        rowdone[i] = 1
+                        xref[i] = xi
+                    ti.atomic_max(maxcnt[None], cnt)
+
+        self._k_rows_to_orig, self._k_fill = rows_to_orig, fill
+
+    # ---------------------------------------------------------------- host driver
+    def build_cells(self):
+        self._k_assign()
+        self._k_scan()
+        self._k_scatter()
+
+    def rebuild(self, fresh: bool = False):
+        """Rebuild cells and the list at the current positions, transferring history.
+        ``fresh``: the rows hold no valid entries (first build)."""
+        if fresh:
+            self.ncnt.fill(0)
+        self._k_rows_to_orig()
+        self.build_cells()
+        self._k_fill()
+        need = int(self.maxcnt[None])
+        while need > self.cap:
+            self.grow(need + 4)
+            self._k_fill()
+            need = int(self.maxcnt[None])
+        self.rebuilds += 1
