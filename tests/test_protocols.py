@@ -1,0 +1,357 @@
+"""Protocols (sweep, quench, Dask orchestration) tested with a fake DEM run function that
+writes the documented HDF5 schema (dependency injection: no DEM needed)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from dem_drum import analysis as an
+from dem_drum import protocols as pr
+from dem_drum.config import config_from_dict
+from dem_drum.dem.schedule import RotationSchedule
+from dem_drum.errors import DemDrumError, InputError, UnstableError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# ------------------------------------------------------------------ a fake DEM
+
+F_ON, F_OFF_HIGH, F_OFF_LOW, F_END = 3.65, 3.85, 2.9, 3.25  # the fake's hysteretic states
+FAKE_FC, FAKE_F2, FAKE_K = 3.641, 3.2, 2.0  # fake growth rate σ(F) = −k (F − f_c)(F − f_2)
+BAD_F = 3.3  # a quench to this frequency "blows up"
+
+
+def fake_sigma(F):
+    return -FAKE_K * (F - FAKE_FC) * (F - FAKE_F2)
+
+
+def fake_run(cfg, out_path, *, resume=False, overwrite=False, arch="cpu", progress=False):
+    """Writes docs/hdf5_schema.md v1 with synthetic profiles: a hysteretic ring pattern for a
+    steps schedule, exponential growth of the q_low mode after a quench."""
+    if os.path.exists(out_path) and not (overwrite or resume):
+        raise InputError(f"{out_path}: exists (give overwrite)")
+    if cfg.rotation.kind == "quench" and abs(cfg.rotation.final_frequency - BAD_F) < 1e-9:
+        raise UnstableError("fake: non-finite state at step 123")
+    with open(str(out_path) + ".calls", "a") as fh:
+        fh.write("run\n")
+    sched = RotationSchedule.from_config(cfg.rotation)
+    L, bins = cfg.tube.length, cfg.output.bins
+    n = int(round(cfg.time.duration / cfg.output.cadence)) + 1
+    t = np.arange(n) * cfg.output.cadence
+    f = sched.frequency(t)
+    # the row at a step's end shows that step's state: use the frequency just before it
+    f_state = sched.frequency(np.maximum(t - 1e-6, 0))
+    zc = (np.arange(bins) + 0.5) * L / bins
+    rng = np.random.default_rng(cfg.initial.seed)
+    nbar = 400.0
+    q = an.nearest_allowed_q(an.SEED_Q_LOW, L, cfg.tube.periodic)
+    prof = np.empty((n, bins), np.int32)
+    patterned, end, going_down, last_f = False, False, False, f_state[0]
+    for i in range(n):
+        if cfg.rotation.kind == "quench":
+            tq = cfg.rotation.quench_time
+            s = fake_sigma(cfg.rotation.final_frequency)
+            amp = 0.01 * math.exp(s * max(t[i] - tq, 0.0)) if s > 0 else 0.01
+            dens = 1 + min(amp, 0.5) * np.cos(q * zc)
+        else:
+            fi = f_state[i]
+            if abs(fi - last_f) > 1e-9:
+                going_down, last_f = fi < last_f, fi
+            if F_OFF_LOW < fi < F_ON:
+                patterned = True
+            if fi > F_OFF_HIGH or fi < F_OFF_LOW:
+                patterned, end = False, False
+            if patterned and going_down and fi < F_END:
+                end = True
+            dens = 1 + (0.6 * np.cos(q * zc) if patterned else 0.0)
+            if end:
+                dens = dens * np.exp((zc - L) / (0.1 * L)) * 8
+        prof[i] = rng.poisson(nbar * dens)
+    with h5py.File(out_path, "w") as fh:
+        fh.attrs.update({"schema": "dem_drum.output", "schema_version": 1, "dem_drum_version": "fake",
+                         "created": "now", "config_yaml": _yaml(cfg), "n_beads": int(prof[0].sum()),
+                         "tube_radius": cfg.tube.radius, "tube_length": L, "periodic": cfg.tube.periodic})
+        g = fh.create_group("timeseries")
+        g["t"] = t
+        g["step"] = np.arange(n, dtype=np.int64)
+        g["frequency"] = f
+        d = g.create_dataset("profile", data=prof)
+        d.attrs["bin_edges"] = np.linspace(0, L, bins + 1)
+        d.attrs["length"] = L
+        fh.create_group("snapshots")
+    return Path(out_path)
+
+
+def _yaml(cfg):
+    from dem_drum.config import dump_config
+
+    return dump_config(cfg)
+
+
+def base_cfg(**over):
+    d = {"tube": {"length": 0.4, "periodic": False}, "output": {"cadence": 0.1, "bins": 128},
+         "time": {"duration": 1.0}}
+    cfg = config_from_dict(d)
+    return cfg.replace(**over) if over else cfg
+
+
+# ------------------------------------------------------------------ sweep plan
+
+
+def test_sweep_plan_up_down():
+    p = pr.sweep_plan(2.4, 4.0, 0.1, 300.0)
+    assert p.n_steps == 17 + 16
+    assert p.frequency[0] == 2.4 and p.frequency[16] == 4.0 and p.frequency[-1] == 2.4
+    assert p.frequency[3] == 2.7  # no float drift
+    assert p.branch[:17] == ("up",) * 17 and p.branch[17:] == ("down",) * 16
+    assert p.duration == pytest.approx(33 * 300)
+    np.testing.assert_allclose(p.ends - p.starts, 300.0)
+    d = pr.sweep_plan(2.4, 4.0, 0.4, 10, order="down-up")
+    assert d.frequency == (4.0, 3.6, 3.2, 2.8, 2.4, 2.8, 3.2, 3.6, 4.0)
+    assert d.branch[0] == "down" and d.branch[-1] == "up"
+    assert pr.sweep_plan(3.0, 3.2, 0.1, 1, order="up").frequency == (3.0, 3.1, 3.2)
+    with pytest.raises(InputError, match="not an integer"):
+        pr.sweep_plan(2.4, 4.0, 0.3, 10)
+    with pytest.raises(InputError, match="--wait"):
+        pr.sweep_plan(2.4, 4.0, 0.1, 0)
+    with pytest.raises(InputError, match="--order"):
+        pr.sweep_plan(2.4, 4.0, 0.1, 1, order="sideways")
+
+
+def test_sweep_config_is_a_valid_steps_schedule():
+    plan = pr.sweep_plan(3.0, 3.4, 0.2, 5.0)
+    cfg = pr.sweep_config(base_cfg(), plan)
+    assert cfg.rotation.kind == "steps"
+    assert [list(s) for s in cfg.rotation.steps] == plan.steps()
+    assert cfg.time.duration == pytest.approx(plan.duration)
+    sched = RotationSchedule.from_config(cfg.rotation)
+    # the DEM's schedule holds each step's frequency up to the step's end
+    np.testing.assert_allclose(sched.frequency(plan.ends - 1e-3), plan.frequency)
+    back = pr.plan_from_config(cfg)
+    assert back.frequency == plan.frequency and back.branch == plan.branch
+    assert pr.plan_from_config(base_cfg()) is None
+
+
+def test_segment_steps_last_average_seconds():
+    t = np.round(np.arange(0, 10.001, 0.1), 10)
+    segs = pr.segment_steps(t, ends=[5.0, 10.0, 15.0], average=0.8, starts=[0.0, 5.0, 10.0])
+    np.testing.assert_allclose(t[segs[0]], np.arange(4.2, 5.0001, 0.1))
+    assert len(segs[0]) == 9 and len(segs[1]) == 9  # 4.2 … 5.0 inclusive
+    assert segs[2].size == 0  # not reached
+    # averaging longer than the step is clipped to the step
+    segs = pr.segment_steps(t, ends=[1.0], average=5.0, starts=[0.5])
+    assert t[segs[0]].min() == pytest.approx(0.5)
+    with pytest.raises(InputError):
+        pr.segment_steps(t, [1.0], 0.0)
+
+
+def test_transition_frequencies_interpolated():
+    f = [3.0, 3.2, 3.4, 3.6, 3.8, 3.6, 3.4, 3.2, 3.0]
+    br = ["up"] * 5 + ["down"] * 4
+    a = [0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.0, 0.0]
+    tr = pr.transition_frequencies(f, a, br, 0.25)
+    assert [(x["branch"], x["kind"]) for x in tr] == [("up", "onset"), ("down", "decay")]
+    assert tr[0]["f_cross"] == pytest.approx(3.5)
+    assert tr[1]["f_cross"] == pytest.approx(3.3)
+    E = [0, 0, 0, 0, 0, 0, 0.1, 0.5, 0.6]
+    tr = pr.transition_frequencies(f, a, br, 0.25, end_index=E, end_threshold=0.2)
+    assert tr[-1]["kind"] == "end_accumulation" and tr[-1]["f_cross"] == pytest.approx(3.4 - 0.2 * 0.25)
+    assert len(pr.transition_frequencies(f, a, br, 0.25, end_index=E, periodic=True)) == 2
+
+
+# ------------------------------------------------------------------ sweep end to end (fake DEM)
+
+
+def test_run_sweep_with_fake_dem(tmp_path):
+    cfg = base_cfg(**{"output.cadence": 0.1})
+    s = pr.run_sweep(cfg, 2.6, 4.0, 0.2, 2.0, tmp_path, average=0.8, run_fn=fake_run)
+    files = {Path(x).name for x in s["files"]}
+    assert {"sweep.h5", "sweep_summary.h5", "sweep_summary.json", "transitions.md", "fig2_patterns.png",
+            "fig3_arms.png"} <= files
+    for x in s["files"]:
+        assert Path(x).stat().st_size > 0
+    steps = s["steps"]
+    assert all(st["n_rows"] == 9 for st in steps)  # 0.8 s at 0.1 s cadence, both ends included
+    kinds = [(t["branch"], t["kind"], t["quantity"]) for t in s["transitions"]]
+    # the fake: up branch patterned from 3.6 (< 3.65) … switches off above 3.85; down branch
+    # patterned again below 3.65, end accumulation below 3.25
+    assert ("up", "onset", "a_rms_relative") in kinds
+    assert ("up", "decay", "a_rms_relative") in kinds
+    assert ("down", "onset", "a_rms_relative") in kinds
+    assert ("down", "end_accumulation", "end_accumulation") in kinds
+    up_on = [t for t in s["transitions"] if t["branch"] == "up" and t["kind"] == "onset"][0]
+    assert up_on["f_before"] == pytest.approx(2.8) and up_on["f_after"] == pytest.approx(3.0)
+    pat = [st for st in steps if st["patterned"]]
+    for st in pat:
+        if abs(st["end_accumulation"]) < 0.2:  # rings: the fake's q_low, 9 or 10 of them
+            assert abs(st["q_dominant"] - an.SEED_Q_LOW) < 0.2 * 2 * np.pi / 0.4
+    ends = [st for st in steps if st["end_accumulation"] > 0.5]
+    assert ends and all(st["branch"] == "down" and st["frequency"] < F_END for st in ends)
+    js = json.loads((tmp_path / "sweep_summary.json").read_text())
+    assert js["steps"][0]["frequency"] == 2.6
+    with h5py.File(tmp_path / "sweep_summary.h5") as fh:
+        assert fh["profiles"].shape == (len(steps), 128)
+    assert "| up | onset |" in (tmp_path / "transitions.md").read_text()
+    # a rerun analyses the complete file without calling the DEM again
+    pr.run_sweep(cfg, 2.6, 4.0, 0.2, 2.0, tmp_path, average=0.8, run_fn=fake_run, plots=False)
+    assert (tmp_path / "sweep.h5.calls").read_text().count("run") == 1
+
+
+def test_run_sweep_reports_failed_run(tmp_path):
+    def broken(cfg, out, **kw):
+        raise UnstableError("dt above the stable limit")
+
+    with pytest.raises(DemDrumError, match="sweep run failed: UnstableError: dt above"):
+        pr.run_sweep(base_cfg(), 3.0, 3.2, 0.1, 1.0, tmp_path, run_fn=broken)
+    with pytest.raises(InputError, match="--average"):
+        pr.run_sweep(base_cfg(), 3.0, 3.2, 0.1, 1.0, tmp_path, average=2.0, run_fn=fake_run)
+
+
+# ------------------------------------------------------------------ quench and Dask
+
+
+def qcfg():
+    return base_cfg(**{"tube.length": 0.08, "tube.periodic": True, "output.cadence": 0.5, "output.bins": 64})
+
+
+def test_quench_jobs_configs(tmp_path):
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5, 3.55], tmp_path, duration=60.0, quench_time=2.0)
+    assert [j.name for j in jobs] == ["quench_F3.5", "quench_F3.55"]
+    c = jobs[1].cfg
+    assert (c.rotation.kind, c.rotation.frequency, c.rotation.final_frequency, c.rotation.quench_time) == \
+        ("quench", 4.0, 3.55, 2.0)
+    assert c.time.duration == pytest.approx(62.0)
+    assert jobs[0].out_path == str(tmp_path / "quench_F3.5.h5")
+    with pytest.raises(InputError, match="twice"):
+        pr.quench_jobs(qcfg(), 4.0, [3.5, 3.5], tmp_path)
+    with pytest.raises(InputError):
+        pr.quench_jobs(qcfg(), 4.0, [], tmp_path)
+
+
+def test_is_complete(tmp_path):
+    p = tmp_path / "x.h5"
+    assert not pr.is_complete(p)
+    p.write_text("junk")
+    assert not pr.is_complete(p)
+    fake_run(qcfg(), str(tmp_path / "y.h5"))
+    assert not pr.is_complete(tmp_path / "y.h5")  # the fake does not mark it
+    pr.mark_complete(tmp_path / "y.h5")
+    assert pr.is_complete(tmp_path / "y.h5")
+
+
+def _statuses(res):
+    return {r.name: r.status for r in res}
+
+
+def test_run_jobs_serial_failure_isolation_and_skip(tmp_path):
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5, BAD_F, 3.6], tmp_path, duration=5.0, quench_time=1.0)
+    res = pr.run_jobs(jobs, fake_run, serial=True)
+    assert _statuses(res) == {"quench_F3.5": "done", "quench_F3.3": "failed", "quench_F3.6": "done"}
+    bad = res[1]
+    assert "UnstableError" in bad.error and "\n" not in bad.error
+    assert pr.is_complete(jobs[0].out_path) and not os.path.exists(jobs[1].out_path)
+    res2 = pr.run_jobs(jobs, fake_run, serial=True)
+    assert _statuses(res2) == {"quench_F3.5": "skipped", "quench_F3.3": "failed", "quench_F3.6": "skipped"}
+    assert Path(jobs[0].out_path + ".calls").read_text().count("run") == 1
+
+
+def test_run_jobs_dask_threads(tmp_path):
+    pytest.importorskip("distributed")
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5, BAD_F, 3.6], tmp_path, duration=5.0, quench_time=1.0)
+    # an incomplete earlier output (no 'complete' attribute) is rerun, overwriting it
+    fake_run(jobs[2].cfg, jobs[2].out_path)
+    seen = []
+    res = pr.run_jobs(jobs, fake_run, n_workers=2, processes=False, on_result=seen.append)
+    assert _statuses(res) == {"quench_F3.5": "done", "quench_F3.3": "failed", "quench_F3.6": "done"}
+    assert len(seen) == 3
+    assert Path(jobs[2].out_path + ".calls").read_text().count("run") == 2
+    res2 = pr.run_jobs(jobs, fake_run, n_workers=2, processes=False)
+    assert _statuses(res2)["quench_F3.5"] == "skipped"
+
+
+def _die(cfg, out_path, **kw):
+    os._exit(3)  # a worker process that dies (segfault, OOM kill)
+
+
+def test_run_jobs_dask_processes_worker_death(tmp_path):
+    """Separate worker processes (what real runs use); a dying worker fails only its job."""
+    pytest.importorskip("distributed")
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5], tmp_path, duration=3.0, quench_time=1.0)
+    res = pr.run_jobs(jobs, fake_run, n_workers=1, processes=True)
+    assert res[0].status == "done" and pr.is_complete(jobs[0].out_path)
+    jobs2 = pr.quench_jobs(qcfg(), 4.0, [3.55], tmp_path / "d", duration=3.0, quench_time=1.0)
+    res = pr.run_jobs(jobs2, _die, n_workers=1, processes=True)
+    assert res[0].status == "failed"
+
+
+def test_require_dask_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(DemDrumError, match=r"pip install 'dem_drum\[parallel\]'") as e:
+        pr.require_dask()
+    assert "\n" not in str(e.value)
+
+
+def test_run_quench_with_fake_dem_recovers_fc(tmp_path):
+    Fs = [3.42, 3.46, 3.5, 3.54, 3.58, 3.62, 3.8]
+    s = pr.run_quench(qcfg(), 4.0, Fs, tmp_path, duration=60.0, quench_time=2.0, run_fn=fake_run, serial=True,
+                      bootstrap=100)
+    assert all(j["status"] == "done" for j in s["jobs"])
+    rows = {r["f_final"]: r for r in s["sigma"]["runs"]}
+    for F in Fs[:-1]:
+        r = rows[F]
+        assert r["significant"]
+        assert abs(r["sigma"] - fake_sigma(F)) < max(4 * r["sigma_err"], 0.03 * fake_sigma(F)), F
+    assert not rows[3.8]["significant"]  # above f_c: no growth
+    sig = s["sigma"]
+    assert abs(sig["f_c"] - FAKE_FC) < max(3 * sig["f_c_err"], 0.01)
+    for name in ("quench_summary.json", "quench_summary.h5", "fig4_growth.png", "fig5_sigma.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert s["runs"][0]["q"] == pytest.approx(2 * np.pi * 2 / 0.08)  # nearest allowed mode to 1.49 cm⁻¹
+
+
+def test_quench_summary_too_few_runs():
+    runs = [{"f_final": 3.5, "fit": {"sigma": 0.1, "sigma_err": 0.01, "significant": True}, "path": None}]
+    s = pr.quench_summary(runs)
+    assert math.isnan(s["f_c"]) and "at least 3" in s["note"]
+
+
+# ------------------------------------------------------------------ the scripts
+
+
+def _script(name, *args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "tests") + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / name), *args], capture_output=True, text=True,
+                          env=env, cwd=cwd, timeout=120)
+
+
+def test_scripts_end_to_end_with_fake_engine(tmp_path):
+    cfgp = tmp_path / "c.yaml"
+    cfgp.write_text("tube: {length: 0.08, periodic: true}\noutput: {cadence: 0.5, bins: 64}\n")
+    r = _script("sweep.py", str(cfgp), "--from", "3.4", "--to", "3.8", "--step", "0.2", "--wait", "2",
+                "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "sw"), "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert "wrote" in r.stdout and (tmp_path / "sw" / "sweep_summary.json").exists()
+    r = _script("quench.py", str(cfgp), "--to", "3.5", str(BAD_F), "--duration", "10", "--quench-time", "1",
+                "--serial", "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "q"), "--no-plots")
+    assert r.returncode == 1  # one run failed, the other finished
+    assert "quench_F3.3: failed (UnstableError" in r.stdout and "quench_F3.5: done" in r.stdout
+
+
+def test_scripts_bad_input_one_line(tmp_path):
+    r = _script("sweep.py", str(tmp_path / "missing.yaml"), "--wait", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "file not found" in r.stderr
+    cfgp = tmp_path / "c.yaml"
+    cfgp.write_text("tube: {length: 0.08}\n")
+    r = _script("sweep.py", str(cfgp), "--step", "0.3", "--engine", "test_protocols:fake_run", "-o", str(tmp_path))
+    assert r.returncode == 2 and "not an integer" in r.stderr
+    r = _script("quench.py", str(cfgp), "--to", "3.5", "--engine", "nonexistent_mod:run", "--serial")
+    assert r.returncode == 2 and "cannot load" in r.stderr
