@@ -779,6 +779,20 @@ def read_output(path: Union[str, os.PathLike], *, snapshots: bool = True) -> dic
         raise InputError(f"{path}: file not found")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not an HDF5 file")
+    try:
+        from .dem.io import read_output as _dem_read_output
+    except ImportError:
+        _dem_read_output = None
+    if _dem_read_output is not None:
+        d = _dem_read_output(path, snapshots=snapshots)
+        ts = d["timeseries"]
+        edges = ts.pop("bin_edges", None)
+        pattrs = {}
+        if edges is not None and np.ndim(edges) == 1 and np.size(edges) > 1:
+            pattrs = {"bin_edges": np.asarray(edges), "length": float(np.asarray(edges)[-1] - np.asarray(edges)[0])}
+        ts["profile_attrs"] = pattrs
+        d["path"] = path
+        return d
     import h5py
 
     try:

@@ -403,7 +403,13 @@ def _execute(run_fn: Callable, job: Job, arch: str) -> JobResult:
     path = job.out_path
     try:
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        ckpt = str(Path(path).with_suffix("")) + ".ckpt.h5"
+        try:
+            from .dem.io import checkpoint_path
+        except ImportError:  # the engine's naming: OUT.ckpt.h5 next to OUT.h5
+            def checkpoint_path(p):
+                p = Path(p)
+                return p.with_name(p.stem + ".ckpt.h5")
+        ckpt = checkpoint_path(path)
         exists = os.path.exists(path)
         resume = exists and os.path.exists(ckpt)
         run_fn(job.cfg, path, resume=resume, overwrite=exists and not resume, arch=arch, progress=False)

@@ -303,7 +303,7 @@ def test_critical_frequency_no_falling_root():
 # ---------------------------------------------------------------- reading output
 
 
-def write_fake_output(path, profiles, t, frequency, length=L, periodic=False, config_yaml=None,
+def write_fake_output(path, profiles, t, frequency, length=L, periodic=False, config_yaml="tube: {length: 0.4}\n",
                       positions=None, radius=1.45e-4, schema="dem_drum.output", version=1, complete=True):
     """An HDF5 file following docs/hdf5_schema.md (version 1)."""
     profiles = np.asarray(profiles)
@@ -346,7 +346,7 @@ def test_read_output_roundtrip_and_errors(tmp_path):
     rng = np.random.default_rng(0)
     prof = np.stack([an.axial_profile(rng.uniform(0, L, 1000), L, 64) for _ in range(5)])
     p = tmp_path / "out.h5"
-    write_fake_output(p, prof, np.arange(5) * 0.1, np.full(5, 3.5), config_yaml="tube: {length: 0.4}\n")
+    write_fake_output(p, prof, np.arange(5) * 0.1, np.full(5, 3.5))
     d = an.read_output(p)
     assert d["timeseries"]["profile"].shape == (5, 64)
     assert an.output_length(d) == pytest.approx(L)
@@ -354,13 +354,13 @@ def test_read_output_roundtrip_and_errors(tmp_path):
     with pytest.raises(InputError, match="not found"):
         an.read_output(tmp_path / "missing.h5")
     (tmp_path / "junk.h5").write_text("not hdf5")
-    with pytest.raises(InputError, match="not an HDF5"):
+    with pytest.raises(InputError, match="HDF5"):
         an.read_output(tmp_path / "junk.h5")
     write_fake_output(tmp_path / "other.h5", prof, np.arange(5) * 0.1, np.full(5, 3.5), schema="something")
-    with pytest.raises(InputError, match="not a dem_drum output"):
+    with pytest.raises(InputError, match="not a dem_drum.output"):
         an.read_output(tmp_path / "other.h5")
     write_fake_output(tmp_path / "v2.h5", prof, np.arange(5) * 0.1, np.full(5, 3.5), version=2)
-    with pytest.raises(InputError, match="schema_version"):
+    with pytest.raises(InputError, match="schema.version"):
         an.read_output(tmp_path / "v2.h5")
 
 
