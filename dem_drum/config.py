@@ -163,7 +163,7 @@ class SingleParticle:
     ``f_min``/``f_max``/``n_frequencies``: the d_max(f) scan [Hz] that brackets f_c;
     ``method``: ``dopri5`` (numba Dormand–Prince, the default, chosen by
     scripts/work_precision.py) or scipy's ``radau``, ``bdf``, ``lsoda``, ``dop853``, ``rk45``;
-    ``rtol``: local error relative to the bead radius (position) and Stokes velocity (slip);
+    ``rtol``: local error relative to the gap (position, clipped to [δ, r]) and Stokes velocity (slip);
     ``plot_frequencies``: the trajectories of Fig. 6a; ``max_time``: longest flight [s]."""
 
     f_min: float = 2.0
@@ -212,6 +212,10 @@ class Contact:
     #: bead–wall damping as LAMMPS' ``fix wall/gran`` with the pair's γ_n per unit mass
     #: (wall damping ratio √2·ζ); false: the wall γ_n is chosen so wall impacts rebound with e too
     lammps_wall_damping: bool = False
+    #: dashpots use the half-step velocity, as LAMMPS' velocity Verlet does (first-order in the
+    #: damping: e = 0.1 comes out 0.088 at dt = t_c/20); false: the velocity predicted at the
+    #: end of the step, 2v_{n+1/2} − v_n (second order, e within 1 %)
+    half_step_damping: bool = False
 
     def validate(self, p: str) -> None:
         _require(self.model in ("hooke", "hertz"), f"{p}.model", f"unknown contact model {self.model!r} (known: hooke, hertz)")
