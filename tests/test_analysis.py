@@ -372,3 +372,58 @@ def test_profile_summary_is_json_ready():
     assert abs(s["q_dominant"] - 149.0) < 0.2 * BIN_Q
     assert s["a_rms_relative"] > 5 * s["a_rms_poisson_relative"]
     assert s["ring_count"] in (9, 10)
+
+
+# ---------------------------------------------------------------- dem-drum analyze
+
+
+def _steps_yaml(steps, length=L, periodic=False):
+    import yaml
+
+    return yaml.safe_dump({"tube": {"length": length, "periodic": periodic},
+                           "rotation": {"kind": "steps", "steps": [list(s) for s in steps]},
+                           "time": {"duration": float(sum(d for _, d in steps))}})
+
+
+def test_analyze_command_steps_run(tmp_path, capsys):
+    """A steps run whose second step has rings: per-step table, transition, JSON, plots."""
+    from dem_drum.cli import main
+
+    rng = np.random.default_rng(0)
+    t = np.round(np.arange(0, 4.0001, 0.1), 10)
+    f = np.where(t <= 2.0, 4.0, 3.5)
+    prof = []
+    for ti in t:
+        amp = 0.0 if ti <= 2.0 else 0.8
+        prof.append(an.axial_profile(sample_modulated(rng, 20_000, L, 149.0, amp) if amp else rng.uniform(0, L, 20_000),
+                                     L, 128))
+    p = tmp_path / "run.h5"
+    write_fake_output(p, np.array(prof), t, f, config_yaml=_steps_yaml([(4.0, 2.0), (3.5, 2.0)]))
+    assert main(["analyze", str(p), "--json", "--plot", str(tmp_path / "plots")]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert [s["frequency"] for s in res["steps"]] == [4.0, 3.5]
+    assert not res["steps"][0]["patterned"] and res["steps"][1]["patterned"]
+    assert abs(res["steps"][1]["q_dominant"] - 149.0) < 0.2 * BIN_Q
+    assert res["transitions"][0]["kind"] == "onset" and res["transitions"][0]["branch"] == "down"
+    assert len(res["timeseries"]["t"]) == t.size
+    for name in ("spacetime.png", "spectrum.png", "arms.png", "fig2_patterns.png", "fig3_arms.png"):
+        assert (tmp_path / "plots" / name).stat().st_size > 0
+    assert main(["analyze", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "per step" in out and "transition: down onset" in out
+
+
+def test_analyze_command_bad_files(tmp_path, capsys):
+    from dem_drum.cli import main
+
+    assert main(["analyze", str(tmp_path / "nope.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not found" in err
+    (tmp_path / "junk.h5").write_bytes(b"\x00" * 100)
+    assert main(["analyze", str(tmp_path / "junk.h5")]) == 2
+    prof = np.ones((3, 8), int)
+    write_fake_output(tmp_path / "v9.h5", prof, [0, 1, 2], [1, 1, 1], version=9)
+    assert main(["analyze", str(tmp_path / "v9.h5")]) == 2
+    assert "version" in capsys.readouterr().err
+    write_fake_output(tmp_path / "ok.h5", prof * 10, [0, 1, 2], [1, 1, 1])
+    assert main(["analyze", str(tmp_path / "ok.h5"), "--rebin", "3"]) == 2
