@@ -253,6 +253,25 @@ def _radial_velocity(y, w):
 
 
 @numba.njit(cache=True)
+def _inside(D, y0, Rt):
+    """R̃ − |y0 + D| for |y0| = R̃, as −(2 Re(ȳ0 D) + |D|²)/(R̃ + |y0 + D|): exact to rounding
+    of D, not of R̃ (matters when δ ≪ 1 µm)."""
+    num = 2.0 * (y0.real * D.real + y0.imag * D.imag) + D.real * D.real + D.imag * D.imag
+    return -num / (Rt + abs(y0 + D))
+
+
+@numba.njit(cache=True)
+def _accel_d(t, D, w, y0, Rt, r, delta, beta, kst, omega, g):
+    """ẇ as :func:`_accel`, with the position given as displacement D from y0 (|y0| = R̃)."""
+    d = delta + _inside(D, y0, Rt)
+    if d < delta:
+        d = delta
+    k = kst * brenner_factor_nb(d, r)
+    y = y0 + D
+    return -(k + 2j * omega) * w + beta * (omega * omega * y - 1j * g * np.exp(-1j * omega * t))
+
+
+@numba.njit(cache=True)
 def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_steps,
                    rec_t, rec_y):
     """Integrate one flight.  Returns (status, d_max, t_dmax, t_end, n_steps, n_rejected, n_rec).
@@ -260,12 +279,18 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
     status: 0 touched down, 1 max_time reached, 2 max_steps reached, 3 non-finite state,
     4 left through the wall without having been inside (grazing flight, d_max ≈ 0)."""
     Rt = R - r - delta
-    eta_arm = 1e-12 * r  # the bead must be inside by this much before touchdown is armed
-    y = Rt * np.exp(1j * phi_d)
+    # the bead must be inside by this much (well above the error allowed near the wall)
+    # before touchdown is armed, so that integration noise cannot end the flight at once
+    eta_arm = max(1e-12 * r, 100.0 * rtol * delta)
+    # state: displacement D = y − y0 from the detachment point (so that the gap, the quantity
+    # that matters, is computed without the cancellation R̃ − |y| of two ~1e-2 m numbers)
+    y0 = Rt * np.exp(1j * phi_d)
+    y = 0.0 + 0.0j
     w = 0.0 + 0.0j
     t = 0.0
-    a = _accel(t, y, w, R, r, delta, beta, kst, omega, g)
-    sy = rtol * r  # absolute error scale of the position
+    a = _accel_d(t, y, w, y0, Rt, r, delta, beta, kst, omega, g)
+    # error scales: position relative to the current gap (clipped to [δ, r]) so that the
+    # near-wall part of the flight is resolved however small δ is; slip relative to v_Stokes
     vs = beta * g / kst
     if vs < 1e-3 * omega * r:
         vs = 1e-3 * omega * r
@@ -274,14 +299,14 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
     h = 0.05 / (k0 + omega) * rtol ** 0.2 * 10.0
     if h > 1e-3:
         h = 1e-3
-    d_max = R - r - abs(y)
+    d_max = delta
     t_dmax = 0.0
     armed = False
     n_rec = 0
     nrec_max = rec_t.shape[0]
     if nrec_max > 0:
         rec_t[0] = t
-        rec_y[0] = y
+        rec_y[0] = y0 + y
         n_rec = 1
     n_steps = 0
     n_rej = 0
@@ -299,28 +324,34 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
         y2 = y + h * _A21 * k1y
         w2 = w + h * _A21 * k1w
         k2y = w2
-        k2w = _accel(t + _C2 * h, y2, w2, R, r, delta, beta, kst, omega, g)
+        k2w = _accel_d(t + _C2 * h, y2, w2, y0, Rt, r, delta, beta, kst, omega, g)
         y3 = y + h * (_A31 * k1y + _A32 * k2y)
         w3 = w + h * (_A31 * k1w + _A32 * k2w)
         k3y = w3
-        k3w = _accel(t + _C3 * h, y3, w3, R, r, delta, beta, kst, omega, g)
+        k3w = _accel_d(t + _C3 * h, y3, w3, y0, Rt, r, delta, beta, kst, omega, g)
         y4 = y + h * (_A41 * k1y + _A42 * k2y + _A43 * k3y)
         w4 = w + h * (_A41 * k1w + _A42 * k2w + _A43 * k3w)
         k4y = w4
-        k4w = _accel(t + _C4 * h, y4, w4, R, r, delta, beta, kst, omega, g)
+        k4w = _accel_d(t + _C4 * h, y4, w4, y0, Rt, r, delta, beta, kst, omega, g)
         y5 = y + h * (_A51 * k1y + _A52 * k2y + _A53 * k3y + _A54 * k4y)
         w5 = w + h * (_A51 * k1w + _A52 * k2w + _A53 * k3w + _A54 * k4w)
         k5y = w5
-        k5w = _accel(t + _C5 * h, y5, w5, R, r, delta, beta, kst, omega, g)
+        k5w = _accel_d(t + _C5 * h, y5, w5, y0, Rt, r, delta, beta, kst, omega, g)
         y6 = y + h * (_A61 * k1y + _A62 * k2y + _A63 * k3y + _A64 * k4y + _A65 * k5y)
         w6 = w + h * (_A61 * k1w + _A62 * k2w + _A63 * k3w + _A64 * k4w + _A65 * k5w)
         k6y = w6
-        k6w = _accel(t + h, y6, w6, R, r, delta, beta, kst, omega, g)
+        k6w = _accel_d(t + h, y6, w6, y0, Rt, r, delta, beta, kst, omega, g)
         yn = y + h * (_B1 * k1y + _B3 * k3y + _B4 * k4y + _B5 * k5y + _B6 * k6y)
         wn = w + h * (_B1 * k1w + _B3 * k3w + _B4 * k4w + _B5 * k5w + _B6 * k6w)
-        an = _accel(t + h, yn, wn, R, r, delta, beta, kst, omega, g)
+        an = _accel_d(t + h, yn, wn, y0, Rt, r, delta, beta, kst, omega, g)
         ey = h * (_E1 * k1y + _E3 * k3y + _E4 * k4y + _E5 * k5y + _E6 * k6y + _E7 * wn)
         ew = h * (_E1 * k1w + _E3 * k3w + _E4 * k4w + _E5 * k5w + _E6 * k6w + _E7 * an)
+        gap = delta + _inside(y, y0, Rt)
+        if gap < delta:
+            gap = delta
+        if gap > r:
+            gap = r
+        sy = rtol * gap
         err = math.sqrt(0.25 * ((ey.real / sy) ** 2 + (ey.imag / sy) ** 2 + (ew.real / sw) ** 2 + (ew.imag / sw) ** 2))
         if not (math.isfinite(err) and math.isfinite(yn.real) and math.isfinite(yn.imag)):
             if h > hmin:
@@ -341,34 +372,35 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
             continue
         # accepted step [t, t + h]
         n_steps += 1
-        rv0 = _radial_velocity(y, w)
-        rv1 = _radial_velocity(yn, wn)
+        rv0 = _radial_velocity(y0 + y, w)
+        rv1 = _radial_velocity(y0 + yn, wn)
         if rv0 < 0.0 and rv1 >= 0.0:  # apex: min |y| inside this step
             lo = 0.0
             hi = 1.0
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
                 pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
-                if _radial_velocity(pm, vm) < 0.0:
+                if _radial_velocity(y0 + pm, vm) < 0.0:
                     lo = mid
                 else:
                     hi = mid
             pm, vm = _hermite5(0.5 * (lo + hi), h, y, w, a, yn, wn, an)
-            dm = R - r - abs(pm)
+            dm = delta + _inside(pm, y0, Rt)
             if dm > d_max:
                 d_max = dm
                 t_dmax = t + 0.5 * (lo + hi) * h
-        dn = R - r - abs(yn)
+        sn = _inside(yn, y0, Rt)
+        dn = delta + sn
         if dn > d_max:
             d_max = dn
             t_dmax = t + h
-        if not armed and abs(yn) < Rt - eta_arm:
+        if not armed and sn > eta_arm:
             armed = True
         touched = False
         grazing = False
-        if armed and abs(yn) >= Rt:
+        if armed and sn <= 0.0:
             touched = True
-        elif (not armed) and abs(yn) > Rt + 1e-3 * r:
+        elif (not armed) and sn < -1e-3 * r:
             grazing = True
         if touched or grazing:
             lo = 0.0
@@ -376,7 +408,7 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
                 pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
-                if abs(pm) < Rt:
+                if _inside(pm, y0, Rt) > 0.0:
                     lo = mid
                 else:
                     hi = mid
@@ -384,7 +416,7 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
             pm, vm = _hermite5(hi, h, y, w, a, yn, wn, an)
             if nrec_max > 0 and n_rec < nrec_max:
                 rec_t[n_rec] = t_end
-                rec_y[n_rec] = pm
+                rec_y[n_rec] = y0 + pm
                 n_rec += 1
             status = 0 if touched else 4
             return status, d_max, t_dmax, t_end, n_steps, n_rej, n_rec
@@ -394,7 +426,7 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
         a = an
         if nrec_max > 0 and n_rec < nrec_max:
             rec_t[n_rec] = t
-            rec_y[n_rec] = y
+            rec_y[n_rec] = y0 + y
             n_rec += 1
         fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
         if fac > 5.0:
@@ -505,8 +537,10 @@ class Flight:
 
 def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_time: float = 5.0,
            record: bool = False, max_steps: int = 10_000_000, max_record: int = 200_000) -> Flight:
-    """Integrate the flight at frequency ``f`` [Hz] (module docstring).  ``rtol`` scales the
-    local error allowed relative to r (position) and to the Stokes velocity (slip)."""
+    """Integrate the flight at frequency ``f`` [Hz] (module docstring).  ``rtol``: for
+    ``dopri5`` the local error allowed relative to the current gap clipped to [δ, r]
+    (position) and to the Stokes velocity (slip); for the scipy methods their usual rtol with
+    atol = rtol·(r, v_Stokes)."""
     p.check()
     if method not in METHODS:
         raise DemDrumError(f"single-particle model: unknown method {method!r} (known: {', '.join(METHODS)})")
@@ -579,8 +613,13 @@ def critical_frequency(p: Params, f_min: float = 2.0, f_max: float = 5.0, n: int
 
 def analyse(cfg) -> dict:
     """Everything the ``single-particle`` command reports for a Config: the d_max(f) curve,
-    f_c at the nominal parameters, its uncertainty from bead.radius_min/radius_max (and
-    fluid.viscosity_range when given), the detachment angle at f_c."""
+    f_c at the nominal parameters, its uncertainty, the detachment angle at f_c.
+
+    Uncertainty: f_c is recomputed at each end of every range the config gives
+    (bead.radius_min/radius_max — the criterion 2r moves with r — and fluid.viscosity_range);
+    per range the larger deviation from the nominal f_c counts, the ranges are combined in
+    quadrature (``critical_frequency_uncertainty_hz``); ``critical_frequency_range_hz`` is the
+    span of all these f_c (the effect of viscosity is asymmetric)."""
     t0 = time.perf_counter()
     sp = cfg.single_particle
     kw = {"method": sp.method, "rtol": sp.rtol, "max_time": sp.max_time}
