@@ -61,7 +61,7 @@ class FakeEngine:
     def positions(self):
         return self.s["position"].copy()
 
-    def observables(self):
+    def observables(self, omega_wall=None):
         v = self.s["velocity"]
         rho = np.hypot(self.s["position"][:, 0], self.s["position"][:, 1])
         return dict(kinetic_energy=float(0.5 * np.sum(v * v)), max_overlap=0.0, contact_count=0,
@@ -99,7 +99,7 @@ def test_hdf5_round_trip_and_schema(tmp_path):
     ts = d["timeseries"]
     n_rows = 20 + 1  # t = 0, 1 ms, ..., 20 ms
     for k in ("t", "step", "frequency", "fluid_frequency", "kinetic_energy", "max_overlap",
-              "contact_count", "mean_wall_gap"):
+              "contact_count", "wall_contact_count", "mean_wall_gap"):
         assert ts[k].shape == (n_rows,), k
     assert ts["profile"].shape == (n_rows, 64) and ts["profile"].dtype == np.int32
     assert np.all(ts["profile"].sum(axis=1) == 200)

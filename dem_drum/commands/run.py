@@ -70,12 +70,16 @@ def _default_output(config: str) -> pathlib.Path:
 
 def _run(args) -> int:
     from ..cli import load_from_args
+    from ..config import ConfigError
     from ..dem.runner import run
 
     cfg = load_from_args(args)
     out = pathlib.Path(args.output) if args.output else _default_output(args.config)
-    path = run(cfg, out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
-               progress=args.progress, debug=args.debug)
+    try:
+        path = run(cfg, out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+                   progress=args.progress, debug=args.debug)
+    except ConfigError as e:  # raised while building the scene: name the config file too
+        raise (e.with_source(args.config) if not e.source else e) from None
     print(f"wrote {path}")
     return 0
 
@@ -111,8 +115,11 @@ def _bench(args) -> int:
     if warm < 0:
         raise ConfigError("--warmup", f"must be >= 0, got {warm}")
     cfg = load_from_args(args)
-    sched = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
-    state = initial_state(cfg, sched)
+    try:
+        sched = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+        state = initial_state(cfg, sched)
+    except ConfigError as e:
+        raise (e.with_source(args.config) if not e.source else e) from None
     n = len(state["radius"])
     from ..dem.engine import Engine
 

@@ -383,10 +383,17 @@ def hcp_capacity(cfg: Config) -> float:
     """Beads in an ideal hexagonally close-packed monolayer on the wall cylinder R̃ = R − r − δ:
     2πR̃ L' / (2√3 r²) with L' = L (periodic) or L − 2r (between the plugs).  ``packing_fraction``
     counts against this figure."""
-    r = _rmax(cfg)
+    b = cfg.bead
+    r = b.radius
+    r2 = r * r
+    if b.polydisperse:
+        lo = b.radius_min if b.radius_min is not None else r
+        hi = b.radius_max if b.radius_max is not None else r
+        r = 0.5 * (lo + hi)
+        r2 = (hi ** 3 - lo ** 3) / (3 * (hi - lo)) if hi > lo else lo * lo  # <r²>, r uniform
     Rt = cfg.tube.radius - r - cfg.tube.roughness
     Lp = cfg.tube.length if cfg.tube.periodic else max(cfg.tube.length - 2 * r, 0.0)
-    return 2 * math.pi * Rt * Lp / (2 * math.sqrt(3.0) * r * r)
+    return 2 * math.pi * Rt * Lp / (2 * math.sqrt(3.0) * r2)
 
 
 def bead_count(cfg: Config) -> int:

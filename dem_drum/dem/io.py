@@ -55,6 +55,7 @@ _SERIES = {
     "kinetic_energy": (np.float64, "translational + rotational kinetic energy, lab frame [J]"),
     "max_overlap": (np.float64, "largest bead–bead or bead–wall overlap [m]"),
     "contact_count": (np.int64, "number of bead–bead contacts"),
+    "wall_contact_count": (np.int64, "number of beads touching the wall (−1: not reported by the engine)"),
     "mean_wall_gap": (np.float64, "mean surface-to-wall gap R − |x_⊥| − r [m]"),
 }
 
@@ -212,6 +213,7 @@ class OutputWriter:
         self._grow(ts["fluid_frequency"], float(frequency if fluid_frequency is None else fluid_frequency))
         for k in ("kinetic_energy", "max_overlap", "contact_count", "mean_wall_gap"):
             self._grow(ts[k], observables[k])
+        self._grow(ts["wall_contact_count"], observables.get("wall_contact_count", -1))
         prof = np.asarray(profile, dtype=np.int32)
         if prof.shape != (self.bins,):
             raise ValueError(f"profile must have {self.bins} bins, got {prof.shape}")

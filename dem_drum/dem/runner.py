@@ -193,7 +193,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
     def record(k: int) -> None:
         t = k * dt
         eng.check_finite()
-        obs = eng.observables()
+        obs = eng.observables(omega_wall=float(schedule.omega(t)))
         prof = axial_profile(eng.positions()[:, 2], L, bins, periodic)
         writer.append_row(t, k, schedule.frequency(t), prof, obs, schedule.omega_fluid(t) / (2 * math.pi))
 
@@ -222,6 +222,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
             bar = tqdm(total=n_total, initial=step0, unit="step", dynamic_ncols=True, leave=True,
                        desc=out.name, smoothing=0.1)
         with _SigintFlag() as sig:
+            log.info("stepping from step %d (Ctrl-C writes a checkpoint and stops)", k)
             while k < n_total:
                 k1 = min(nxt(k, n_out), nxt(k, n_snap), nxt(k, n_ckpt), nxt(k, chunk), n_total)
                 ww, wf = schedule.step_arrays(k, k1 - k, dt)
@@ -268,4 +269,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
             bar.close()
         if writer.f is not None:
             writer.close(complete=False)
+        close = getattr(eng, "close", None)
+        if close is not None:
+            close()
     return out

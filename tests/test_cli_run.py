@@ -1,0 +1,218 @@
+"""`dem-drum run / export / bench` through the CLI: bad configs give one line and exit 2,
+outputs are never overwritten, and (with the Taichi engine) a short run, export and bench work."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dem_drum.cli import main
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+def write(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+SMALL = """
+tube: {length: 0.002, periodic: true}
+initial: {kind: monolayer, n_beads: 50}
+rotation: {kind: constant, frequency: 4.0}
+time: {duration: 0.0005}
+output: {cadence: 0.0001, snapshot_cadence: 0.0002, checkpoint_cadence: 0.0005, bins: 32}
+"""
+
+
+def one_line_error(capsys, argv, expect_code=2, match=None):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == expect_code, err
+    assert err.count("\n") == 0 and err.startswith("dem-drum"), err
+    if match:
+        assert match in err, err
+    return err
+
+
+@pytest.mark.parametrize("yaml_text, key", [
+    ("initial: {kind: monolayer, n_beads: 1000000}\ntube: {length: 0.004}\n", "initial.n_beads"),
+    ("initial: {kind: bed, n_beads: 100000}\ntube: {length: 0.004}\n", "initial.n_beads"),
+    ("initial: {kind: suspension, volume_fraction: 0.7}\n", "initial.volume_fraction"),
+    ("initial: {kind: monolayer, packing_fraction: 1.5}\n", "initial.packing_fraction"),
+    ("initial: {kind: file, file: /nonexistent/beads.npz}\n", "initial.file"),
+    ("initial: {kind: file}\n", "initial.file"),
+    ("initial: {kind: lattice}\n", "initial.kind"),
+    ("initial: {n_bead: 3}\n", "initial.n_bead"),
+    ("rotation: {kind: steps, steps: [[0.0, 1.0], [50.0, 0.01]]}\n", "rotation.steps[1]"),
+    ("output: {cadence: -1}\n", "output.cadence"),
+])
+def test_bad_configs_one_line_exit_2(tmp_path, capsys, yaml_text, key):
+    cfg = write(tmp_path, yaml_text)
+    out = tmp_path / "o.h5"
+    err = one_line_error(capsys, ["run", cfg, "-o", str(out), "--no-progress"], 2, f"'{key}'")
+    assert cfg in err or key.startswith("rotation") or key.startswith("initial")
+    assert not out.exists()
+
+
+def test_bad_set_override(tmp_path, capsys):
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "--set", "initial.n_beads=-3"], 2, "initial.n_beads")
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "--set", "nokey"], 2, "--set")
+
+
+def test_missing_config_and_missing_resume(tmp_path, capsys):
+    one_line_error(capsys, ["run", str(tmp_path / "none.yaml")], 2, "file not found")
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(tmp_path / "x.h5"), "--resume"], 2, "not found")
+    one_line_error(capsys, ["export", str(tmp_path / "x.h5")], 2, "not found")
+
+
+def test_existing_output_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "o.h5"
+    out.write_bytes(b"precious")
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(out), "--no-progress"], 2, "--overwrite")
+    assert out.read_bytes() == b"precious"
+
+
+def test_help_texts():
+    for cmd in ("run", "export", "bench"):
+        r = subprocess.run([sys.executable, "-m", "dem_drum.cli", cmd, "--help"], capture_output=True, text=True)
+        assert r.returncode == 0 and "usage" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "dem_drum.cli", "run", "--help"], capture_output=True, text=True)
+    for word in ("--resume", "--overwrite", "--arch", "checkpoint", "--set"):
+        assert word in r.stdout
+
+
+def test_bad_config_subprocess_no_traceback(tmp_path):
+    cfg = write(tmp_path, "initial: {kind: suspension, n_beads: 100000000}\n")
+    r = subprocess.run([sys.executable, "-m", "dem_drum.cli", "run", cfg, "-o", str(tmp_path / "o.h5")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    assert "initial.n_beads" in r.stderr and cfg in r.stderr
+
+
+def test_shipped_configs_load_and_fit():
+    from dem_drum.config import load_config
+    from dem_drum.dem.initial import bead_count
+    from dem_drum.dem.schedule import RotationSchedule
+
+    counts = {}
+    for name in ("quickstart", "breu2003_full", "periodic_section", "limit_single_bead"):
+        cfg = load_config(CONFIGS / f"{name}.yaml")
+        RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+        counts[name] = bead_count(cfg)
+    assert counts["limit_single_bead"] == 1
+    assert 1000 <= counts["quickstart"] <= 10000
+    assert 3.3e5 < counts["breu2003_full"] < 3.6e5  # 2.5 vol%, 85 % of close packing
+    full = load_config(CONFIGS / "breu2003_full.yaml")
+    assert full.tube.length == 0.4 and full.tube.radius == pytest.approx(0.023730 / 2)
+    assert full.time.duration == pytest.approx(sum(d for _, d in full.rotation.steps))
+
+
+# ---------------------------------------------------------------------------------------------
+# with the Taichi engine
+# ---------------------------------------------------------------------------------------------
+
+engine = pytest.importorskip("dem_drum.dem.engine", reason="the Taichi engine (dem_drum.dem.engine) is not built yet")
+
+
+def test_run_export_resume_through_cli(tmp_path, capsys):
+    from dem_drum.dem.io import read_output
+
+    cfg = write(tmp_path, SMALL)
+    out = tmp_path / "o.h5"
+    assert main(["run", cfg, "-o", str(out), "--no-progress"]) == 0
+    d = read_output(out)
+    assert d["attrs"]["complete"] is True and d["attrs"]["n_beads"] == 50
+    ts = d["timeseries"]
+    assert len(ts["t"]) >= 5 and np.all(ts["profile"].sum(axis=1) == 50)
+    assert np.all(np.isfinite(ts["kinetic_energy"])) and np.all(ts["mean_wall_gap"] > -1e-6)
+    assert (tmp_path / "o.yaml").exists()
+    # extend the finished run by resuming with a longer duration
+    assert main(["run", cfg, "-o", str(out), "--no-progress", "--resume", "--set", "time.duration=0.001"]) == 0
+    d2 = read_output(out)
+    assert abs(d2["timeseries"]["t"][-1] - 0.001) <= 0.5 * d2["attrs"]["dt"] * (1 + 1e-9)
+    # the first run ended off-cadence: its extra last row is replaced, the others are kept
+    assert np.array_equal(d2["timeseries"]["t"][:len(ts["t"]) - 1], ts["t"][:-1])
+    capsys.readouterr()
+    assert main(["export", str(out), "-o", str(tmp_path / "vtk")]) == 0
+    import meshio
+    m = meshio.read(sorted((tmp_path / "vtk").glob("*.vtu"))[-1])
+    assert m.points.shape == (50, 3)
+
+
+def test_resume_exact_with_engine(tmp_path):
+    """2T uninterrupted vs T + resume to 2T: identical final state and time series."""
+    from dem_drum.config import load_config
+    from dem_drum.dem.io import checkpoint_path, read_checkpoint, read_output
+    from dem_drum.dem.runner import run
+
+    cfg = load_config(write(tmp_path, SMALL))
+    a = run(cfg.replace(**{"time.duration": 0.001}), tmp_path / "a.h5")
+    b = run(cfg, tmp_path / "b.h5")
+    run(cfg.replace(**{"time.duration": 0.001}), b, resume=True)
+    ca, cb = read_checkpoint(checkpoint_path(a)), read_checkpoint(checkpoint_path(b))
+    assert ca["step"] == cb["step"]
+    for k in ca["state"]:
+        assert np.array_equal(ca["state"][k], cb["state"][k]), k
+    da, db = read_output(a), read_output(b)
+    for k in da["timeseries"]:
+        assert np.array_equal(da["timeseries"][k], db["timeseries"][k]), k
+
+
+def test_bench_json(capsys):
+    rc = main(["bench", str(CONFIGS / "quickstart.yaml"), "--steps", "20", "--warmup", "5", "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for k in ("n", "steps", "seconds", "particle_steps_per_s", "arch", "threads", "precision"):
+        assert k in res
+    assert res["steps"] == 20 and res["n"] > 1000
+    assert res["particle_steps_per_s"] == pytest.approx(res["n"] * res["steps"] / res["seconds"])
+
+
+def test_sigint_subprocess_checkpoints_and_exits_cleanly(tmp_path):
+    """A real Ctrl-C: SIGINT to a running `dem-drum run`, then --resume finishes it."""
+    import signal
+    import time
+
+    from dem_drum.dem.io import checkpoint_path, read_checkpoint, read_output
+
+    cfg = write(tmp_path, SMALL.replace("duration: 0.0005", "duration: 10.0"))
+    out = tmp_path / "s.h5"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "dem_drum.cli", "-v", "run", cfg, "-o", str(out), "--no-progress"],
+                         stderr=subprocess.PIPE, text=True, env=env)
+    lines = []
+    try:
+        for line in p.stderr:  # wait until the step loop runs (the SIGINT handler is installed)
+            lines.append(line)
+            if "stepping from step" in line:
+                break
+        time.sleep(2.0)
+        p.send_signal(signal.SIGINT)
+        rest = p.stderr.read()
+        p.wait(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    err = "".join(lines) + rest
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    ck = read_checkpoint(checkpoint_path(out))
+    d = read_output(out)
+    assert d["attrs"]["complete"] is False and ck["step"] >= d["timeseries"]["step"][-1] > 0
+    # the interrupted run resumes (here: to a shorter end, so the test stays short)
+    r = subprocess.run([sys.executable, "-m", "dem_drum.cli", "run", cfg, "-o", str(out), "--no-progress",
+                        "--resume", "--set", f"time.duration={ck['t'] + 0.0003}"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    d2 = read_output(out)
+    assert d2["attrs"]["complete"] is True
+    n_keep = np.searchsorted(d["timeseries"]["step"], ck["step"], side="right")
+    assert np.array_equal(d2["timeseries"]["step"][:n_keep], d["timeseries"]["step"][:n_keep])
+    assert d2["timeseries"]["step"][-1] > ck["step"]
