@@ -159,21 +159,26 @@ def plan_from_config(cfg: Config) -> Optional[SweepPlan]:
 
 
 def segment_steps(t: np.ndarray, ends: Sequence[float], average: float, starts: Optional[Sequence[float]] = None,
-                  tol: float = 1e-9) -> list:
-    """For each step ending at ``ends[i]``: the indices of the output rows with
-    t ∈ [end − average, end] (the last ``average`` seconds of the step; the row at exactly
-    the end still shows the step's state, the frequency change acts after it).  With
-    ``starts`` the window is also clipped to the step.  ``tol`` [s] absorbs float round-off of
-    the output times.  Returns a list of index arrays (possibly empty: step not reached)."""
+                  rel_tol: float = 1e-3) -> list:
+    """For each step ending at ``ends[i]``: the indices of the last k output rows of the step,
+    k = max(1, round(``average`` / Δt_out)) with Δt_out the median output interval (the seed:
+    20 images in 0.8 s).  A row belongs to step i when start_i < t ≤ end_i (the row at a
+    step's end still shows that step's state; the frequency change acts after it; the
+    engine's output instants are whole numbers of time steps, so t can fall a hair before the
+    nominal cadence); ``rel_tol``·Δt_out absorbs round-off.  ``starts`` default to the
+    previous step's end (−∞ for the first).  Returns a list of index arrays (empty: step not
+    reached)."""
     t = np.asarray(t, dtype=np.float64)
     if not (average > 0):
         raise InputError(f"--average: must be positive [s], got {average!r}")
+    dt_out = float(np.median(np.diff(t))) if t.size >= 2 else float(average)
+    k = max(1, int(round(average / dt_out))) if dt_out > 0 else 1
+    tol = rel_tol * dt_out
     out = []
     for i, e in enumerate(ends):
-        lo = e - average
-        if starts is not None:
-            lo = max(lo, starts[i])
-        out.append(np.nonzero((t >= lo - tol) & (t <= e + tol))[0])
+        lo = starts[i] if starts is not None else (ends[i - 1] if i else -np.inf)
+        idx = np.nonzero((t > lo + tol) & (t <= e + tol))[0]
+        out.append(idx[-k:])
     return out
 
 
@@ -445,8 +450,8 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
     ``tcp://host:8786``) when given, else on a LocalCluster of ``n_workers`` workers (default:
     min(jobs, CPU count)), one thread each, in separate processes unless ``processes=False``
     (the DEM's Taichi runtime is per process).  ``serial=True`` runs in this process without
-    Dask.  A job whose run raises (or whose worker dies) is reported ``failed`` with a
-    one-line reason; the others go on.  ``on_result`` is called with each JobResult as it
+    Dask.  A job whose run raises (or whose worker dies: on a LocalCluster it is not retried)
+    is reported ``failed`` with a one-line reason; the others go on.  ``on_result`` is called with each JobResult as it
     arrives.  An incomplete earlier output is resumed when its checkpoint exists, otherwise
     overwritten.
     """
@@ -478,9 +483,14 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
             except (OSError, TimeoutError) as e:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({e})") from None
         else:
+            import dask
+
             nw = n_workers or max(1, min(len(todo), os.cpu_count() or 1))
-            cluster = distributed.LocalCluster(n_workers=nw, threads_per_worker=1, processes=processes,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+            # a run that kills its worker (segfault, out of memory) is failed at once instead of
+            # being retried on 3 more workers (dask's default allowed-failures)
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                cluster = distributed.LocalCluster(n_workers=nw, threads_per_worker=1, processes=processes,
+                                                   dashboard_address=None, silence_logs=logging.ERROR)
             client = distributed.Client(cluster)
         try:
             futs = {}

@@ -141,12 +141,16 @@ def test_sweep_config_is_a_valid_steps_schedule():
 def test_segment_steps_last_average_seconds():
     t = np.round(np.arange(0, 10.001, 0.1), 10)
     segs = pr.segment_steps(t, ends=[5.0, 10.0, 15.0], average=0.8, starts=[0.0, 5.0, 10.0])
-    np.testing.assert_allclose(t[segs[0]], np.arange(4.2, 5.0001, 0.1))
-    assert len(segs[0]) == 9 and len(segs[1]) == 9  # 4.2 … 5.0 inclusive
+    np.testing.assert_allclose(t[segs[0]], np.arange(4.3, 5.0001, 0.1))  # 8 rows = 0.8 s, ending at 5.0
+    assert len(segs[1]) == 8 and t[segs[1][-1]] == 10.0
     assert segs[2].size == 0  # not reached
-    # averaging longer than the step is clipped to the step
+    # the engine's output instants are whole time steps: a hair before the nominal times
+    te = np.arange(7) * 0.00999902
+    segs = pr.segment_steps(te, ends=[0.02, 0.04, 0.06], average=0.02)
+    assert [list(s) for s in segs] == [[1, 2], [3, 4], [5, 6]]
+    # averaging longer than the step: the whole step (rows after its start)
     segs = pr.segment_steps(t, ends=[1.0], average=5.0, starts=[0.5])
-    assert t[segs[0]].min() == pytest.approx(0.5)
+    assert t[segs[0]].min() == pytest.approx(0.6)
     with pytest.raises(InputError):
         pr.segment_steps(t, [1.0], 0.0)
 
@@ -177,7 +181,7 @@ def test_run_sweep_with_fake_dem(tmp_path):
     for x in s["files"]:
         assert Path(x).stat().st_size > 0
     steps = s["steps"]
-    assert all(st["n_rows"] == 9 for st in steps)  # 0.8 s at 0.1 s cadence, both ends included
+    assert all(st["n_rows"] == 8 for st in steps)  # 0.8 s at 0.1 s cadence
     kinds = [(t["branch"], t["kind"], t["quantity"]) for t in s["transitions"]]
     # the fake: up branch patterned from 3.6 (< 3.65) … switches off above 3.85; down branch
     # patterned again below 3.65, end accumulation below 3.25
@@ -275,8 +279,10 @@ def test_run_jobs_dask_threads(tmp_path):
     assert _statuses(res2)["quench_F3.5"] == "skipped"
 
 
-def _die(cfg, out_path, **kw):
-    os._exit(3)  # a worker process that dies (segfault, OOM kill)
+def _die_at_355(cfg, out_path, **kw):
+    if abs(cfg.rotation.final_frequency - 3.55) < 1e-9:
+        os._exit(3)  # a worker process that dies (segfault, OOM kill)
+    return fake_run(cfg, out_path, **kw)
 
 
 def test_run_jobs_dask_processes_worker_death(tmp_path):
@@ -285,12 +291,11 @@ def test_run_jobs_dask_processes_worker_death(tmp_path):
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5], tmp_path, duration=3.0, quench_time=1.0)
-    res = pr.run_jobs(jobs, fake_run, n_workers=1, processes=True)
-    assert res[0].status == "done" and pr.is_complete(jobs[0].out_path)
-    jobs2 = pr.quench_jobs(qcfg(), 4.0, [3.55], tmp_path / "d", duration=3.0, quench_time=1.0)
-    res = pr.run_jobs(jobs2, _die, n_workers=1, processes=True)
-    assert res[0].status == "failed"
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5, 3.55, 3.6], tmp_path, duration=3.0, quench_time=1.0)
+    res = pr.run_jobs(jobs, _die_at_355, n_workers=2, processes=True)
+    assert _statuses(res) == {"quench_F3.5": "done", "quench_F3.55": "failed", "quench_F3.6": "done"}
+    assert pr.is_complete(jobs[0].out_path) and pr.is_complete(jobs[2].out_path)
+    assert "KilledWorker" in res[1].error or "died" in res[1].error.lower()
 
 
 def test_require_dask_one_line(monkeypatch):
@@ -355,3 +360,43 @@ def test_scripts_bad_input_one_line(tmp_path):
     assert r.returncode == 2 and "not an integer" in r.stderr
     r = _script("quench.py", str(cfgp), "--to", "3.5", "--engine", "nonexistent_mod:run", "--serial")
     assert r.returncode == 2 and "cannot load" in r.stderr
+
+
+# ------------------------------------------------------------------ through the real DEM (small N)
+
+
+def _small(name):
+    from dem_drum.config import load_config
+
+    return load_config(ROOT / "configs" / name)
+
+
+def test_sweep_through_real_dem(tmp_path):
+    """configs/sweep_small.yaml, three 20 ms steps: the machinery end to end on the engine."""
+    pytest.importorskip("taichi")
+    cfg = _small("sweep_small.yaml")
+    s = pr.run_sweep(cfg, 3.6, 4.0, 0.4, 0.02, tmp_path, average=0.01, plots=True)
+    assert [st["frequency"] for st in s["steps"]] == [3.6, 4.0, 3.6]
+    assert all(st["reached"] and st["n_rows"] == 1 for st in s["steps"])  # 10 ms average, 10 ms cadence
+    assert pr.is_complete(tmp_path / "sweep.h5")
+    data = an.read_output(tmp_path / "sweep.h5", snapshots=False)
+    prof = data["timeseries"]["profile"]
+    assert np.all(prof.sum(axis=1) == cfg.initial.n_beads)  # beads conserved in the periodic tube
+    np.testing.assert_allclose(data["timeseries"]["frequency"][-1], 3.6)
+    assert all(math.isfinite(st["a_rms_relative"]) for st in s["steps"])
+    assert (tmp_path / "fig2_patterns.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_quench_through_real_dem_dask(tmp_path):
+    """configs/quench_small.yaml, two final frequencies in two Dask worker processes."""
+    pytest.importorskip("distributed")
+    cfg = _small("quench_small.yaml")
+    s = pr.run_quench(cfg, 4.0, [3.4, 3.6], tmp_path, duration=0.05, quench_time=0.01, n_workers=2,
+                      bootstrap=0)
+    assert [j["status"] for j in s["jobs"]] == ["done", "done"]
+    for r in s["runs"]:
+        assert len(r["t"]) >= 5 if "t" in r else True
+    s2 = pr.run_quench(cfg, 4.0, [3.4, 3.6], tmp_path, duration=0.05, quench_time=0.01, n_workers=2,
+                       bootstrap=0)
+    assert [j["status"] for j in s2["jobs"]] == ["skipped", "skipped"]
