@@ -520,7 +520,7 @@ def _local_noise(y: np.ndarray, half: int) -> np.ndarray:
 
 
 def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = None, min_points: int = 6,
-                    z: float = 2.0, max_grid: int = 160) -> GrowthFit:
+                    z: float = 2.0, max_grid: int = 160, sys_fraction: float = 0.5) -> GrowthFit:
     """Growth rate σ of eq. (1), ∂A/∂t = σA, i.e. ln A = ln A₀ + σt, on an exponential
     window chosen automatically.
 
@@ -538,7 +538,7 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
     on it must be within z standard errors of 0.
     σ_err combines the weighted least-squares standard error (scaled by √χ²_red when
     χ²_red > 1) and, in quadrature, the systematic error of the window choice: the standard
-    deviation of σ over all linear windows whose rise is at least 80 % of the best one
+    deviation of σ over all linear windows whose rise is at least ``sys_fraction`` (50 %) of the best one
     (``sigma_err_stat``, ``sigma_err_sys`` report the two parts).
     """
     t = np.asarray(t, dtype=np.float64).ravel()
@@ -630,7 +630,7 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
             m = top[np.argmax(duration[top])]
             significant = True
             # systematic error of the window choice: spread of σ over the nearly-as-good windows
-            near = best_sig[rs >= 0.8 * rs.max()]
+            near = best_sig[rs >= sys_fraction * rs.max()]
             sys_err = float(np.std(slope[near])) if near.size > 1 else 0.0
         else:
             m = cand[np.argmax(duration[cand] + 1e-9 * rise)]

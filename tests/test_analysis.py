@@ -239,7 +239,7 @@ def test_fit_growth_rate_recovers_sigma():
         pulls.append(abs(g.sigma - 0.08) / g.sigma_err)
     # the error bar is a fair scale (N(0,1) would give a median |pull| of 0.67; the window
     # ends where saturation just becomes detectable, a small bias towards lower σ)
-    assert np.median(pulls) < 1.5
+    assert np.median(pulls) < 1.2
 
 
 def test_fit_growth_rate_with_given_errors_and_decay():
