@@ -26,9 +26,9 @@ initial:
   packing_fraction: 0.85  # the seed's 85 % of hexagonal close packing
   seed: 1
 time:
-  duration: 0.25
+  duration: 0.4
 output:
   cadence: 0.005
-  snapshot_cadence: 0.05
-  checkpoint_cadence: 0.125
+  snapshot_cadence: 0.04
+  checkpoint_cadence: 0.2
   bins: 512

@@ -122,48 +122,42 @@ def test_shipped_configs_load_and_fit():
 engine = pytest.importorskip("dem_drum.dem.engine", reason="the Taichi engine (dem_drum.dem.engine) is not built yet")
 
 
-def test_run_export_resume_through_cli(tmp_path, capsys):
-    from dem_drum.dem.io import read_output
+def test_run_resume_exact_and_export_through_cli(tmp_path, capsys):
+    """With the Taichi engine: 2T uninterrupted vs T + `--resume` to 2T give identical final
+    states (full engine state incl. contact history) and identical time series; export works."""
+    from dem_drum.dem.io import checkpoint_path, read_checkpoint, read_output
 
     cfg = write(tmp_path, SMALL)
-    out = tmp_path / "o.h5"
-    assert main(["run", cfg, "-o", str(out), "--no-progress"]) == 0
-    d = read_output(out)
-    assert d["attrs"]["complete"] is True and d["attrs"]["n_beads"] == 50
-    ts = d["timeseries"]
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    assert main(["run", cfg, "-o", str(a), "--no-progress", "--set", "time.duration=0.001"]) == 0
+    assert main(["run", cfg, "-o", str(b), "--no-progress"]) == 0
+    db1 = read_output(b)
+    assert db1["attrs"]["complete"] is True and db1["attrs"]["n_beads"] == 50
+    ts = db1["timeseries"]
     assert len(ts["t"]) >= 5 and np.all(ts["profile"].sum(axis=1) == 50)
     assert np.all(np.isfinite(ts["kinetic_energy"])) and np.all(ts["mean_wall_gap"] > -1e-6)
-    assert (tmp_path / "o.yaml").exists()
-    # extend the finished run by resuming with a longer duration
-    assert main(["run", cfg, "-o", str(out), "--no-progress", "--resume", "--set", "time.duration=0.001"]) == 0
-    d2 = read_output(out)
-    assert abs(d2["timeseries"]["t"][-1] - 0.001) <= 0.5 * d2["attrs"]["dt"] * (1 + 1e-9)
-    # the first run ended off-cadence: its extra last row is replaced, the others are kept
-    assert np.array_equal(d2["timeseries"]["t"][:len(ts["t"]) - 1], ts["t"][:-1])
-    capsys.readouterr()
-    assert main(["export", str(out), "-o", str(tmp_path / "vtk")]) == 0
-    import meshio
-    m = meshio.read(sorted((tmp_path / "vtk").glob("*.vtu"))[-1])
-    assert m.points.shape == (50, 3)
-
-
-def test_resume_exact_with_engine(tmp_path):
-    """2T uninterrupted vs T + resume to 2T: identical final state and time series."""
-    from dem_drum.config import load_config
-    from dem_drum.dem.io import checkpoint_path, read_checkpoint, read_output
-    from dem_drum.dem.runner import run
-
-    cfg = load_config(write(tmp_path, SMALL))
-    a = run(cfg.replace(**{"time.duration": 0.001}), tmp_path / "a.h5")
-    b = run(cfg, tmp_path / "b.h5")
-    run(cfg.replace(**{"time.duration": 0.001}), b, resume=True)
+    assert (tmp_path / "b.yaml").exists()
+    assert main(["run", cfg, "-o", str(b), "--no-progress", "--resume", "--set", "time.duration=0.001"]) == 0
     ca, cb = read_checkpoint(checkpoint_path(a)), read_checkpoint(checkpoint_path(b))
-    assert ca["step"] == cb["step"]
+    assert ca["step"] == cb["step"] > 0
+    assert set(ca["state"]) == set(cb["state"])
     for k in ca["state"]:
         assert np.array_equal(ca["state"][k], cb["state"][k]), k
     da, db = read_output(a), read_output(b)
+    assert db["attrs"]["complete"] is True
+    assert abs(db["timeseries"]["t"][-1] - 0.001) <= 0.5 * db["attrs"]["dt"] * (1 + 1e-9)
     for k in da["timeseries"]:
         assert np.array_equal(da["timeseries"][k], db["timeseries"][k]), k
+    for k in da["snapshots"]:
+        assert np.array_equal(da["snapshots"][k], db["snapshots"][k]), k
+    # the first run of b ended off-cadence: its extra last row was replaced, the others kept
+    assert np.array_equal(db["timeseries"]["t"][:len(ts["t"]) - 1], ts["t"][:-1])
+    capsys.readouterr()
+    assert main(["export", str(b), "-o", str(tmp_path / "vtk")]) == 0
+    import meshio
+    m = meshio.read(sorted((tmp_path / "vtk").glob("*.vtu"))[-1])
+    assert m.points.shape == (50, 3)
+    assert np.allclose(m.points, db["snapshots"]["position"][-1])
 
 
 def test_bench_json(capsys):
@@ -176,6 +170,7 @@ def test_bench_json(capsys):
     assert res["particle_steps_per_s"] == pytest.approx(res["n"] * res["steps"] / res["seconds"])
 
 
+@pytest.mark.slow
 def test_sigint_subprocess_checkpoints_and_exits_cleanly(tmp_path):
     """A real Ctrl-C: SIGINT to a running `dem-drum run`, then --resume finishes it."""
     import signal
