@@ -536,7 +536,7 @@ class Flight:
 
 
 def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_time: float = 5.0,
-           record: bool = False, max_steps: int = 10_000_000, max_record: int = 200_000) -> Flight:
+           record: bool = False, max_steps: int = 2_000_000, max_record: int = 200_000) -> Flight:
     """Integrate the flight at frequency ``f`` [Hz] (module docstring).  ``rtol``: for
     ``dopri5`` the local error allowed relative to the current gap clipped to [δ, r]
     (position) and to the Stokes velocity (slip); for the scipy methods their usual rtol with
@@ -561,9 +561,13 @@ def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_
         status, dm, tdm, tend, ns, nrj, (ts, ys) = _flight_scipy(p, f, phi_d, method, rtol, max_time, record)
     if status == 3 or not math.isfinite(dm):
         raise UnstableError(f"single-particle model: non-finite state at f = {f} Hz (try a smaller rtol)")
-    if status in (1, 2):
-        log.warning("flight at f = %g Hz did not touch down within %s (%d steps); d_max is over that window",
-                    f, f"{max_time} s" if status == 1 else "max_steps", ns)
+    if status == 2:
+        raise UnstableError(f"single-particle model: the flight at f = {f:g} Hz needs more than {max_steps} steps "
+                            f"(near-wall drag rate {p.k_stokes * brenner_factor_nb(p.delta, p.r):.3g} 1/s with "
+                            f"tube.roughness = {p.delta:g} m); use a larger roughness or single_particle.rtol")
+    if status == 1:
+        log.warning("flight at f = %g Hz did not touch down within single_particle.max_time = %g s; "
+                    "d_max is over that window", f, max_time)
     x = ys * np.exp(1j * omega * ts) if record else np.zeros(0, complex)
     return Flight(float(f), True, phi_d, max(float(dm), 0.0), float(tdm), float(tend), int(status), int(ns),
                   int(nrj), ts.copy() if record else np.zeros(0), x)
