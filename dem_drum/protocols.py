@@ -200,7 +200,8 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
     1/√n̄ relative), the end-accumulation index, the ring count/spacing and the amplitude of
     mode ``q_mode`` (rounded to an allowed q in a periodic tube).  When snapshots fall in the
     averaging window, also the averaged normalised transmitted intensity (the seed's
-    observable) and its A_rms.  ``threshold`` × homogeneous level defines "patterned".
+    observable), its A_rms (``intensity_a_rms``) and the homogeneous level of that
+    (``intensity_homogeneous_level``: the last snapshot's beads at uniformly random z).  ``threshold`` × homogeneous level defines "patterned".
     Returns a JSON-ready dict (arrays as lists) with ``steps`` (list of dicts), ``profiles``
     (n_steps × bins, numpy), ``q``/``power`` and ``transitions``.
     """
@@ -255,6 +256,12 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
             inten_profiles.append(ip)
             rec["intensity_a_rms"] = an.a_rms(ip)
             rec["intensity_images"] = int(len(ii))
+            # homogeneous level of the intensity: the same beads (same x, y) at uniformly
+            # random z, one image
+            pos = np.array(snaps["position"][ssegs[i][-1]], dtype=np.float64)
+            pos[:, 2] = np.random.default_rng(12345 + i).uniform(0, L, pos.shape[0])
+            rec["intensity_homogeneous_level"] = an.a_rms(
+                an.transmitted_intensity(pos, radius, R, L, bins, periodic=periodic))
         else:
             inten_profiles.append(None)
         steps.append(rec)
@@ -686,15 +693,17 @@ def transitions_markdown(summary: dict) -> str:
         lines.append("| – | none: the order parameter never crosses the threshold | | | |")
     lines += ["", f"Threshold: relative A_rms > {summary['threshold']:g} × homogeneous (Poisson) level; "
               "end accumulation: |E| > 0.2.", "",
-              "| step | branch | f [Hz] | rows | A_rms/mean | homog. level | q_dom [cm⁻¹] | E | rings |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| step | branch | f [Hz] | rows | A_rms/mean | homog. level | q_dom [cm⁻¹] | E | rings "
+              "| A_rms(I) | homog. A_rms(I) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary["steps"]:
         if not s.get("reached"):
-            lines.append(f"| {s['index']} | {s['branch']} | {s['frequency']:.4g} | 0 | not reached | | | | |")
+            lines.append(f"| {s['index']} | {s['branch']} | {s['frequency']:.4g} | 0 | not reached | | | | | | |")
             continue
         lines.append(f"| {s['index']} | {s['branch']} | {s['frequency']:.4g} | {s['n_rows']} | "
                      f"{s['a_rms_relative']:.4g} | {s['homogeneous_level']:.3g} | {s['q_dominant'] / 100:.3g} | "
-                     f"{s['end_accumulation']:.3f} | {s['ring_count']} |")
+                     f"{s['end_accumulation']:.3f} | {s['ring_count']} | {s.get('intensity_a_rms', math.nan):.4g} | "
+                     f"{s.get('intensity_homogeneous_level', math.nan):.4g} |")
     return "\n".join(lines) + "\n"
 
 
@@ -712,9 +721,8 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
     zc = (np.arange(bins) + 0.5) * L / bins * 100  # cm
     fr = np.array([s["frequency"] for s in st])
     df = np.min(np.diff(np.unique(fr))) if np.unique(fr).size > 1 else 0.1
-    q, P = summary["q"], summary["power"]
     paths = []
-    fig, axes = plt.subplots(2, 2, figsize=(10, 9), sharex="col")
+    fig, axes = plt.subplots(2, 2, figsize=(10, 9))
     for col, br in enumerate(("up", "down")):
         idx = [i for i, s in enumerate(st) if s["branch"] == br and s.get("reached")]
         ax, axs = axes[0, col], axes[1, col]
@@ -723,24 +731,28 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
             continue
         if use_int:
             curves = [np.asarray(summary["intensity_profiles"][i]) - 1.0 for i in idx]
-            ylab = "normalised intensity − 1, offset by f"
+            ylab = "normalised intensity I/I_hom"
         else:
             curves = [prof[i] / np.mean(prof[i]) - 1.0 for i in idx]
-            ylab = "concentration / mean − 1, offset by f"
+            ylab = "concentration / mean"
         amp = max(np.nanmax(np.abs(c)) for c in curves) or 1.0
         scale = 0.9 * df / amp
         for i, c in zip(idx, curves):
             ax.plot(zc, fr[i] + scale * c, lw=0.7)
-        ax.set_title(f"({'ab'[col]}) {'increasing' if br == 'up' else 'decreasing'} f")
-        ax.set_ylabel(f"f [Hz]  ({ylab}; scale {scale:.3g} Hz per unit)")
-        pmax = max(np.nanmax(P[i][1:]) for i in idx) or 1.0
+        ax.set_title(f"({'ab'[col]}) {'increasing' if br == 'up' else 'decreasing'} f: {ylab} − 1,\n"
+                     f"offset by f, {scale:.3g} Hz per unit", fontsize=9)
+        ax.set_ylabel("f [Hz]")
+        ax.set_xlim(0, L * 100)
+        # spectra of the curves shown above (intensity when available, else concentration)
+        q, Pc = an.power_spectrum(np.nan_to_num(np.array(curves)), L)
+        pmax = float(np.nanmax(Pc[:, 1:])) or 1.0
         ps = 1.8 * df / pmax
-        for i in idx:
-            axs.plot(q[1:] / 100, fr[i] + ps * P[i][1:], lw=0.7)
+        for i, Pi in zip(idx, Pc):
+            axs.plot(q[1:] / 100, fr[i] + ps * Pi[1:], lw=0.7)
         axs.axvline(an.SEED_Q_LOW / 100, color="k", ls=":", lw=0.8)
         axs.axvline(an.SEED_Q_HIGH / 100, color="k", ls=":", lw=0.8)
-        axs.set_xlim(0, min(q[-1] / 100, 8.0))
-        axs.set_title(f"({'cd'[col]}) power spectra ({br}); dotted: seed's q_low, q_high")
+        axs.set_xlim(0, min(q[-1], max(800.0, 10 * q[1])) / 100)
+        axs.set_title(f"({'cd'[col]}) power spectra ({br}); dotted: seed's q_low, q_high", fontsize=9)
         axs.set_xlabel("q [cm⁻¹]")
         axs.set_ylabel("f [Hz] (offset power)")
     axes[0, 0].set_xlabel("z [cm]")
@@ -751,7 +763,11 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
     plt.close(fig)
     paths.append(p2)
 
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    has_int = any("intensity_a_rms" in s for s in st)
+    if has_int:
+        fig, (ax, axi) = plt.subplots(1, 2, figsize=(11, 4.5))
+    else:
+        fig, ax = plt.subplots(figsize=(6, 4.5))
     for br, mk in (("up", "^-"), ("down", "v-")):
         idx = [i for i, s in enumerate(st) if s["branch"] == br and s.get("reached")]
         if idx:
@@ -766,9 +782,23 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
         if t["quantity"] == "a_rms_relative":
             ax.axvline(t["f_cross"], color="C0" if t["branch"] == "up" else "C1", lw=0.6, alpha=0.6)
     ax.set_xlabel("f [Hz]")
-    ax.set_ylabel("A_rms / mean (order parameter)")
-    ax.set_title("Fig. 3: amplitude of the pattern")
+    ax.set_ylabel("A_rms / mean of the bead counts")
+    ax.set_title("Fig. 3: amplitude of the pattern (counts)")
     ax.legend(fontsize=8)
+    if has_int:
+        for br, mk in (("up", "^-"), ("down", "v-")):
+            idx = [i for i, s in enumerate(st) if s["branch"] == br and "intensity_a_rms" in s]
+            if idx:
+                axi.plot(fr[idx], [st[i]["intensity_a_rms"] for i in idx], mk, label=br, ms=5)
+        idx = [i for i, s in enumerate(st) if "intensity_homogeneous_level" in s]
+        if idx:
+            order = np.argsort(fr[idx])
+            axi.plot(fr[idx][order], np.array([st[i]["intensity_homogeneous_level"] for i in idx])[order], "k:",
+                     lw=1, label="same beads, random z")
+        axi.set_xlabel("f [Hz]")
+        axi.set_ylabel("A_rms of the normalised intensity")
+        axi.set_title("the seed's observable (synthetic transmitted light)")
+        axi.legend(fontsize=8)
     fig.tight_layout()
     p3 = outdir / f"{prefix}fig3_arms.png"
     fig.savefig(p3, dpi=110)
