@@ -21,6 +21,7 @@ contact:
   tangential_damping_ratio: 0.5          # gamma_t = gamma_n/2
   friction: 0.5
   wall_friction: 0.5
+  lammps_wall_damping: true   # wall uses the pair gamma_n with m_eff = m, as LAMMPS' wall/gran (wall e = 0.861)
 forces:
   contacts: true
   gravity: true
