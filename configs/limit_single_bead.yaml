@@ -14,6 +14,8 @@ bead:
 fluid:
   density: 998.2
   viscosity: 1.0016e-3
+forces:
+  contacts: false         # no bead-bead contacts: no neighbour list/grid is built (the wall stays)
 rotation:
   kind: constant
   frequency: 3.5

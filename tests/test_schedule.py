@@ -106,7 +106,7 @@ def test_spinup_relaxation_exact_against_ode():
     s = sched({"kind": "steps", "steps": [[4.0, 0.3], [3.0, 0.5], [3.6, 0.4]],
                "max_angular_acceleration": 50.0}, spinup=tau)
     # reference: RK4 of dω_f/dt = (ω_w − ω_f)/τ with a fine step
-    h = 1e-5
+    h = 5e-5
     t = 0.0
     wf = s.omega(0.0)
     ts, ref = [0.0], [wf]
