@@ -84,7 +84,23 @@ def fake_run(cfg, out_path, *, resume=False, overwrite=False, arch="cpu", progre
         d = g.create_dataset("profile", data=prof)
         d.attrs["bin_edges"] = np.linspace(0, L, bins + 1)
         d.attrs["length"] = L
-        fh.create_group("snapshots")
+        sg = fh.create_group("snapshots")
+        if cfg.rotation.kind == "steps":  # beads on the wall, z drawn from the row's profile
+            every = max(1, int(round(cfg.output.snapshot_cadence / cfg.output.cadence)))
+            rows = np.arange(0, n, every)
+            nb = 20000
+            pos = np.empty((rows.size, nb, 3), np.float32)
+            for k, i in enumerate(rows):
+                pk = prof[i] / prof[i].sum()
+                b = rng.choice(bins, nb, p=pk)
+                phi = rng.uniform(0, 2 * np.pi, nb)
+                rho = cfg.tube.radius - cfg.bead.radius
+                pos[k] = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), (b + rng.uniform(0, 1, nb)) * L / bins])
+            sg["t"] = t[rows]
+            sg["step"] = rows.astype(np.int64)
+            sg["position"] = pos
+            sg["velocity"] = np.zeros_like(pos)
+            sg["radius"] = np.full(nb, cfg.bead.radius)
     return Path(out_path)
 
 
@@ -95,7 +111,7 @@ def _yaml(cfg):
 
 
 def base_cfg(**over):
-    d = {"tube": {"length": 0.4, "periodic": False}, "output": {"cadence": 0.1, "bins": 128},
+    d = {"tube": {"length": 0.4, "periodic": False}, "output": {"cadence": 0.1, "bins": 128, "snapshot_cadence": 0.4},
          "time": {"duration": 1.0}}
     cfg = config_from_dict(d)
     return cfg.replace(**over) if over else cfg
@@ -197,6 +213,13 @@ def test_run_sweep_with_fake_dem(tmp_path):
             assert abs(st["q_dominant"] - an.SEED_Q_LOW) < 0.2 * 2 * np.pi / 0.4
     ends = [st for st in steps if st["end_accumulation"] > 0.5]
     assert ends and all(st["branch"] == "down" and st["frequency"] < F_END for st in ends)
+    # the seed's observable from the snapshots: rings darken the synthetic transmitted light
+    for st in steps:
+        assert st["intensity_images"] >= 1
+        if st["patterned"]:
+            assert st["intensity_a_rms"] > 2 * st["intensity_homogeneous_level"]
+        else:
+            assert st["intensity_a_rms"] < 1.5 * st["intensity_homogeneous_level"]
     js = json.loads((tmp_path / "sweep_summary.json").read_text())
     assert js["steps"][0]["frequency"] == 2.6
     with h5py.File(tmp_path / "sweep_summary.h5") as fh:
