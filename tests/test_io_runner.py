@@ -223,6 +223,14 @@ def test_resume_refuses_a_different_config(tmp_path):
         run(scene(duration=0.01, **{"rotation.final_frequency": 3.2}), out, resume=True, engine_factory=fake)
     with pytest.raises(InputError, match="not found"):
         run(scene(), tmp_path / "none.h5", resume=True, engine_factory=fake)
+    with pytest.raises(InputError, match="beyond time.duration"):
+        run(scene(duration=0.002), out, resume=True, engine_factory=fake)
+    # resuming a finished run with the same duration changes nothing
+    before = dio.read_output(out)["timeseries"]
+    run(scene(duration=0.005), out, resume=True, engine_factory=fake)
+    after = dio.read_output(out)
+    assert after["attrs"]["complete"] is True
+    assert all(np.array_equal(before[k], after["timeseries"][k]) for k in before)
     # output cadences and the duration may change
     assert config_differences(scene(), scene(duration=9.0, **{"output.cadence": 0.002})) == []
     assert config_differences(scene(), scene(**{"output.bins": 32})) == ["output.bins"]

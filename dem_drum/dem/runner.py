@@ -154,8 +154,11 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         eng = factory(cfg, n, arch, debug)
         if not math.isclose(eng.dt, ck["dt"], rel_tol=0, abs_tol=0):
             raise InputError(f"{ckpt}: the engine's time step {eng.dt!r} differs from the checkpoint's {ck['dt']!r}")
-        eng.set_state(state)
         step0 = ck["step"]
+        if step0 > int(round(cfg.time.duration / eng.dt)):
+            raise InputError(f"{ckpt}: the checkpoint (t = {ck['t']:.6g} s) is beyond time.duration = "
+                             f"{cfg.time.duration:g} s; nothing to resume")
+        eng.set_state(state)
         dt = eng.dt
         writer = OutputWriter(out, mode="append", truncate_step=step0)
         # rows that only existed because the previous run ended off-cadence
