@@ -39,6 +39,8 @@ def main(argv=None) -> int:
     p.add_argument("-v", "--verbose", action="count", default=0)
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose + 1, 2), format="%(levelname)s %(message)s")
+    if args.verbose < 2:  # Dask's own INFO chatter only with -vv
+        logging.getLogger("distributed").setLevel(logging.WARNING)
     from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError, InputError
     from dem_drum.protocols import load_run_fn, require_dask, run_quench
