@@ -162,7 +162,8 @@ class SingleParticle:
 
     ``f_min``/``f_max``/``n_frequencies``: the d_max(f) scan [Hz] that brackets f_c;
     ``method``: ``dopri5`` (numba Dormand–Prince, the default, chosen by
-    scripts/work_precision.py) or scipy's ``radau``, ``bdf``, ``lsoda``, ``dop853``, ``rk45``;
+    scripts/work_precision.py), ``etd4`` (numba exponential ETDRK4) or scipy's ``radau``,
+    ``bdf``, ``lsoda``, ``dop853``, ``rk45``;
     ``rtol``: local error relative to the gap (position, clipped to [δ, r]) and Stokes velocity (slip);
     ``plot_frequencies``: the trajectories of Fig. 6a; ``max_time``: longest flight [s]."""
 
@@ -179,8 +180,8 @@ class SingleParticle:
         _positive(self.f_max, f"{p}.f_max")
         _require(self.f_max > self.f_min, f"{p}.f_max", "must exceed single_particle.f_min")
         _require(3 <= self.n_frequencies <= 100000, f"{p}.n_frequencies", "must be between 3 and 100000")
-        _require(self.method in ("dopri5", "radau", "bdf", "lsoda", "dop853", "rk45"), f"{p}.method",
-                 f"unknown method {self.method!r} (known: dopri5, radau, bdf, lsoda, dop853, rk45)")
+        _require(self.method in ("dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45"), f"{p}.method",
+                 f"unknown method {self.method!r} (known: dopri5, etd4, radau, bdf, lsoda, dop853, rk45)")
         _positive(self.rtol, f"{p}.rtol")
         _require(self.rtol < 1e-2, f"{p}.rtol", "must be below 1e-2")
         _positive(self.max_time, f"{p}.max_time")

@@ -97,8 +97,8 @@ __all__ = [
     "METHODS",
 ]
 
-#: integrators: numba Dormand–Prince (default) and scipy's solve_ivp methods (cross-checks)
-METHODS = ("dopri5", "radau", "bdf", "lsoda", "dop853", "rk45")
+#: integrators: numba Dormand–Prince (default), numba exponential ETDRK4, scipy's solve_ivp methods
+METHODS = ("dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45")
 
 
 @dataclass(frozen=True)
@@ -272,6 +272,59 @@ def _accel_d(t, D, w, y0, Rt, r, delta, beta, kst, omega, g):
 
 
 @numba.njit(cache=True)
+def _step_events(t, h, y, w, a, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed):
+    """Bookkeeping after an accepted step [t, t + h] from (y, w, a) to (yn, wn, an), positions
+    as displacements from y0: the apex (radial velocity − → +, located by bisection on the
+    quintic Hermite interpolant) updates d_max; touchdown (|y| back to R̃ once the bead has been
+    inside by more than ``eta_arm``) or a grazing exit ends the flight.
+    Returns (d_max, t_dmax, armed, event, t_end, p_end), event 0 none, 1 touchdown, 2 grazing."""
+    rv0 = _radial_velocity(y0 + y, w)
+    rv1 = _radial_velocity(y0 + yn, wn)
+    if rv0 < 0.0 and rv1 >= 0.0:  # apex: min |y| inside this step
+        lo = 0.0
+        hi = 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
+            if _radial_velocity(y0 + pm, vm) < 0.0:
+                lo = mid
+            else:
+                hi = mid
+        pm, vm = _hermite5(0.5 * (lo + hi), h, y, w, a, yn, wn, an)
+        dm = delta + _inside(pm, y0, Rt)
+        if dm > d_max:
+            d_max = dm
+            t_dmax = t + 0.5 * (lo + hi) * h
+    sn = _inside(yn, y0, Rt)
+    dn = delta + sn
+    if dn > d_max:
+        d_max = dn
+        t_dmax = t + h
+    if not armed and sn > eta_arm:
+        armed = True
+    event = 0
+    if armed and sn <= 0.0:
+        event = 1
+    elif (not armed) and sn < -1e-3 * r:
+        event = 2
+    t_end = t + h
+    p_end = yn
+    if event > 0:
+        lo = 0.0
+        hi = 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
+            if _inside(pm, y0, Rt) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        t_end = t + hi * h
+        p_end, vm = _hermite5(hi, h, y, w, a, yn, wn, an)
+    return d_max, t_dmax, armed, event, t_end, p_end
+
+
+@numba.njit(cache=True)
 def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_steps,
                    rec_t, rec_y):
     """Integrate one flight.  Returns (status, d_max, t_dmax, t_end, n_steps, n_rejected, n_rec).
@@ -372,53 +425,14 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
             continue
         # accepted step [t, t + h]
         n_steps += 1
-        rv0 = _radial_velocity(y0 + y, w)
-        rv1 = _radial_velocity(y0 + yn, wn)
-        if rv0 < 0.0 and rv1 >= 0.0:  # apex: min |y| inside this step
-            lo = 0.0
-            hi = 1.0
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
-                if _radial_velocity(y0 + pm, vm) < 0.0:
-                    lo = mid
-                else:
-                    hi = mid
-            pm, vm = _hermite5(0.5 * (lo + hi), h, y, w, a, yn, wn, an)
-            dm = delta + _inside(pm, y0, Rt)
-            if dm > d_max:
-                d_max = dm
-                t_dmax = t + 0.5 * (lo + hi) * h
-        sn = _inside(yn, y0, Rt)
-        dn = delta + sn
-        if dn > d_max:
-            d_max = dn
-            t_dmax = t + h
-        if not armed and sn > eta_arm:
-            armed = True
-        touched = False
-        grazing = False
-        if armed and sn <= 0.0:
-            touched = True
-        elif (not armed) and sn < -1e-3 * r:
-            grazing = True
-        if touched or grazing:
-            lo = 0.0
-            hi = 1.0
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                pm, vm = _hermite5(mid, h, y, w, a, yn, wn, an)
-                if _inside(pm, y0, Rt) > 0.0:
-                    lo = mid
-                else:
-                    hi = mid
-            t_end = t + hi * h
-            pm, vm = _hermite5(hi, h, y, w, a, yn, wn, an)
+        d_max, t_dmax, armed, event, t_end, p_end = _step_events(
+            t, h, y, w, a, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed)
+        if event > 0:
             if nrec_max > 0 and n_rec < nrec_max:
                 rec_t[n_rec] = t_end
-                rec_y[n_rec] = y0 + pm
+                rec_y[n_rec] = y0 + p_end
                 n_rec += 1
-            status = 0 if touched else 4
+            status = 0 if event == 1 else 4
             return status, d_max, t_dmax, t_end, n_steps, n_rej, n_rec
         t = t + h
         y = yn
@@ -431,6 +445,167 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
         fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
         if fac > 5.0:
             fac = 5.0
+        if fac < 0.2:
+            fac = 0.2
+        h *= fac
+    return status, d_max, t_dmax, t, n_steps, n_rej, n_rec
+
+
+# --------------------------------------------------------------------------------------------
+# numba exponential integrator (ETDRK4) in the co-rotating frame
+# --------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _phi123(z):
+    """φ1(z) = (e^z − 1)/z, φ2 = (e^z − 1 − z)/z², φ3 = (e^z − 1 − z − z²/2)/z³ for complex z
+    (Taylor series Σ z^j/(j+k)! for |z| < 1, closed forms otherwise)."""
+    if abs(z) < 1.0:
+        p1 = 0.0j
+        p2 = 0.0j
+        p3 = 0.0j
+        term = 1.0 + 0.0j  # z^j / j!
+        fact = 1.0
+        for j in range(30):
+            # z^j/(j+1)!, z^j/(j+2)!, z^j/(j+3)!
+            p1 += term / (j + 1)
+            p2 += term / ((j + 1) * (j + 2))
+            p3 += term / ((j + 1) * (j + 2) * (j + 3))
+            term = term * z / (j + 1)
+        return p1, p2, p3
+    ez = np.exp(z)
+    p1 = (ez - 1.0) / z
+    p2 = (ez - 1.0 - z) / (z * z)
+    p3 = (ez - 1.0 - z - 0.5 * z * z) / (z * z * z)
+    return p1, p2, p3
+
+
+@numba.njit(cache=True)
+def _etd4_step(t, h, D, w, a, y0, Rt, r, delta, beta, kst, omega, g):
+    """One ETDRK4 step (Cox & Matthews, J. Comput. Phys. 176, 430 (2002)) of
+    ẇ = L w + N, L = −(k(D_n) + 2iω) frozen at the step start, N = ẇ − L w (the change of k
+    along the step, and the forcing); Ḋ = w with L = 0, i.e. classical RK4.  ``a`` is ẇ at the
+    start.  Returns (D, w) at t + h."""
+    gap = delta + _inside(D, y0, Rt)
+    if gap < delta:
+        gap = delta
+    L = -(kst * brenner_factor_nb(gap, r) + 2j * omega)
+    z = L * h
+    E = np.exp(z)
+    E2 = np.exp(0.5 * z)
+    q1, q2, q3 = _phi123(0.5 * z)
+    Q = 0.5 * h * q1
+    p1, p2, p3 = _phi123(z)
+    f1 = h * (p1 - 3.0 * p2 + 4.0 * p3)
+    f2 = h * (p2 - 2.0 * p3)
+    f3 = h * (-p2 + 4.0 * p3)
+    Nu = a - L * w
+    Da = D + 0.5 * h * w
+    wa = E2 * w + Q * Nu
+    Na = _accel_d(t + 0.5 * h, Da, wa, y0, Rt, r, delta, beta, kst, omega, g) - L * wa
+    Db = D + 0.5 * h * wa
+    wb = E2 * w + Q * Na
+    Nb = _accel_d(t + 0.5 * h, Db, wb, y0, Rt, r, delta, beta, kst, omega, g) - L * wb
+    Dc = Da + 0.5 * h * (2.0 * wb - w)
+    wc = E2 * wa + Q * (2.0 * Nb - Nu)
+    Nc = _accel_d(t + h, Dc, wc, y0, Rt, r, delta, beta, kst, omega, g) - L * wc
+    Dn = D + h / 6.0 * (w + 2.0 * wa + 2.0 * wb + wc)
+    wn = E * w + f1 * Nu + 2.0 * f2 * (Na + Nb) + f3 * Nc
+    return Dn, wn
+
+
+@numba.njit(cache=True)
+def _flight_etd4(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_steps, rec_t, rec_y):
+    """As :func:`_flight_dopri5` with the exponential integrator: the drag's linear part is
+    integrated exactly, so the step is limited by accuracy, not by the 1/k ≈ 80 µs stability
+    limit of explicit methods.  Error control by step doubling (local error ≈ (u_h/2 − u_h)/15);
+    the two half steps are kept."""
+    Rt = R - r - delta
+    eta_arm = max(1e-12 * r, 100.0 * rtol * delta)
+    y0 = Rt * np.exp(1j * phi_d)
+    y = 0.0 + 0.0j
+    w = 0.0 + 0.0j
+    t = 0.0
+    a = _accel_d(t, y, w, y0, Rt, r, delta, beta, kst, omega, g)
+    vs = beta * g / kst
+    if vs < 1e-3 * omega * r:
+        vs = 1e-3 * omega * r
+    sw = rtol * vs
+    h = 1e-5
+    d_max = delta
+    t_dmax = 0.0
+    armed = False
+    n_rec = 0
+    nrec_max = rec_t.shape[0]
+    if nrec_max > 0:
+        rec_t[0] = t
+        rec_y[0] = y0 + y
+        n_rec = 1
+    n_steps = 0
+    n_rej = 0
+    status = 1
+    while t < max_time:
+        if n_steps >= max_steps:
+            status = 2
+            break
+        if t + h > max_time:
+            h = max_time - t
+        yf, wf = _etd4_step(t, h, y, w, a, y0, Rt, r, delta, beta, kst, omega, g)
+        ym, wm = _etd4_step(t, 0.5 * h, y, w, a, y0, Rt, r, delta, beta, kst, omega, g)
+        am = _accel_d(t + 0.5 * h, ym, wm, y0, Rt, r, delta, beta, kst, omega, g)
+        yn, wn = _etd4_step(t + 0.5 * h, 0.5 * h, ym, wm, am, y0, Rt, r, delta, beta, kst, omega, g)
+        ey = (yn - yf) / 15.0
+        ew = (wn - wf) / 15.0
+        gap = delta + _inside(y, y0, Rt)
+        if gap < delta:
+            gap = delta
+        if gap > r:
+            gap = r
+        sy = rtol * gap
+        err = math.sqrt(0.25 * ((ey.real / sy) ** 2 + (ey.imag / sy) ** 2 + (ew.real / sw) ** 2 + (ew.imag / sw) ** 2))
+        if not (math.isfinite(err) and math.isfinite(yn.real) and math.isfinite(yn.imag)):
+            if h > 1e-15:
+                h *= 0.1
+                n_rej += 1
+                continue
+            status = 3
+            break
+        if err > 1.0:
+            n_rej += 1
+            fac = 0.9 * err ** -0.2
+            if fac < 0.1:
+                fac = 0.1
+            h *= fac
+            if h < 1e-15:
+                status = 3
+                break
+            continue
+        n_steps += 1
+        an = _accel_d(t + h, yn, wn, y0, Rt, r, delta, beta, kst, omega, g)
+        hh = 0.5 * h
+        d_max, t_dmax, armed, event, t_end, p_end = _step_events(
+            t, hh, y, w, a, ym, wm, am, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed)
+        if event == 0:
+            d_max, t_dmax, armed, event, t_end, p_end = _step_events(
+                t + hh, hh, ym, wm, am, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed)
+        if event > 0:
+            if nrec_max > 0 and n_rec < nrec_max:
+                rec_t[n_rec] = t_end
+                rec_y[n_rec] = y0 + p_end
+                n_rec += 1
+            status = 0 if event == 1 else 4
+            return status, d_max, t_dmax, t_end, n_steps, n_rej, n_rec
+        t = t + h
+        y = yn
+        w = wn
+        a = an
+        if nrec_max > 0 and n_rec < nrec_max:
+            rec_t[n_rec] = t
+            rec_y[n_rec] = y0 + y
+            n_rec += 1
+        fac = 0.9 * err ** -0.2 if err > 1e-10 else 4.0
+        if fac > 4.0:
+            fac = 4.0
         if fac < 0.2:
             fac = 0.2
         h *= fac
@@ -550,11 +725,12 @@ def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_
     if phi_d is None or f == 0.0 or p.g == 0.0:
         return Flight(f, False, phi_d, 0.0, 0.0, 0.0, 0, 0, 0)
     omega = 2.0 * math.pi * f
-    if method == "dopri5":
+    if method in ("dopri5", "etd4"):
         nrec = max_record if record else 0
         rec_t = np.zeros(nrec)
         rec_y = np.zeros(nrec, dtype=np.complex128)
-        status, dm, tdm, tend, ns, nrj, nr = _flight_dopri5(p.R, p.r, p.delta, p.beta, p.k_stokes, omega, p.g,
+        integrate = _flight_dopri5 if method == "dopri5" else _flight_etd4
+        status, dm, tdm, tend, ns, nrj, nr = integrate(p.R, p.r, p.delta, p.beta, p.k_stokes, omega, p.g,
                                                               phi_d, rtol, max_time, max_steps, rec_t, rec_y)
         ts, ys = rec_t[:nr], rec_y[:nr]
     else:

@@ -36,14 +36,16 @@ BRACKET = (3.5, 3.7)
 
 CASES = {
     "dopri5": (1e-4, 1e-6, 1e-8, 1e-10),
+    "etd4": (1e-4, 1e-6, 1e-8, 1e-10),
     "dop853": (1e-4, 1e-6, 1e-8, 1e-10),
     "lsoda": (1e-4, 1e-6, 1e-8, 1e-10),
     "radau": (1e-4, 1e-6, 1e-8),
 }
 # scipy BDF is left out: at δ = 1 nm one flight took 156 s at rtol 1e-4 (Python-level Newton)
-QUICK = {"dopri5": (1e-5, 1e-8), "dop853": (1e-6,), "lsoda": (1e-6,), "radau": (1e-5,)}
+QUICK = {"dopri5": (1e-5, 1e-8), "etd4": (1e-6,), "dop853": (1e-6,), "lsoda": (1e-6,), "radau": (1e-5,)}
 LABEL = {
     "dopri5": "numba Dormand–Prince 5(4) (this package)",
+    "etd4": "numba exponential ETDRK4 (this package)",
     "dop853": "scipy DOP853 (explicit 8th order)",
     "lsoda": "scipy LSODA (Adams/BDF switching)",
     "radau": "scipy Radau IIA (implicit, 5th order)",
@@ -56,17 +58,28 @@ def f_c(p, method, rtol):
     return brentq(lambda f: d_max(p, f, method=method, rtol=rtol) - target, *BRACKET, xtol=1e-11, rtol=1e-14)
 
 
+def timed(fn, budget=0.5, reps=5):
+    """(result, wall time): the minimum over up to ``reps`` repeats while the total stays under
+    ``budget`` seconds — the machine is shared, the minimum is the least disturbed run."""
+    best = None
+    total = 0.0
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        res = fn()
+        dt = time.perf_counter() - t0
+        best = dt if best is None else min(best, dt)
+        total += dt
+        if total > budget:
+            break
+    return res, best
+
+
 def measure(p, p_stiff, method, rtol, ref):
-    t0 = time.perf_counter()
-    dms = [d_max(p, f, method=method, rtol=rtol) for f in FREQS]
-    t_flight = (time.perf_counter() - t0) / len(FREQS)
+    dms, t_all = timed(lambda: [d_max(p, f, method=method, rtol=rtol) for f in FREQS])
+    t_flight = t_all / len(FREQS)
     steps = flight(p, 3.6, method=method, rtol=rtol).n_steps
-    t0 = time.perf_counter()
-    fc = f_c(p, method, rtol)
-    t_fc = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    dm_stiff = d_max(p_stiff, F_STIFF, method=method, rtol=rtol)
-    t_stiff = time.perf_counter() - t0
+    fc, t_fc = timed(lambda: f_c(p, method, rtol))
+    dm_stiff, t_stiff = timed(lambda: d_max(p_stiff, F_STIFF, method=method, rtol=rtol))
     return {
         "method": method,
         "rtol": rtol,
@@ -94,6 +107,7 @@ def main(argv=None):
     p_stiff = p.replace(delta=1e-9)
 
     d_max(p, 3.6)  # compile / load the numba cache outside the timings
+    d_max(p, 3.6, method="etd4")
     t0 = time.perf_counter()
     ref_m, ref_rtol = "dopri5", 1e-12
     ref = {

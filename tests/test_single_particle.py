@@ -237,3 +237,28 @@ def test_bad_parameters_are_clear_errors(p):
         flight(p, 3.6, method="euler")
     with pytest.raises(DemDrumError):
         flight(p, 3.6, rtol=0.5)
+
+
+def test_exponential_integrator_agrees(p):
+    ref = d_max(p, 3.6, rtol=1e-11)
+    assert d_max(p, 3.6, method="etd4", rtol=1e-9) == pytest.approx(ref, rel=1e-6)
+    q = p.replace(delta=1e-9)
+    fl = flight(q, 3.6, method="etd4", rtol=1e-8)
+    assert fl.status == 0 and fl.n_steps < 20_000  # not bound by the 1/k ≈ 80 ns stability limit
+    assert fl.d_max == pytest.approx(d_max(q, 3.6, rtol=1e-10), rel=1e-3)
+
+
+def test_phi_functions_match_their_definitions():
+    from math import factorial
+
+    from dem_drum.single_particle import _phi123
+
+    for z in (0.999 + 0.0j, 1.001 + 0.0j, -0.7 + 0.7j, -0.71 - 0.71j, -3.0 + 40.0j, -50.0 + 3.0j, 1e-8 + 0j):
+        got = _phi123(z)
+        # φ_k(z) = Σ_j z^j/(j+k)!, summed far enough
+        want = [sum(z**j / factorial(j + k) for j in range(60)) if abs(z) < 5 else None for k in (1, 2, 3)]
+        if abs(z) >= 5:
+            ez = np.exp(z)
+            want = [(ez - 1) / z, (ez - 1 - z) / z**2, (ez - 1 - z - z * z / 2) / z**3]
+        for g_, w_ in zip(got, want):
+            assert abs(g_ - w_) <= 1e-13 * abs(w_)
