@@ -381,7 +381,7 @@ def _xdmf(h5name: str, times: np.ndarray, n: int) -> str:
     grids = []
     for i, t in enumerate(times):
         def slab(ds):
-            return (f'<DataItem ItemType="HyperSlab" Dimensions="{n} 3" Type="HyperSlab">'
+            return (f'<DataItem ItemType="HyperSlab" Dimensions="1 {n} 3" Type="HyperSlab">'
                     f'<DataItem Dimensions="3 3" Format="XML">{i} 0 0 1 1 1 1 {n} 3</DataItem>'
                     f'<DataItem Dimensions="{len(times)} {n} 3" NumberType="Float" Precision="4" Format="HDF">'
                     f'{h5name}:/snapshots/{ds}</DataItem></DataItem>')
