@@ -827,11 +827,13 @@ def plot_quench(runs: Sequence[dict], qsum: dict, outdir, prefix: str = "") -> l
             tw = np.linspace(fit["t_start"], fit["t_end"], 50)
             ax.plot(tw, fit["A0"] * np.exp(fit["sigma"] * tw), "r-", lw=1.2)
             title += f": σ = {fit['sigma']:.3g} ± {fit['sigma_err']:.2g} s⁻¹" + ("" if fit["significant"] else " (n.s.)")
+        if fit and fit["significant"]:
             ins = ax.inset_axes([0.12, 0.52, 0.4, 0.4])
             w = (t >= fit["t_start"]) & (t <= fit["t_end"])
             ins.semilogy(t[w], A[w], ".", ms=1.5)
             ins.semilogy(tw, fit["A0"] * np.exp(fit["sigma"] * tw), "r-", lw=1)
             ins.tick_params(labelsize=6)
+            ins.set_title("fit window, semi-log", fontsize=6)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("t after quench [s]")
         ax.set_ylabel(f"A(q = {r['q'] / 100:.3g} cm⁻¹) / mean")

@@ -427,3 +427,25 @@ def test_analyze_command_bad_files(tmp_path, capsys):
     assert "version" in capsys.readouterr().err
     write_fake_output(tmp_path / "ok.h5", prof * 10, [0, 1, 2], [1, 1, 1])
     assert main(["analyze", str(tmp_path / "ok.h5"), "--rebin", "3"]) == 2
+
+
+def test_analyze_command_quench_run(tmp_path, capsys):
+    """A quench run whose q_low mode grows at σ = 0.3 s⁻¹ after t_q = 1 s."""
+    import yaml
+
+    from dem_drum.cli import main
+
+    rng = np.random.default_rng(1)
+    t = np.round(np.arange(0, 16.0001, 0.1), 10)
+    zc = (np.arange(256) + 0.5) * L / 256
+    amp = 0.005 * np.exp(0.3 * np.clip(t - 1.0, 0, None))
+    amp = amp / (1 + (amp / 0.5) ** 4) ** 0.25
+    prof = rng.poisson(2000 * (1 + amp[:, None] * np.cos(2 * np.pi * 9 * zc / L)[None, :]))
+    cy = yaml.safe_dump({"rotation": {"kind": "quench", "frequency": 4.0, "final_frequency": 3.5,
+                                      "quench_time": 1.0}, "time": {"duration": 16.0}})
+    write_fake_output(tmp_path / "q.h5", prof, t, np.where(t < 1, 4.0, 3.5), config_yaml=cy)
+    assert main(["analyze", str(tmp_path / "q.h5"), "--json", "--q", str(2 * np.pi * 9 / L)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    fit = res["quench"]["fit"]
+    assert fit["significant"] and abs(fit["sigma"] - 0.3) < max(4 * fit["sigma_err"], 0.015)
+    assert fit["t_start"] >= 0 and fit["t_end"] < 14  # saturation (A = 0.5 from ≈ 13.6 s) excluded
