@@ -51,6 +51,7 @@ __all__ = [
     "quench_jobs",
     "is_complete",
     "mark_complete",
+    "stored_config_differences",
     "run_jobs",
     "quench_run_analysis",
     "quench_summary",
@@ -215,6 +216,9 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
     periodic = an.output_periodic(data)
     t = np.asarray(ts["t"], dtype=np.float64)
     prof = np.asarray(ts["profile"], dtype=np.float64)
+    _check_rebin(rebin, prof.shape[1])
+    if not (threshold > 0):
+        raise InputError(f"--threshold: must be positive, got {threshold!r}")
     if rebin > 1:
         prof = an.rebin_profile(prof, rebin)
     bins = prof.shape[1]
@@ -280,6 +284,11 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
         "intensity_profiles": inten_profiles if any(x is not None for x in inten_profiles) else None,
         "transitions": trans,
     }
+
+
+def _check_rebin(rebin: int, bins: int) -> None:
+    if int(rebin) != rebin or rebin < 1 or bins % rebin:
+        raise InputError(f"--rebin {rebin}: must be a positive integer dividing the {bins} profile bins")
 
 
 def transition_frequencies(freqs: Sequence[float], order_parameter: Sequence[float], branch: Sequence[str],
@@ -400,6 +409,46 @@ def is_complete(path) -> bool:
         return False
 
 
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict):
+            out.update(_flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def stored_config_differences(path, cfg: Config) -> Optional[list]:
+    """Dotted keys where the config stored in output ``path`` (root attribute ``config_yaml``)
+    differs from ``cfg``; [] when identical, None when the stored config cannot be read."""
+    import h5py
+    import yaml
+
+    from .config import config_from_dict
+
+    try:
+        with h5py.File(os.fspath(path), "r") as fh:
+            text = an._decode(fh.attrs.get("config_yaml"))
+        old = config_from_dict(yaml.safe_load(text))
+    except Exception:  # noqa: BLE001 - unreadable or foreign: treat as unknown
+        return None
+    fa, fb = _flatten(old.to_dict()), _flatten(cfg.to_dict())
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
+
+
+def _reusable(job: "Job", overwrite: bool) -> Optional[str]:
+    """For a complete output: None if it can be reused (same config), else the reason it
+    cannot (raises nothing); with ``overwrite`` a differing output is simply rerun."""
+    diff = stored_config_differences(job.out_path, job.cfg)
+    if diff == []:
+        return None
+    shown = "unreadable stored config" if diff is None else "differs in: " + ", ".join(diff[:5]) + (
+        " …" if len(diff) > 5 else "")
+    return f"{job.out_path} exists from another run ({shown}); give --overwrite or another -o"
+
+
 def mark_complete(path) -> None:
     """Set the root attribute ``complete = True`` (if the runner did not)."""
     import h5py
@@ -408,7 +457,7 @@ def mark_complete(path) -> None:
         fh.attrs["complete"] = True
 
 
-def _execute(run_fn: Callable, job: Job, arch: str) -> JobResult:
+def _execute(run_fn: Callable, job: Job, arch: str, overwrite: bool = False) -> JobResult:
     """Run one job (in a Dask worker or in-process); exceptions become a failed JobResult
     so that one run cannot lose the others."""
     t0 = time.time()
@@ -423,7 +472,7 @@ def _execute(run_fn: Callable, job: Job, arch: str) -> JobResult:
                 return p.with_name(p.stem + ".ckpt.h5")
         ckpt = checkpoint_path(path)
         exists = os.path.exists(path)
-        resume = exists and os.path.exists(ckpt)
+        resume = exists and os.path.exists(ckpt) and not overwrite
         run_fn(job.cfg, path, resume=resume, overwrite=exists and not resume, arch=arch, progress=False)
         if not os.path.isfile(path):
             raise DemDrumError(f"the run function returned but {path} does not exist")
@@ -449,10 +498,12 @@ def require_dask():
 
 def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] = None,
              n_workers: Optional[int] = None, processes: bool = True, serial: bool = False,
-             arch: str = "cpu", on_result: Optional[Callable] = None) -> list:
+             arch: str = "cpu", on_result: Optional[Callable] = None, overwrite: bool = False) -> list:
     """Run independent jobs; returns one :class:`JobResult` per job, in the jobs' order.
 
-    Finished jobs (:func:`is_complete`) are skipped without starting anything.  The rest
+    Finished jobs (:func:`is_complete`, with the same stored config) are skipped without
+    starting anything; a complete output of a *different* config is reported ``failed``
+    (never silently reused or overwritten) unless ``overwrite``, which reruns it.  The rest
     run through Dask distributed: on the scheduler at ``scheduler`` (an address such as
     ``tcp://host:8786``) when given, else on a LocalCluster of ``n_workers`` workers (default:
     min(jobs, CPU count)), one thread each, in separate processes unless ``processes=False``
@@ -466,9 +517,16 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
     todo = []
     for j in jobs:
         if is_complete(j.out_path):
-            r = JobResult(j.name, j.out_path, "skipped", None, 0.0, dict(j.meta))
+            why = _reusable(j, overwrite)
+            if why is None:
+                r = JobResult(j.name, j.out_path, "skipped", None, 0.0, dict(j.meta))
+                log.info("%s: complete, skipped", j.name)
+            elif overwrite:
+                todo.append(j)
+                continue
+            else:
+                r = JobResult(j.name, j.out_path, "failed", why, 0.0, dict(j.meta))
             results[j.name] = r
-            log.info("%s: complete, skipped", j.name)
             if on_result:
                 on_result(r)
         else:
@@ -477,7 +535,7 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
         raise InputError("job names must be unique")
     if todo and serial:
         for j in todo:
-            r = _execute(run_fn, j, arch)
+            r = _execute(run_fn, j, arch, overwrite)
             results[j.name] = r
             if on_result:
                 on_result(r)
@@ -502,7 +560,7 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
         try:
             futs = {}
             for j in todo:
-                fut = client.submit(_execute, run_fn, j, arch, key=f"dem_drum-{j.name}-{os.getpid()}-{time.time_ns()}",
+                fut = client.submit(_execute, run_fn, j, arch, overwrite, key=f"dem_drum-{j.name}-{os.getpid()}-{time.time_ns()}",
                                     pure=False, retries=0)
                 futs[fut.key] = (fut, j)
             for fut in distributed.as_completed([v[0] for v in futs.values()]):
@@ -569,6 +627,7 @@ def quench_run_analysis(data: dict, *, q_mode: float = an.SEED_Q_LOW, rebin: int
     F = final_frequency if final_frequency is not None else (cfg.rotation.final_frequency if cfg else math.nan)
     t = np.asarray(ts["t"], dtype=np.float64)
     prof = np.asarray(ts["profile"], dtype=np.float64)
+    _check_rebin(rebin, prof.shape[1])
     if rebin > 1:
         prof = an.rebin_profile(prof, rebin)
     q = an.nearest_allowed_q(q_mode, L, periodic)
@@ -915,10 +974,11 @@ def _prepare_outdir(outdir) -> Path:
 def run_sweep(cfg: Config, f_from: float, f_to: float, df: float, wait: float, outdir, *, average: float = 0.8,
               order: str = "up-down", run_fn: Optional[Callable] = None, arch: str = "cpu", rebin: int = 1,
               threshold: float = 3.0, q_mode: float = an.SEED_Q_LOW, plots: bool = True,
-              progress: bool = False) -> dict:
+              progress: bool = False, overwrite: bool = False) -> dict:
     """The whole sweep: plan → ONE DEM run (``outdir/sweep.h5``; skipped when already
     complete, resumed from its checkpoint when incomplete) → per-step summary
-    (``sweep_summary.json``/``.h5``, ``transitions.md``) → Figs. 2 and 3 (PNG).
+    (``sweep_summary.json``/``.h5``, ``transitions.md``) → Figs. 2 and 3 (PNG).  A complete
+    ``sweep.h5`` of a different config is an InputError unless ``overwrite``.
     Returns the summary (without the big arrays) plus the output paths."""
     plan = sweep_plan(f_from, f_to, df, wait, order)
     if not (average > 0) or average > wait:
@@ -929,11 +989,15 @@ def run_sweep(cfg: Config, f_from: float, f_to: float, df: float, wait: float, o
     scfg = sweep_config(cfg, plan)
     outdir = _prepare_outdir(outdir)
     out = outdir / "sweep.h5"
-    if is_complete(out):
-        log.info("%s is complete: analysing it without rerunning", out)
+    job = Job("sweep", scfg, str(out))
+    why = _reusable(job, overwrite) if is_complete(out) else "incomplete"
+    if why is None:
+        log.info("%s is complete (same config): analysing it without rerunning", out)
     else:
+        if is_complete(out) and not overwrite:
+            raise InputError(why)
         fn = run_fn or default_run_fn()
-        r = _execute(fn, Job("sweep", scfg, str(out)), arch)
+        r = _execute(fn, job, arch, overwrite)
         if r.status != "done":
             raise DemDrumError(f"sweep run failed: {r.error}")
     data = an.read_output(out)
@@ -954,7 +1018,8 @@ def run_sweep(cfg: Config, f_from: float, f_to: float, df: float, wait: float, o
 def run_quench(cfg: Config, f_from: float, f_to: Sequence[float], outdir, *, duration: Optional[float] = None,
                quench_time: Optional[float] = None, run_fn: Optional[Callable] = None, scheduler: Optional[str] = None,
                n_workers: Optional[int] = None, serial: bool = False, processes: bool = True, arch: str = "cpu",
-               q_mode: float = an.SEED_Q_LOW, rebin: int = 1, plots: bool = True, bootstrap: int = 500) -> dict:
+               q_mode: float = an.SEED_Q_LOW, rebin: int = 1, plots: bool = True, bootstrap: int = 500,
+               overwrite: bool = False) -> dict:
     """The whole quench protocol: one job per final frequency (``outdir/quench_F<F>.h5``),
     run through Dask (:func:`run_jobs`), then the growth of mode ``q_mode`` in every finished
     run, σ(F) and f_c (``quench_summary.json``/``.h5``, Figs. 4 and 5).  Failed runs are listed
@@ -968,7 +1033,7 @@ def run_quench(cfg: Config, f_from: float, f_to: Sequence[float], outdir, *, dur
         (log.error if r.status == "failed" else log.info)(msg)
 
     results = run_jobs(jobs, fn, scheduler=scheduler, n_workers=n_workers, serial=serial, processes=processes,
-                       arch=arch, on_result=report)
+                       arch=arch, on_result=report, overwrite=overwrite)
     runs = []
     for j, r in zip(jobs, results):
         if r.status == "failed":

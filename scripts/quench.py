@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     p.add_argument("--serial", action="store_true", help="run in this process, without Dask")
     p.add_argument("--arch", default="cpu")
     p.add_argument("--engine", default=None, metavar="MODULE:FUNC")
+    p.add_argument("--overwrite", action="store_true",
+                   help="rerun outputs in -o that are complete but come from a different config")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("-v", "--verbose", action="count", default=0)
     args = p.parse_args(argv)
@@ -54,7 +56,8 @@ def main(argv=None) -> int:
         s = run_quench(cfg, args.f_from, args.f_to, args.outdir, duration=args.duration,
                        quench_time=args.quench_time, run_fn=load_run_fn(args.engine), scheduler=args.scheduler,
                        n_workers=args.workers, serial=args.serial, arch=args.arch, q_mode=args.q_mode,
-                       rebin=args.rebin, plots=not args.no_plots)
+                       rebin=args.rebin, plots=not args.no_plots,
+                      overwrite=args.overwrite)
     except DemDrumError as e:
         print(f"quench.py: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     p.add_argument("--arch", default="cpu", help="Taichi arch for the DEM (cpu, cuda, …)")
     p.add_argument("--engine", default=None, metavar="MODULE:FUNC",
                    help="run function with the signature of dem_drum.dem.runner.run (default: that)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="rerun outputs in -o that are complete but come from a different config")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("-v", "--verbose", action="count", default=0)
     args = p.parse_args(argv)
@@ -49,7 +51,8 @@ def main(argv=None) -> int:
         cfg = load_config(args.config, parse_overrides(args.overrides))
         s = run_sweep(cfg, args.f_from, args.f_to, args.df, args.wait, args.outdir, average=args.average,
                       order=args.order, run_fn=load_run_fn(args.engine), arch=args.arch, rebin=args.rebin,
-                      threshold=args.threshold, q_mode=args.q_mode, plots=not args.no_plots)
+                      threshold=args.threshold, q_mode=args.q_mode, plots=not args.no_plots,
+                      overwrite=args.overwrite)
     except DemDrumError as e:
         print(f"sweep.py: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -228,6 +228,11 @@ def test_run_sweep_with_fake_dem(tmp_path):
     # a rerun analyses the complete file without calling the DEM again
     pr.run_sweep(cfg, 2.6, 4.0, 0.2, 2.0, tmp_path, average=0.8, run_fn=fake_run, plots=False)
     assert (tmp_path / "sweep.h5.calls").read_text().count("run") == 1
+    # another sweep into the same directory is refused, or rerun with overwrite
+    with pytest.raises(InputError, match="differs in: rotation"):
+        pr.run_sweep(cfg, 3.0, 4.0, 0.2, 2.0, tmp_path, run_fn=fake_run, plots=False)
+    s2 = pr.run_sweep(cfg, 3.0, 4.0, 0.5, 1.0, tmp_path, run_fn=fake_run, plots=False, overwrite=True)
+    assert [st["frequency"] for st in s2["steps"]] == [3.0, 3.5, 4.0, 3.5, 3.0]
 
 
 def test_run_sweep_reports_failed_run(tmp_path):
@@ -286,6 +291,12 @@ def test_run_jobs_serial_failure_isolation_and_skip(tmp_path):
     res2 = pr.run_jobs(jobs, fake_run, serial=True)
     assert _statuses(res2) == {"quench_F3.5": "skipped", "quench_F3.3": "failed", "quench_F3.6": "skipped"}
     assert Path(jobs[0].out_path + ".calls").read_text().count("run") == 1
+    # same names, different duration: a complete output of another config is not reused
+    other = pr.quench_jobs(qcfg(), 4.0, [3.5], tmp_path, duration=6.0, quench_time=1.0)
+    r = pr.run_jobs(other, fake_run, serial=True)[0]
+    assert r.status == "failed" and "differs in: time.duration" in r.error
+    r = pr.run_jobs(other, fake_run, serial=True, overwrite=True)[0]
+    assert r.status == "done" and pr.stored_config_differences(other[0].out_path, other[0].cfg) == []
 
 
 def test_run_jobs_dask_threads(tmp_path):
