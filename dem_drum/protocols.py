@@ -49,6 +49,7 @@ __all__ = [
     "Job",
     "JobResult",
     "quench_jobs",
+    "parameter_jobs",
     "is_complete",
     "mark_complete",
     "stored_config_differences",
@@ -388,6 +389,24 @@ def quench_jobs(cfg: Config, f_from: float, f_to: Sequence[float], outdir, *, du
                            "time.duration": tq + dur})
         jobs.append(Job(name, c, os.path.join(os.fspath(outdir), name + ".h5"),
                         {"f_from": float(f_from), "f_final": float(F), "quench_time": tq}))
+    return jobs
+
+
+def parameter_jobs(cfg: Config, key: str, values: Sequence, outdir, *, prefix: str = "scan") -> list:
+    """Independent runs of ``cfg`` with the dotted ``key`` set to each of ``values`` (seeds,
+    parameter scans) for :func:`run_jobs`; output ``outdir/<prefix>_<key>=<value>.h5``.
+    Each config is validated (ConfigError names the key)."""
+    if not values:
+        raise InputError(f"{key}: give at least one value")
+    jobs, seen = [], set()
+    for v in values:
+        c = cfg.replace(**{key: v})
+        tag = f"{v:g}" if isinstance(v, float) else str(v)
+        name = f"{prefix}_{key.split('.')[-1]}={tag}".replace("/", "_").replace(" ", "")
+        if name in seen:
+            raise InputError(f"{key}: value {v!r} given twice")
+        seen.add(name)
+        jobs.append(Job(name, c, os.path.join(os.fspath(outdir), name + ".h5"), {"key": key, "value": v}))
     return jobs
 
 

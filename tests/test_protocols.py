@@ -266,6 +266,19 @@ def test_quench_jobs_configs(tmp_path):
         pr.quench_jobs(qcfg(), 4.0, [], tmp_path)
 
 
+def test_parameter_jobs_seed_scan(tmp_path):
+    from dem_drum.config import ConfigError
+
+    jobs = pr.parameter_jobs(qcfg(), "initial.seed", [1, 2, 3], tmp_path, prefix="seeds")
+    assert [j.name for j in jobs] == ["seeds_seed=1", "seeds_seed=2", "seeds_seed=3"]
+    res = pr.run_jobs(jobs, fake_run, serial=True)
+    assert all(r.status == "done" for r in res)
+    profs = [an.read_output(j.out_path)["timeseries"]["profile"] for j in jobs]
+    assert not np.array_equal(profs[0], profs[1])  # the fake's noise follows initial.seed
+    with pytest.raises(ConfigError, match="contact.friction"):
+        pr.parameter_jobs(qcfg(), "contact.friction", [-1.0], tmp_path)
+
+
 def test_is_complete(tmp_path):
     p = tmp_path / "x.h5"
     assert not pr.is_complete(p)
