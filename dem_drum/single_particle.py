@@ -55,7 +55,11 @@ gravity rotating backwards in this frame).  It is the lab-frame eq. 3 exactly, t
 Near the wall λ(δ/r) ≈ 146, so 1/k ≈ 80 µs while a flight lasts ~0.1 s: stiff.  The working
 method (``dopri5``, chosen by ``scripts/work_precision.py``, see docs/single_particle.md) is an
 adaptive Dormand–Prince 5(4) in numba whose error control automatically takes the short steps
-near the wall; the scipy solvers (Radau, BDF, LSODA, DOP853) are available for cross-checks.
+near the wall.  ``etd4``, a numba exponential integrator (ETDRK4: the drag's linear part exact)
+needs ~10× fewer steps at δ = 1 nm but converges more slowly (order reduction from the varying
+λ); the scipy solvers (Radau, BDF, LSODA, DOP853, RK45) are available for cross-checks.
+Both numba integrators carry the displacement D = y − y0 from the detachment point as state,
+so that the gap R̃ − |y| = −(2 Re(ȳ0 D) + |D|²)/(R̃ + |y|) is free of cancellation.
 
 d_max = max over the flight of the surface-to-wall distance R − r − |x|.  Like the seed's d it
 is measured from the wall itself, so it includes the roughness δ at the ends of the flight

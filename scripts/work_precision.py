@@ -94,12 +94,47 @@ def measure(p, p_stiff, method, rtol, ref):
     }
 
 
+def plot(rows, outdir):
+    """The log-log work-precision figure (three panels) from the measured rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5.0))
+    floor = 1e-16
+    for method in dict.fromkeys(r["method"] for r in rows):
+        rr = [r for r in rows if r["method"] == method]
+        for ax, (tk, ek) in zip(axes, (("time_flight_s", "err_dmax_rel"), ("time_fc_s", "err_fc_hz"),
+                                       ("time_stiff_s", "err_dmax_stiff_rel"))):
+            ax.loglog([r[tk] for r in rr], [max(r[ek], floor) for r in rr], "o-", label=LABEL.get(method, method))
+            for r in rr:
+                ax.annotate(f"{r['rtol']:.0e}", (r[tk], max(r[ek], floor)), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")
+    axes[0].set(xlabel="wall time per flight [s]", ylabel="relative error of $d_{max}$",
+                title="d_max at 3.0/3.6/4.2 Hz, δ = 1 µm")
+    axes[1].set(xlabel="wall time per f_c solve [s]", ylabel="|f_c − f_c,ref| [Hz]", title="critical frequency")
+    axes[2].set(xlabel="wall time per flight [s]", ylabel="relative error of $d_{max}$",
+                title="stiff case δ = 1 nm (λ ≈ 1.5e5), 3.6 Hz")
+    for ax in axes:
+        ax.grid(True, which="major", alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.savefig(os.path.join(outdir, "work_precision.png"), dpi=120)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("outdir", nargs="?", default=os.path.join(ROOT, "docs", "figures"))
     ap.add_argument("--config", default=os.path.join(ROOT, "configs", "breu2003_single.yaml"))
     ap.add_argument("--quick", action="store_true", help="few cases (smoke test)")
+    ap.add_argument("--replot", action="store_true", help="only redraw the PNG from OUTDIR/work_precision.json")
     args = ap.parse_args(argv)
+    if args.replot:
+        with open(os.path.join(args.outdir, "work_precision.json"), encoding="utf-8") as fh:
+            plot(json.load(fh)["rows"], args.outdir)
+        return 0
     logging.basicConfig(level=logging.WARNING)
     os.makedirs(args.outdir, exist_ok=True)
     cfg = load_config(args.config)
@@ -169,31 +204,7 @@ def main(argv=None):
     with open(os.path.join(args.outdir, "work_precision.md"), "w", encoding="utf-8") as fh:
         fh.write(md)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    floor = 1e-16
-    for method in dict.fromkeys(r["method"] for r in rows):
-        rr = [r for r in rows if r["method"] == method]
-        for ax, (tk, ek) in zip(axes, (("time_flight_s", "err_dmax_rel"), ("time_fc_s", "err_fc_hz"),
-                                       ("time_stiff_s", "err_dmax_stiff_rel"))):
-            ax.loglog([r[tk] for r in rr], [max(r[ek], floor) for r in rr], "o-", label=LABEL.get(method, method))
-            for r in rr:
-                ax.annotate(f"{r['rtol']:.0e}", (r[tk], max(r[ek], floor)), fontsize=6, xytext=(3, 3),
-                            textcoords="offset points")
-    axes[0].set(xlabel="wall time per flight [s]", ylabel="relative error of $d_{max}$",
-                title="d_max at 3.0/3.6/4.2 Hz, δ = 1 µm")
-    axes[1].set(xlabel="wall time per f_c solve [s]", ylabel="|f_c − f_c,ref| [Hz]", title="critical frequency")
-    axes[2].set(xlabel="wall time per flight [s]", ylabel="relative error of $d_{max}$",
-                title="stiff case δ = 1 nm (λ ≈ 1.5e5), 3.6 Hz")
-    for ax in axes:
-        ax.grid(True, which="major", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.outdir, "work_precision.png"), dpi=120)
+    plot(rows, args.outdir)
     print(f"wrote {args.outdir}/work_precision.{{md,json,png}}")
     return 0
 
