@@ -250,11 +250,13 @@ def _window(name: Optional[str], n: int) -> np.ndarray:
 def power_spectrum(profile: ArrayLike, length: float, *, window: Optional[str] = None, pad: int = 1):
     """One-sided power spectrum of an axial profile (last axis), mean removed.
 
-    q_k = 2πk/(pad·L)·… on the grid k = 0 … n_fft/2 with n_fft = pad·bins (zero padding), in
-    rad/m; P_k = 2|Σ_j w_j (p_j − p̄) e^{−2πijk/n_fft}|² / (Σ_j w_j)² · (Σw)²/(n Σw²)
-    — normalised so that without window and padding Σ_{k≥1} P_k = var(p) = A_rms² (Parseval;
-    a sinusoid of amplitude a gives P = a²/2; the Nyquist term is not doubled); with a window
-    the sum is preserved on average (incoherent-power normalisation Σw²/n).  P_0 = 0.
+    With n bins of width Δz = L/n, window w_j and zero padding to n_fft = pad·n:
+    q_k = 2πk/(n_fft Δz) [rad/m], k = 0 … n_fft/2, and
+    P_k = 2 |Σ_j w_j (p_j − p̄) e^{−2πijk/n_fft}|² / (n Σ_j w_j²),
+    so that without window and padding Σ_{k≥1} P_k = var(p) = A_rms² (Parseval; a sinusoid of
+    amplitude a on the grid gives P = a²/2; the Nyquist term is not doubled).  With a window
+    the normalisation by the incoherent power Σw²/n keeps that sum on average; with padding
+    the sum over the finer grid is ``pad`` times larger.  P_0 = 0.
     Returns ``(q, power)``; power has the profile's leading shape.
     """
     _check_length(length)
