@@ -262,6 +262,7 @@ def test_spinup_fluid_frequency_recorded(tmp_path):
 def test_checkpoint_atomic_round_trip(tmp_path):
     p = tmp_path / "c.ckpt.h5"
     st = {"position": np.random.default_rng(1).normal(size=(5, 3)), "step": np.int64(7),
+          "big": np.random.default_rng(2).normal(size=(100_000, 3)),  # > 1 MiB: stored compressed
           "flags": np.arange(4, dtype=np.int32), "nested": {"a": np.float32(1.5)}, "name": "x"}
     dio.write_checkpoint(p, st, step=7, t=7e-4, dt=1e-4, cfg=scene())
     dio.write_checkpoint(p, st, step=7, t=7e-4, dt=1e-4, cfg=scene())  # replaces atomically
@@ -271,6 +272,9 @@ def test_checkpoint_atomic_round_trip(tmp_path):
     assert np.array_equal(ck["state"]["position"], st["position"])
     assert ck["state"]["flags"].dtype == np.int32 and ck["state"]["nested"]["a"].dtype == np.float32
     assert ck["state"]["name"] == "x"
+    assert np.array_equal(ck["state"]["big"], st["big"])  # lossless
+    with h5py.File(p) as f:
+        assert f["state/big"].compression == "lzf" and f["state/position"].compression is None
 
 
 def test_read_errors(tmp_path):

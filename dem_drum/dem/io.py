@@ -316,7 +316,11 @@ def _write_tree(group, d: dict) -> None:
         elif v is None:
             group.attrs[k] = "__none__"
         else:
-            group.create_dataset(k, data=np.asarray(v))
+            a = np.asarray(v)
+            # large arrays losslessly compressed (lzf + shuffle: the contact-history arrays are
+            # mostly zeros; 343k beads: 235 MB -> 36 MB for ~2 s); small ones stored plainly
+            kw = dict(compression="lzf", shuffle=True) if a.nbytes > (1 << 20) and a.ndim > 0 else {}
+            group.create_dataset(k, data=a, **kw)
 
 
 def _read_tree(group) -> dict:
