@@ -132,12 +132,19 @@ def parse_lammps_log(text: str) -> list[dict]:
 
 
 def run_lammps(lmp: Path, mpirun: Path, bench_dir: Path, npz: Path, ranks: int, steps: int,
-               workdir: Path, timeout: float) -> dict:
+               workdir: Path, timeout: float, omega: float | None = None) -> dict:
+    """One LAMMPS run of ``in.drum_bench`` (2 x ``steps``); ``omega`` replaces the wall's angular
+    velocity [rad/s] in a copy of the input (None: as shipped, 3.14159)."""
     data = workdir / "drum20k.data"
     if not data.exists():
         write_lammps_data(npz, data)
     inp = workdir / "in.drum_bench"
-    shutil.copy(bench_dir / "in.drum_bench", inp)
+    text = (bench_dir / "in.drum_bench").read_text()
+    if omega is not None:
+        text, k = re.subn(r"^variable\s+omega\s+equal\s+\S+", f"variable        omega equal {omega!r}", text, flags=re.M)
+        if k != 1:
+            raise SystemExit("in.drum_bench: could not set the wall's omega (no 'variable omega equal' line)")
+    inp.write_text(text)
     logf = workdir / f"log.np{ranks}.lammps"
     cmd = [str(mpirun), "-np", str(ranks), str(lmp), "-in", inp.name, "-var", "nrun", str(steps),
            "-var", "thermoevery", str(max(1, steps // 4)), "-log", logf.name, "-screen", "none"]
@@ -159,7 +166,7 @@ def run_lammps(lmp: Path, mpirun: Path, bench_dir: Path, npz: Path, ranks: int, 
 
 
 def run_dem(config: Path, steps: int, threads: int | None, extra_sets: list[str], timeout: float) -> dict:
-    """Run scripts/_bench_dem_child.py-equivalent code (below) in a fresh interpreter."""
+    """Run :func:`dem_child` in a fresh interpreter (its own Taichi runtime and thread count)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--_dem-child", "--config", str(config),
            "--steps", str(steps)]
     if threads:
@@ -167,7 +174,10 @@ def run_dem(config: Path, steps: int, threads: int | None, extra_sets: list[str]
     for s in extra_sets:
         cmd += ["--set", s]
     log(f"dem_drum: Engine on {config.name}, 2 x {steps} steps" + (f", {threads} threads" if threads else ""))
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
+    env = dict(os.environ)
+    if threads:
+        env["TI_CPU_MAX_NUM_THREADS"] = str(threads)
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env)
     if out.returncode != 0:
         sys.stderr.write(out.stderr[-4000:])
         raise SystemExit(f"dem_drum child failed with exit code {out.returncode}")
@@ -219,15 +229,59 @@ def pair_max_overlap(pos: np.ndarray, radius: np.ndarray, period: float | None) 
 
 
 def dem_child(args: argparse.Namespace) -> int:
-    """Child process: build the Engine on the bench config, run 2 x steps, print one JSON line."""
+    """Child process: Engine on the bench config, 2 x ``steps`` steps, one JSON line on stdout.
+
+    The wall turns at the config's frequency; the fluid is at rest (omega_fluid = 0), as LAMMPS'
+    ``fix viscous`` drags towards rest.  Warm-up: ``set_state`` (first neighbour list) and one
+    step compile the kernels; the falling phase then times steps 2..S (rate scaled by S - 1),
+    the settled phase steps S+1..2S — the same steps as LAMMPS' two runs."""
     import logging
+    import math
 
     logging.basicConfig(level=logging.WARNING)
     from dem_drum.config import load_config, parse_overrides
-    from dem_drum.dem import bench_driver
+    from dem_drum.dem.engine import Engine
+    from dem_drum.dem.initial import initial_state
 
     cfg = load_config(args.config, parse_overrides(args.set))
-    res = bench_driver.two_phase(cfg, steps=args.steps, threads=args.threads, overlap_fn=pair_max_overlap)
+    state = initial_state(cfg)
+    n = len(state["radius"])
+    omega = 2.0 * math.pi * cfg.rotation.frequency
+    eng = Engine(cfg, n, arch="cpu")
+    t0 = time.perf_counter()
+    eng.set_state(state)
+    ow, of = np.full(1, omega), np.zeros(1)
+    eng.advance(ow, of)
+    eng.positions()
+    setup = time.perf_counter() - t0
+    res = {"n": n, "dt": eng.dt, "precision": cfg.precision, "setup_and_compile_s": setup,
+           "threads": int(os.environ.get("TI_CPU_MAX_NUM_THREADS", "0")) or os.cpu_count(),
+           "omega_wall_rad_s": omega, "omega_fluid_rad_s": 0.0}
+    try:
+        res["bytes_per_bead"] = float(eng.bytes_per_bead())
+    except Exception:  # noqa: BLE001 - informative only
+        pass
+    for phase, steps in (("falling", args.steps - 1), ("settled", args.steps)):
+        ow, of = np.full(steps, omega), np.zeros(steps)
+        c0 = time.process_time()
+        t1 = time.perf_counter()
+        eng.advance(ow, of)
+        eng.positions()  # synchronise
+        sec = time.perf_counter() - t1
+        cpu = time.process_time() - c0
+        st = eng.get_state()
+        v, r = st["velocity"], st["radius"]
+        m = cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
+        obs = eng.observables(omega)
+        res[phase] = {
+            "steps": steps, "seconds": sec, "cpu_seconds": cpu,
+            "particle_steps_per_s": n * steps / sec, "final_step": int(eng.step),
+            # LAMMPS' thermo 'ke' is translational; velocities here are the engine's stored ones
+            "kinetic_energy_J": 0.5 * float(np.sum(m * np.sum(v * v, axis=1))),
+            "max_overlap_over_d": pair_max_overlap(st["position"], r, cfg.tube.length if cfg.tube.periodic else None),
+            "max_overlap_incl_wall_over_d": float(obs["max_overlap"]) / (2.0 * float(r.mean())),
+            "contact_count": obs.get("contact_count"),
+        }
     print(json.dumps(res))
     return 0
 
@@ -263,6 +317,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lammps-venv", type=Path, default=DEFAULT_VENV)
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-dem", action="store_true")
+    ap.add_argument("--wall-omega", type=float, default=None,
+                    help="wall angular velocity [rad/s] for both codes (default: the scene's pi); 0 gives the "
+                         "non-rotating physics check")
     ap.add_argument("--cli", action="store_true", help="also time `dem-drum bench` for the falling phase")
     ap.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     ap.add_argument("--timeout", type=float, default=900.0, help="per child process [s]")
@@ -281,10 +338,16 @@ def main(argv=None) -> int:
         lmp, mpirun = ensure_lammps(args.lammps_venv)
         result["lammps_version"] = lammps_version(lmp)
         with tempfile.TemporaryDirectory(prefix="dem_drum_lammps_") as tmp:
-            result["lammps"] = [run_lammps(lmp, mpirun, args.bench_dir, npz, r, args.steps, Path(tmp), args.timeout)
-                                for r in args.ranks]
+            result["lammps"] = [run_lammps(lmp, mpirun, args.bench_dir, npz, r, args.steps, Path(tmp), args.timeout,
+                                           args.wall_omega) for r in args.ranks]
     if not args.no_dem:
-        result["dem_drum"] = run_dem(args.config, args.steps, args.threads, args.set, args.timeout)
+        sets = list(args.set)
+        if args.wall_omega is not None:
+            import math
+
+            sets.append(f"rotation.frequency={args.wall_omega / (2.0 * math.pi)!r}")
+        result["wall_omega_rad_s"] = args.wall_omega if args.wall_omega is not None else 3.14159
+        result["dem_drum"] = run_dem(args.config, args.steps, args.threads, sets, args.timeout)
         if args.cli:
             result["dem_drum_bench_cli"] = dem_bench_cli(args.config, args.steps, args.timeout)
     if "lammps" in result and "dem_drum" in result:
