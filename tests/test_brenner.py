@@ -129,13 +129,16 @@ def test_fit_reproduces_stored_coefficients():
     assert near[0][0] == pytest.approx(NEAR_COEFFS[0][0], rel=1e-3)
 
 
+@pytest.mark.parametrize("arch_name", ["cpu", pytest.param("cuda", marks=pytest.mark.gpu)])
 @pytest.mark.parametrize("fp_name, tol", [("f64", 1e-12), ("f32", 1e-5)])
-def test_taichi_form_against_numpy(fp_name, tol):
+def test_taichi_form_against_numpy(fp_name, tol, arch_name):
     ti = pytest.importorskip("taichi")
     from dem_drum.brenner import brenner_factor_ti
 
     fp = getattr(ti, fp_name)
-    ti.init(arch=ti.cpu, default_fp=fp, offline_cache=False)
+    ti.init(arch=getattr(ti, arch_name), default_fp=fp, offline_cache=False)
+    if arch_name == "cuda" and ti.lang.impl.current_cfg().arch != ti.cuda:
+        pytest.skip("no CUDA device")
     n = 2000
     gap = ti.field(fp, n)
     out = ti.field(fp, n)
