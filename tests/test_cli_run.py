@@ -66,6 +66,13 @@ def test_bad_set_override(tmp_path, capsys):
     one_line_error(capsys, ["run", write(tmp_path, SMALL), "--set", "nokey"], 2, "--set")
 
 
+def test_resume_and_overwrite_exclusive(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", write(tmp_path, SMALL), "--resume", "--overwrite"])
+    assert e.value.code == 2
+    assert "not allowed with" in capsys.readouterr().err
+
+
 def test_missing_config_and_missing_resume(tmp_path, capsys):
     one_line_error(capsys, ["run", str(tmp_path / "none.yaml")], 2, "file not found")
     one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(tmp_path / "x.h5"), "--resume"], 2, "not found")
@@ -211,3 +218,24 @@ def test_sigint_subprocess_checkpoints_and_exits_cleanly(tmp_path):
     n_keep = np.searchsorted(d["timeseries"]["step"], ck["step"], side="right")
     assert np.array_equal(d2["timeseries"]["step"][:n_keep], d["timeseries"]["step"][:n_keep])
     assert d2["timeseries"]["step"][-1] > ck["step"]
+
+
+@pytest.mark.slow
+def test_quickstart_scene_end_to_end(tmp_path):
+    """The README's first command: the quick-start scene runs and shows beads leaving the wall
+    after the quench (mean wall gap grows from δ, bead–bead contacts appear)."""
+    from dem_drum.dem.io import read_output
+
+    out = tmp_path / "quickstart.h5"
+    r = subprocess.run([sys.executable, "-m", "dem_drum.cli", "run", str(CONFIGS / "quickstart.yaml"), "-o", str(out),
+                        "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    d = read_output(out)
+    ts = d["timeseries"]
+    assert d["attrs"]["complete"] is True
+    assert ts["mean_wall_gap"][0] == pytest.approx(1e-6, rel=1e-3)  # resting on the rough wall
+    assert ts["contact_count"][0] == 0
+    assert ts["mean_wall_gap"][-1] > 20 * ts["mean_wall_gap"][0]
+    assert ts["contact_count"][-1] > 100
+    assert np.all(ts["max_overlap"] < 0.05 * 2 * 145e-6)
+

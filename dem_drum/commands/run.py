@@ -33,8 +33,9 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", metavar="OUT.h5", default=None,
                    help="output file (default: out/<config name>.h5)")
     _add_arch(p)
-    p.add_argument("--resume", action="store_true", help="continue from OUT.ckpt.h5, appending to OUT.h5")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5 (never done otherwise)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--resume", action="store_true", help="continue from OUT.ckpt.h5, appending to OUT.h5")
+    mode.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5 (never done otherwise)")
     p.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar (it shows simulated time, steps/s and particle-steps/s)")
     p.set_defaults(func=_run)
