@@ -157,7 +157,19 @@ class Params:
 
 def params_from_config(cfg, radius: Optional[float] = None, viscosity: Optional[float] = None) -> Params:
     """Params from a :class:`dem_drum.config.Config` (tube, bead, fluid, gravity sections);
-    ``radius``/``viscosity`` override the bead radius / fluid viscosity (uncertainty runs)."""
+    ``radius``/``viscosity`` override the bead radius / fluid viscosity (uncertainty runs).
+    The model is always the seed's (eqs. 3–8): ``forces`` switches are not applied here (a
+    warning says so when they differ from the seed's set).  A bead not denser than the fluid
+    is a ``ConfigError`` naming bead.density."""
+    from .config import ConfigError
+
+    if cfg.bead.density <= cfg.fluid.density:
+        raise ConfigError("bead.density", f"the single-particle model needs a bead denser than the fluid "
+                                          f"({cfg.bead.density!r} <= fluid.density {cfg.fluid.density!r})")
+    F = getattr(cfg, "forces", None)
+    if F is not None and not (F.gravity and F.drag and F.brenner and F.centrifugal_buoyancy
+                              and not F.schiller_naumann and not F.added_mass):
+        log.warning("the single-particle model always uses the seed's forces (eqs. 4-8); forces.* is ignored")
     p = Params(
         R=cfg.tube.radius,
         r=cfg.bead.radius if radius is None else float(radius),

@@ -51,6 +51,7 @@ def _fail(capsys, argv):
         ("bead: {radius: 0.0}\n", "bead.radius"),  # non-positive size
         ("single_particle: {method: euler}\n", "single_particle.method"),
         ("single_particle: {f_min: 4.0, f_max: 3.0}\n", "single_particle.f_max"),
+        ("bead: {density: 990.0}\n", "bead.density"),  # lighter than water: the model cannot apply
     ],
 )
 def test_bad_config_one_line_exit_2(tmp_path, capsys, text, key):

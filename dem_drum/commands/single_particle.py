@@ -46,13 +46,16 @@ def _fmt(x, spec=".4f"):
 
 
 def run(args) -> int:
-    from ..config import dump_config
+    from ..config import ConfigError, dump_config
     from ..single_particle import analyse
 
     cfg = load_from_args(args)
     if args.plot is not None and os.path.exists(args.plot) and not os.path.isdir(args.plot):
         raise InputError(f"--plot {args.plot}: exists and is not a directory")
-    out = analyse(cfg)
+    try:
+        out = analyse(cfg)
+    except ConfigError as e:  # model-specific checks of config values: name the file too
+        raise (e if e.source else e.with_source(args.config)) from None
     out["config"] = cfg.to_dict()
     if args.plot is not None:
         os.makedirs(args.plot, exist_ok=True)
