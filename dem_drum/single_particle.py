@@ -633,7 +633,8 @@ def _flight_etd4(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_st
 # --------------------------------------------------------------------------------------------
 
 
-def _flight_scipy(p: Params, f: float, phi_d: float, method: str, rtol: float, max_time: float, record: bool):
+def _flight_scipy(p: Params, f: float, phi_d: float, method: str, rtol: float, max_time: float, record: bool,
+                  max_fev: int = 3_000_000):
     from scipy.integrate import solve_ivp
 
     omega = 2.0 * math.pi * f
@@ -642,7 +643,13 @@ def _flight_scipy(p: Params, f: float, phi_d: float, method: str, rtol: float, m
     eta_arm = 1e-12 * r
     vs = max(p.v_stokes, 1e-3 * omega * r)
 
+    nfev = [0]
+
     def rhs(t, s):
+        nfev[0] += 1
+        if nfev[0] > max_fev:  # explicit scipy methods at tiny δ: refuse rather than run for hours
+            raise UnstableError(f"single-particle model: scipy {method} needs more than {max_fev} evaluations "
+                                f"at f = {f:g} Hz (tube.roughness = {delta:g} m); use method dopri5")
         y = complex(s[0], s[1])
         w = complex(s[2], s[3])
         a = _accel(t, y, w, R, r, delta, beta, kst, omega, g)
