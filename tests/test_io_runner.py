@@ -3,7 +3,6 @@ VTU/XDMF export.  The loop is exercised with a small deterministic numpy stand-i
 Taichi engine (same API), so these tests are fast and exact; tests against the real engine are
 in test_cli_run.py."""
 
-import math
 import pathlib
 import signal
 import xml.etree.ElementTree as ET

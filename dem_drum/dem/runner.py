@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import pathlib
 import signal
 import threading
