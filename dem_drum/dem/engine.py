@@ -95,11 +95,14 @@ class Engine:
         self.force = ti.Vector.field(3, real)
         self.torque = ti.Vector.field(3, real)
         self.hwall = ti.Vector.field(3, real)
+        self.vpred = ti.Vector.field(3, real)   # dashpot velocities predicted for t_{n+1}
+        self.wpred = ti.Vector.field(3, real)
         self.rad = ti.field(real)
         self.orig = ti.field(ti.i32)
         self.ovl = ti.field(real)        # per-bead largest overlap (observables only)
         self.ccnt = ti.field(ti.i32)     # per-bead contact count (observables only)
         fb.dense(ti.i, n).place(self.pos, self.vel, self.angv, self.force, self.torque, self.hwall,
+                                self.vpred, self.wpred,
                                 self.rad, self.orig, self.ovl, self.ccnt)
         self.hplug = ti.Vector.field(3, real)
         fb.dense(ti.ij, (n, 1 if self.periodic else 2)).place(self.hplug)
@@ -161,6 +164,8 @@ class Engine:
         # Hertz wall damping: ζ for the wall (same e) or √2·ζ as LAMMPS would give
         ZETAW = ZETA * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
         TOL = DEBUG_TOL
+        PRED = not getattr(cfg.contact, "half_step_damping", False)
+        vpred, wpred = self.vpred, self.wpred
         SER = n < SERIAL_BELOW
         MULTI = (not PAIRS) and n <= MULTISTEP_MAX
         bad_step = self.bad_step
@@ -181,7 +186,7 @@ class Engine:
             return RHO_P * terms.bead_volume(r)
 
         @ti.func
-        def normal_and_tangential(ov, vn, vtr, n_, xi, meff, rstar, gn, gt, mu, zeta, h, upd):
+        def normal_and_tangential(ov, vn, vtr, vtr_d, n_, xi, meff, rstar, gn, gt, mu, zeta, h, upd):
             """One contact: (normal force scalar, tangential force, new history)."""
             fn = ov * 0.0
             kt = ov * 0.0
@@ -194,11 +199,11 @@ class Engine:
                 fn = laws.hooke_normal(ov, vn, KN, meff * gn)
                 kt = KT + ov * 0.0
                 ct = meff * gt
-            fs, xn = laws.tangential_history(xi, vtr, n_, kt, ct, mu * ti.abs(fn), h, upd)
+            fs, xn = laws.tangential_history(xi, vtr, vtr_d, n_, kt, ct, mu * ti.abs(fn), h, upd)
             return fn, fs, xn
 
         @ti.func
-        def wall_contact(i, x, v, w, r, m, omw, h, upd):
+        def wall_contact(i, x, v, w, vp, wp, r, m, omw, h, upd):
             """Cylinder wall (contact surface at R − δ, rotating with ω_wall) on bead i."""
             f = ti.Vector([0.0, 0.0, 0.0], dt=real)
             t = ti.Vector([0.0, 0.0, 0.0], dt=real)
@@ -209,7 +214,10 @@ class Engine:
                 s = RC / rho
                 vw = ti.Vector([-omw * x[1] * s, omw * x[0] * s, 0.0], dt=real)
                 vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                vtr_d = vtr
+                if ti.static(PRED):
+                    vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd)
                 if upd:
                     hwall[i] = xn
                 f = fn * n_ + fs
@@ -219,11 +227,11 @@ class Engine:
             return f, t, ov
 
         @ti.func
-        def plug_contact(i, side, x, v, w, r, m, omw, h, upd):
+        def plug_contact(i, side: ti.template(), x, v, w, vp, wp, r, m, omw, h, upd):
             """End plug z = 0 (side 0, normal +z) or z = L (side 1, normal −z), rotating with the tube."""
             f = ti.Vector([0.0, 0.0, 0.0], dt=real)
             t = ti.Vector([0.0, 0.0, 0.0], dt=real)
-            sgn = 1.0 - 2.0 * side
+            sgn = ti.static(1.0 - 2.0 * side)
             ov = r - x[2]
             if ti.static(side == 1):
                 ov = x[2] + r - L
@@ -231,7 +239,10 @@ class Engine:
                 n_ = ti.Vector([0.0, 0.0, sgn], dt=real)
                 vw = ti.Vector([-omw * x[1], omw * x[0], 0.0], dt=real)
                 vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                vtr_d = vtr
+                if ti.static(PRED):
+                    vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW, h, upd)
                 if upd:
                     hplug[i, side] = xn
                 f = fn * n_ + fs
@@ -253,6 +264,9 @@ class Engine:
         @ti.func
         def contact_forces(i, omw, h, upd, observe):
             x, v, w, r = pos[i], vel[i], angv[i], rad[i]
+            vp, wp = v, w
+            if ti.static(PRED):
+                vp, wp = vpred[i], wpred[i]
             m = mass_of(r)
             f = ti.Vector([0.0, 0.0, 0.0], dt=real)
             t = ti.Vector([0.0, 0.0, 0.0], dt=real)
@@ -275,7 +289,10 @@ class Engine:
                             mj = mass_of(rj)
                             meff = m * mj / (m + mj)
                             vn, vtr = laws.contact_velocity(n_, v - vel[j], r * w + rj * angv[j])
-                            fn, fs, xn = normal_and_tangential(ov, vn, vtr, n_, hist[i, k], meff, r * rj / rsum,
+                            vtr_d = vtr
+                            if ti.static(PRED):
+                                vn, vtr_d = laws.contact_velocity(n_, vp - vpred[j], r * wp + rj * wpred[j])
+                            fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hist[i, k], meff, r * rj / rsum,
                                                                GN, GT, MU, ZETA, h, upd)
                             if upd:
                                 hist[i, k] = xn
@@ -284,13 +301,13 @@ class Engine:
                     elif upd and not observe:
                         hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=real)
             upd_w = upd and not observe
-            fw, tw, ow = wall_contact(i, x, v, w, r, m, omw, h, upd_w)
+            fw, tw, ow = wall_contact(i, x, v, w, vp, wp, r, m, omw, h, upd_w)
             f += fw
             t += tw
             omax = ti.max(omax, ow)
             if ti.static(not PERIODIC):
                 for side in ti.static(range(2)):
-                    fp, tp, op = plug_contact(i, side, x, v, w, r, m, omw, h, upd_w)
+                    fp, tp, op = plug_contact(i, side, x, v, w, vp, wp, r, m, omw, h, upd_w)
                     f += fp
                     t += tp
                     omax = ti.max(omax, op)
@@ -303,20 +320,18 @@ class Engine:
             torque[i] = t
 
         @ti.kernel
-        def k_forces(omw: real, h: real, upd: ti.i32):
+        def k_forces(omw: real, h: real, upd: ti.i32, observe: ti.i32):
+            """Contact forces/torques (``observe`` = 0) or, with ``observe`` = 1, only the
+            per-bead largest overlap and contact count (nothing else is written)."""
             ti.loop_config(serialize=SER)
             for i in range(n):
-                f, t, omax, cc = contact_forces(i, omw, h, upd != 0, False)
-                force[i] = f
-                torque[i] = t
-
-        @ti.kernel
-        def k_observe(omw: real):
-            ti.loop_config(serialize=SER)
-            for i in range(n):
-                f, t, omax, cc = contact_forces(i, omw, 0.0, False, True)
-                ovl[i] = ti.max(omax, 0.0)
-                ccnt[i] = cc
+                f, t, omax, cc = contact_forces(i, omw, h, upd != 0 and observe == 0, observe != 0)
+                if observe == 0:
+                    force[i] = f
+                    torque[i] = t
+                else:
+                    ovl[i] = ti.max(omax, 0.0)
+                    ccnt[i] = cc
 
         @ti.func
         def kick(i, h2, omf, alf):
@@ -349,6 +364,13 @@ class Engine:
             angv[i] += torque[i] * (h2 / (0.4 * m * r * r))
 
         @ti.func
+        def predict(i, v0, w0):
+            """Dashpot velocities at the end of the step: v_{n+1} ≈ 2 v_{n+1/2} − v_n."""
+            if ti.static(PRED):
+                vpred[i] = 2.0 * vel[i] - v0
+                wpred[i] = 2.0 * angv[i] - w0
+
+        @ti.func
         def drift(i, h):
             x = pos[i] + h * vel[i]
             if ti.static(PERIODIC):
@@ -372,7 +394,9 @@ class Engine:
         def k_kick_drift(h2: real, h: real, omf: real, alf: real):
             ti.loop_config(serialize=SER)
             for i in range(n):
+                v0, w0 = vel[i], angv[i]
                 kick(i, h2, omf, alf)
+                predict(i, v0, w0)
                 drift(i, h)
 
         @ti.kernel
@@ -381,8 +405,12 @@ class Engine:
             (per-bead work only, so the arithmetic is exactly that of the unfused kernels)."""
             ti.loop_config(serialize=SER)
             for i in range(n):
-                kick(i, h2, omf0, alf0)
-                kick(i, h2, omf, alf)
+                v0, w0 = vel[i], angv[i]
+                for q in range(2):
+                    if q == 1:
+                        v0, w0 = vel[i], angv[i]
+                    kick(i, h2, omf0 if q == 0 else omf, alf0 if q == 0 else alf)
+                predict(i, v0, w0)
                 drift(i, h)
 
         @ti.kernel
@@ -401,7 +429,9 @@ class Engine:
                     omf = ti.cast(of[s], real)
                     alf = ti.cast(al[s], real)
                     for i in range(n):
+                        v0, w0 = vel[i], angv[i]
                         kick(i, h2, omf, alf)
+                        predict(i, v0, w0)
                         drift(i, h)
                     if bad_bead[None] < n:
                         bad_step[None] = step0 + s + 1
@@ -417,7 +447,7 @@ class Engine:
                 if ti.math.isnan(s) or ti.math.isinf(s):
                     ti.atomic_min(nonfinite[None], i)
 
-        self._k_forces, self._k_observe = k_forces, k_observe
+        self._k_forces = k_forces
         self._k_kick_drift, self._k_kick, self._k_finite = k_kick_drift, k_kick, k_finite
         self._k_kkd, self._k_steps = k_kick_kick_drift, (k_steps if MULTI else None)
         self._kver = self.vlist.version if self.vlist is not None else 0
@@ -501,7 +531,9 @@ class Engine:
                 self.vlist.hist.fill(0.0)
                 self.vlist.rebuild(fresh=True)
             omw = 2.0 * math.pi * self.cfg.rotation.frequency
-            self._k_forces(omw, self.dt, 0)
+            self.vpred.copy_from(self.vel)
+            self.wpred.copy_from(self.angv)
+            self._k_forces(omw, self.dt, 0, 0)
             self.step = 0
             self.last_omega_fluid = math.nan
         self._have_state = True
@@ -634,7 +666,7 @@ class Engine:
                 vl.rebuild()
                 if vl.version != self._kver:
                     self._build_kernels()
-            self._k_forces(ow_l[s], dt, 1)
+            self._k_forces(ow_l[s], dt, 1, 0)
             self.step += 1
         self._k_kick(h2, of_l[-1], al_l[-1])
 
@@ -671,7 +703,7 @@ class Engine:
         wall_contact_count, mean_wall_gap ⟨R − |x_⊥| − r⟩ [m]."""
         self._need_state()
         self._ensure_kernels()
-        self._k_observe(0.0 if omega_wall is None else float(omega_wall))
+        self._k_forces(0.0 if omega_wall is None else float(omega_wall), 0.0, 0, 1)
         x = self.pos.to_numpy().astype(np.float64)
         v = self.vel.to_numpy().astype(np.float64)
         w = self.angv.to_numpy().astype(np.float64)

@@ -108,26 +108,28 @@ def contact_velocity(n, dv, w):
 
 
 @ti.func
-def tangential_history(xi, vtr, n, kt, ct, fn_max, dt, update):
+def tangential_history(xi, vtr, vtr_d, n, kt, ct, fn_max, dt, update):
     """Advance the tangential spring ξ and return (F_t, ξ_new).
 
-    ξ ← ξ + v_tr Δt (when ``update``), |ξ| recorded, ξ projected onto the tangent plane,
-    F_t = −(k_t ξ + c_t v_tr); if |F_t| > fn_max = μ|F_n|: ξ ← (fn_max/|F_t|)(ξ + c_t v_tr/k_t)
-    − c_t v_tr/k_t and F_t scaled to fn_max (zero when ξ was zero), exactly as LAMMPS'
-    ``gran/hooke/history``.  k_t = 0 disables the spring (pure viscous/Coulomb)."""
+    ξ ← ξ + v_tr Δt (when ``update``; v_tr the half-step contact velocity, a midpoint rule),
+    |ξ| recorded, ξ projected onto the tangent plane, F_t = −(k_t ξ + c_t v_d) with v_d the
+    dashpot velocity (``vtr_d``: the predicted end-of-step velocity, or v_tr as in LAMMPS);
+    if |F_t| > fn_max = μ|F_n|: ξ ← (fn_max/|F_t|)(ξ + c_t v_d/k_t) − c_t v_d/k_t and F_t scaled
+    to fn_max (zero when ξ was zero), exactly as LAMMPS' ``gran/hooke/history``.  k_t = 0
+    disables the spring (pure viscous/Coulomb)."""
     x = xi
     if update:
         x = x + vtr * dt
     shrmag = x.norm()
     if update:
         x = x - x.dot(n) * n
-    fs = -(kt * x + ct * vtr)
+    fs = -(kt * x + ct * vtr_d)
     fsm = fs.norm()
     if fsm > fn_max:
         if shrmag != 0.0:
             if kt > 0.0:
                 a = ct / kt
-                x = (fn_max / fsm) * (x + a * vtr) - a * vtr
+                x = (fn_max / fsm) * (x + a * vtr_d) - a * vtr_d
             fs = fs * (fn_max / fsm)
         else:
             fs = fs * 0.0

@@ -258,7 +258,7 @@ class VerletList:
                     cz = c // (nx * ny)
                     ids = ti.Vector([0] * cap, dt=ti.i32)
                     cnt = 0
-                    for dzi in ti.static(range(nzs)):
+                    for dzi in range(nzs):
                         czz = cz + dzi - 1
                         if ti.static(nzs < 3):
                             czz = dzi
@@ -271,10 +271,10 @@ class VerletList:
                         else:
                             ok_z = czz >= 0 and czz < nz
                         if ok_z:
-                            for dy in ti.static(range(-1, 2)):
+                            for dy in range(-1, 2):
                                 cyy = cy + dy
                                 if cyy >= 0 and cyy < ny:
-                                    for dx in ti.static(range(-1, 2)):
+                                    for dx in range(-1, 2):
                                         cxx = cx + dx
                                         if cxx >= 0 and cxx < nx:
                                             c2 = (czz * ny + cyy) * nx + cxx
@@ -293,20 +293,22 @@ class VerletList:
                                                             ids[cnt] = j
                                                         cnt += 1
                     if cnt <= cap:
-                        hs = ti.Matrix([[0.0] * 3] * cap, dt=real)
+                        hx = ti.Vector([0.0] * cap, dt=real)
+                        hy = ti.Vector([0.0] * cap, dt=real)
+                        hz = ti.Vector([0.0] * cap, dt=real)
                         nold = ncnt[i]
                         for k in range(cnt):
                             oj = orig[ids[k]]
                             for q in range(nold):
                                 if nbr[i, q] == oj:
                                     h = hist[i, q]
-                                    hs[k, 0] = h[0]
-                                    hs[k, 1] = h[1]
-                                    hs[k, 2] = h[2]
+                                    hx[k] = h[0]
+                                    hy[k] = h[1]
+                                    hz[k] = h[2]
                                     break
                         for k in range(cnt):
                             nbr[i, k] = ids[k]
-                            hist[i, k] = ti.Vector([hs[k, 0], hs[k, 1], hs[k, 2]])
+                            hist[i, k] = ti.Vector([hx[k], hy[k], hz[k]])
                         for k in range(cnt, cap):
                             hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
                         ncnt[i] = cnt

@@ -105,10 +105,11 @@ def added_mass_force(x, volume, rho_f, omega_f, alpha_f, c_m):
 
 @ti.func
 def one_minus_exp(a):
-    """1 − e^{−a} for a ≥ 0 without cancellation (4-term series below a = 1e-2)."""
+    """1 − e^{−a} for a ≥ 0 without cancellation (6-term Taylor series below a = 1e-2,
+    truncation error < a⁶/720 relative)."""
     res = a * 0.0
     if a < 1e-2:
-        res = a * (1.0 - a * 0.5 * (1.0 - a * (1.0 / 3.0) * (1.0 - a * 0.25)))
+        res = a * (1.0 - a * 0.5 * (1.0 - a * (1.0 / 3.0) * (1.0 - a * 0.25 * (1.0 - a * 0.2 * (1.0 - a * (1.0 / 6.0))))))
     else:
         res = 1.0 - ti.exp(-a)
     return res
