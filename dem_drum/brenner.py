@@ -173,6 +173,9 @@ def _series_array(eps, max_terms, out, nterms):
         elif np.isinf(e):
             out[i] = 1.0
             nterms[i] = 0
+        elif e > 1e6:  # sinh² α would overflow for ε ≳ 1e150; the reflection series is exact here
+            out[i] = brenner_factor_nb(e, 1.0)
+            nterms[i] = 0
         else:
             out[i], nterms[i] = _series_scalar(e, max_terms)
 
@@ -240,7 +243,8 @@ def brenner_factor(gap, radius):
     zero = e == 0.0
     nz = near & ~zero
     if np.any(nz):
-        out[nz] = _near_np(e[nz])
+        with np.errstate(over="ignore"):  # d/r below ~1e-308: λ = inf, as for d = 0
+            out[nz] = _near_np(e[nz])
     out[zero] = np.inf
     far = ~near
     if np.any(far):

@@ -93,6 +93,14 @@ def test_far_field_asymptote():
 
 def test_limits_and_broadcasting():
     assert brenner_factor(0.0, 1.0) == math.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert brenner_factor(5e-324, 1.0) == math.inf
+        assert brenner_factor(1e300, 1.0) == 1.0
+        big = brenner_series(np.array([9e5, 2e6, 1e300]), 1.0)
+    assert np.all(np.isfinite(big))
+    assert big[0] == pytest.approx(brenner_factor(9e5, 1.0), rel=1e-14)
+    assert big[1] == pytest.approx(1 + 9 / 8 / (1 + 2e6), rel=1e-12)
     assert brenner_factor(math.inf, 1.0) == 1.0
     out = brenner_factor(np.array([[1e-3], [1.0]]), np.array([1.0, 2.0]))
     assert out.shape == (2, 2)
