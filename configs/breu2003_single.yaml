@@ -13,7 +13,7 @@ bead:
 fluid:
   density: 998.2          # water at 20 C
   viscosity: 1.0016e-3    # water at 20 C
-  # water temperature is not given in the seed: 18-25 C (IAPWS: 1.0526 / 0.8900 mPa s)
+  # water temperature is not given in the seed: 25-18 C (tables: 0.890 / 1.052-1.053 mPa s)
   viscosity_range: [0.8900e-3, 1.0526e-3]
 gravity: 9.81
 single_particle:

@@ -82,6 +82,9 @@ def run(args) -> int:
                      f"d_max = 2r = {out['criterion_m'] * 1e6:.1f} um")
         for v in out["variations"]:
             lines.append(f"  {v['key']} = {v['value']:.6g}: f_c = {_fmt(v['critical_frequency_hz'], '.3f')} Hz")
+    if out["lower_crossing_hz"] is not None:
+        lines.append(f"  (d_max = 2r also at {out['lower_crossing_hz']:.3f} Hz on the rising low-frequency branch; "
+                     f"not the seed's f_c)")
     lines.append(f"  the bead never leaves the wall above {out['detachment_frequency_hz']:.3f} Hz (omega^2 R~ = g); "
                  f"method {out['method']}, rtol {out['rtol']:g}, {out['elapsed_s']:.2f} s")
     if args.plot is not None:
