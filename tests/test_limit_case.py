@@ -1,0 +1,51 @@
+"""N = 1 limit: one DEM bead released at the detachment point reproduces the seed's
+single-particle model (scripts/limit_case.py)."""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("taichi")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "scripts", "limit_case.py")
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("limit_case", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_limit_case_script_json_below_one_percent():
+    out = subprocess.run([sys.executable, SCRIPT, "--f", "3.5", "--json"], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert set(res) >= {"f_hz", "dmax_dem_m", "dmax_model_m", "rel_error"}
+    assert res["f_hz"] == 3.5
+    # the seed's parameters at 3.5 Hz: the bead flies about 1.4 diameters off the wall
+    assert 2.0 * 145e-6 < res["dmax_model_m"] < 4.0 * 145e-6
+    assert res["rel_error"] == pytest.approx(abs(res["dmax_dem_m"] - res["dmax_model_m"]) / res["dmax_model_m"])
+    assert res["rel_error"] < 0.01
+    # and it lands when the model does (within a few steps)
+    assert abs(res["t_flight_s"] - res["t_flight_model_s"]) < 5 * res["dt_s"]
+
+
+@pytest.mark.slow
+def test_limit_case_converges_at_second_order():
+    mod = _module()
+    e1 = mod.limit_case(3.5)["rel_error"]
+    e2 = mod.limit_case(3.5, safety=0.025)["rel_error"]
+    assert e2 < e1 / 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("f", [3.0, 3.64])
+def test_limit_case_other_frequencies(f):
+    assert _module().limit_case(f)["rel_error"] < 0.01
