@@ -20,7 +20,7 @@ single_particle:
   f_min: 2.0
   f_max: 5.0
   n_frequencies: 61
-  method: dopri5
+  method: auto            # dopri5 here (etd4 only for overdamped beads), see docs/single_particle.md
   rtol: 1.0e-8
   plot_frequencies: [3.0, 3.6, 4.2]
   max_time: 5.0

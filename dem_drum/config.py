@@ -161,16 +161,17 @@ class SingleParticle:
     frequency scan for d_max(f), the root solve for f_c and the integrator settings.
 
     ``f_min``/``f_max``/``n_frequencies``: the d_max(f) scan [Hz] that brackets f_c;
-    ``method``: ``dopri5`` (numba Dormand–Prince, the default, chosen by
-    scripts/work_precision.py), ``etd4`` (numba exponential ETDRK4) or scipy's ``radau``,
-    ``bdf``, ``lsoda``, ``dop853``, ``rk45``;
+    ``method``: ``auto`` (default: ``dopri5``, the numba Dormand–Prince chosen by
+    scripts/work_precision.py, or ``etd4``, the numba exponential ETDRK4, when the bead is
+    overdamped even far from the wall), ``dopri5``, ``etd4`` or scipy's ``radau``, ``bdf``,
+    ``lsoda``, ``dop853``, ``rk45``;
     ``rtol``: local error relative to the gap (position, clipped to [δ, r]) and Stokes velocity (slip);
     ``plot_frequencies``: the trajectories of Fig. 6a; ``max_time``: longest flight [s]."""
 
     f_min: float = 2.0
     f_max: float = 5.0
     n_frequencies: int = 61
-    method: str = "dopri5"
+    method: str = "auto"
     rtol: float = 1e-8
     plot_frequencies: tuple[float, ...] = (3.0, 3.642, 4.5)
     max_time: float = 5.0
@@ -180,8 +181,8 @@ class SingleParticle:
         _positive(self.f_max, f"{p}.f_max")
         _require(self.f_max > self.f_min, f"{p}.f_max", "must exceed single_particle.f_min")
         _require(3 <= self.n_frequencies <= 100000, f"{p}.n_frequencies", "must be between 3 and 100000")
-        _require(self.method in ("dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45"), f"{p}.method",
-                 f"unknown method {self.method!r} (known: dopri5, etd4, radau, bdf, lsoda, dop853, rk45)")
+        _require(self.method in ("auto", "dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45"), f"{p}.method",
+                 f"unknown method {self.method!r} (known: auto, dopri5, etd4, radau, bdf, lsoda, dop853, rk45)")
         _positive(self.rtol, f"{p}.rtol")
         _require(self.rtol < 1e-2, f"{p}.rtol", "must be below 1e-2")
         _positive(self.max_time, f"{p}.max_time")

@@ -98,11 +98,15 @@ __all__ = [
     "d_max_curve",
     "critical_frequency",
     "analyse",
+    "resolve_method",
     "METHODS",
 ]
 
 #: integrators: numba Dormand–Prince (default), numba exponential ETDRK4, scipy's solve_ivp methods
-METHODS = ("dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45")
+METHODS = ("auto", "dopri5", "etd4", "radau", "bdf", "lsoda", "dop853", "rk45")
+
+#: ``auto`` uses etd4 when the bead is overdamped even far from the wall, k_Stokes > this × ω
+AUTO_OVERDAMPED = 200.0
 
 
 @dataclass(frozen=True)
@@ -733,12 +737,23 @@ class Flight:
         return float(np.angle(self.x[-1])) if self.x.size else None
 
 
-def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_time: float = 5.0,
+def resolve_method(p: Params, f: float, method: str) -> str:
+    """The integrator ``auto`` stands for at frequency f: ``etd4`` when k_Stokes > AUTO_OVERDAMPED·ω
+    (overdamped flight), else ``dopri5``; other names are returned unchanged."""
+    if method != "auto":
+        return method
+    return "etd4" if p.k_stokes > AUTO_OVERDAMPED * 2.0 * math.pi * f else "dopri5"
+
+
+def flight(p: Params, f: float, method: str = "auto", rtol: float = 1e-8, max_time: float = 5.0,
            record: bool = False, max_steps: int = 2_000_000, max_record: int = 200_000) -> Flight:
     """Integrate the flight at frequency ``f`` [Hz] (module docstring).  ``rtol``: for
     ``dopri5`` the local error allowed relative to the current gap clipped to [δ, r]
     (position) and to the Stokes velocity (slip); for the scipy methods their usual rtol with
-    atol = rtol·(r, v_Stokes)."""
+    atol = rtol·(r, v_Stokes).  ``auto``: ``dopri5``, unless the Stokes drag rate exceeds
+    ``AUTO_OVERDAMPED``·ω (e.g. η ≳ 0.05 Pa s for the seed's beads): then the whole flight is
+    overdamped, an explicit method is stability-bound throughout (1.4e6 steps at η = 1 Pa s)
+    and ``etd4`` needs ~600."""
     p.check()
     if method not in METHODS:
         raise DemDrumError(f"single-particle model: unknown method {method!r} (known: {', '.join(METHODS)})")
@@ -748,6 +763,7 @@ def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_
     if phi_d is None or f == 0.0 or p.g == 0.0:
         return Flight(f, False, phi_d, 0.0, 0.0, 0.0, 0, 0, 0)
     omega = 2.0 * math.pi * f
+    method = resolve_method(p, f, method)
     if method in ("dopri5", "etd4"):
         nrec = max_record if record else 0
         rec_t = np.zeros(nrec)
@@ -763,7 +779,8 @@ def flight(p: Params, f: float, method: str = "dopri5", rtol: float = 1e-8, max_
     if status == 2:
         raise UnstableError(f"single-particle model: the flight at f = {f:g} Hz needs more than {max_steps} steps "
                             f"(near-wall drag rate {p.k_stokes * brenner_factor_nb(p.delta, p.r):.3g} 1/s with "
-                            f"tube.roughness = {p.delta:g} m); use a larger roughness or single_particle.rtol")
+                            f"tube.roughness = {p.delta:g} m); use a larger roughness, a larger single_particle.rtol "
+                            f"or single_particle.method etd4")
     if status == 1:
         log.warning("flight at f = %g Hz did not touch down within single_particle.max_time = %g s; "
                     "d_max is over that window", f, max_time)
@@ -873,6 +890,7 @@ def analyse(cfg) -> dict:
         "paper_critical_frequency_hz": 3.642,
         "paper_uncertainty_hz": 0.060,
         "method": sp.method,
+        "method_at_fc": resolve_method(p, f_c, sp.method) if f_c is not None else None,
         "rtol": sp.rtol,
         "curve": [{"f_hz": float(f), "d_max_m": float(d)} for f, d in zip(res["freqs"], res["d_max"])],
     }

@@ -262,3 +262,15 @@ def test_phi_functions_match_their_definitions():
             want = [(ez - 1) / z, (ez - 1 - z) / z**2, (ez - 1 - z - z * z / 2) / z**3]
         for g_, w_ in zip(got, want):
             assert abs(g_ - w_) <= 1e-13 * abs(w_)
+
+
+def test_auto_method_picks_exponential_integrator_when_overdamped(p):
+    from dem_drum.single_particle import resolve_method
+
+    assert resolve_method(p, 3.6, "auto") == "dopri5"  # the seed: k_Stokes ≈ 88/s ≈ 4 ω
+    thick = p.replace(eta=1.0)  # glycerol-like: overdamped everywhere, k_Stokes ≈ 3800 ω
+    assert resolve_method(thick, 3.6, "auto") == "etd4"
+    fl = flight(thick, 2.0)
+    assert fl.status == 0 and fl.n_steps < 5000
+    ref = flight(thick, 2.0, method="lsoda", rtol=1e-9).d_max  # agrees with dopri5 (1.4e6 steps) to 2e-11
+    assert fl.d_max - thick.delta == pytest.approx(ref - thick.delta, rel=1e-4)  # the lift-off above δ

@@ -85,8 +85,11 @@ def run(args) -> int:
     if out["lower_crossing_hz"] is not None:
         lines.append(f"  (d_max = 2r also at {out['lower_crossing_hz']:.3f} Hz on the rising low-frequency branch; "
                      f"not the seed's f_c)")
+    method = out["method"]
+    if method == "auto" and out["method_at_fc"]:
+        method += f" ({out['method_at_fc']} at f_c)"
     lines.append(f"  the bead never leaves the wall above {out['detachment_frequency_hz']:.3f} Hz (omega^2 R~ = g); "
-                 f"method {out['method']}, rtol {out['rtol']:g}, {out['elapsed_s']:.2f} s")
+                 f"method {method}, rtol {out['rtol']:g}, {out['elapsed_s']:.2f} s")
     if args.plot is not None:
         lines.append(f"  wrote {', '.join(out['files'])}")
     print("\n".join(lines))
