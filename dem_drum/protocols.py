@@ -441,7 +441,8 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 
 def stored_config_differences(path, cfg: Config) -> Optional[list]:
     """Dotted keys where the config stored in output ``path`` (root attribute ``config_yaml``)
-    differs from ``cfg``; [] when identical, None when the stored config cannot be read."""
+    differs from ``cfg`` (the ``single_particle`` section, unused by the DEM, is ignored); []
+    when identical, None when the stored config cannot be read."""
     import h5py
     import yaml
 
@@ -454,7 +455,11 @@ def stored_config_differences(path, cfg: Config) -> Optional[list]:
     except Exception:  # noqa: BLE001 - unreadable or foreign: treat as unknown
         return None
     fa, fb = _flatten(old.to_dict()), _flatten(cfg.to_dict())
-    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k) and not k.startswith(_NOT_DEM))
+
+
+#: config sections the DEM run does not use (ignored when deciding whether an output is reusable)
+_NOT_DEM = ("single_particle.",)
 
 
 def _reusable(job: "Job", overwrite: bool) -> Optional[str]:
@@ -846,8 +851,16 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
         fig, (ax, axi) = plt.subplots(1, 2, figsize=(11, 4.5))
     else:
         fig, ax = plt.subplots(figsize=(6, 4.5))
+    def branch_idx(br, key):
+        """Steps of a branch in run order, joined to the step before the branch's first one
+        (the turning point belongs to the first branch; drawing it on both closes the loop)."""
+        idx = [i for i, s in enumerate(st) if s["branch"] == br and key in s]
+        if idx and idx[0] > 0 and key in st[idx[0] - 1]:
+            idx = [idx[0] - 1] + idx
+        return idx
+
     for br, mk in (("up", "^-"), ("down", "v-")):
-        idx = [i for i, s in enumerate(st) if s["branch"] == br and s.get("reached")]
+        idx = branch_idx(br, "a_rms_relative")
         if idx:
             ax.plot(fr[idx], [st[i]["a_rms_relative"] for i in idx], mk, label=f"{br}", ms=5)
     idx = [i for i, s in enumerate(st) if s.get("reached")]
@@ -865,14 +878,13 @@ def plot_sweep(summary: dict, outdir, prefix: str = "") -> list:
     ax.legend(fontsize=8)
     if has_int:
         for br, mk in (("up", "^-"), ("down", "v-")):
-            idx = [i for i, s in enumerate(st) if s["branch"] == br and "intensity_a_rms" in s]
+            idx = branch_idx(br, "intensity_a_rms")
             if idx:
                 axi.plot(fr[idx], [st[i]["intensity_a_rms"] for i in idx], mk, label=br, ms=5)
         idx = [i for i, s in enumerate(st) if "intensity_homogeneous_level" in s]
         if idx:
-            order = np.argsort(fr[idx])
-            axi.plot(fr[idx][order], np.array([st[i]["intensity_homogeneous_level"] for i in idx])[order], "k:",
-                     lw=1, label="same beads, random z")
+            axi.plot(fr[idx], [st[i]["intensity_homogeneous_level"] for i in idx], "k.", ms=4,
+                     label="same beads at random z (one image)")
         axi.set_xlabel("f [Hz]")
         axi.set_ylabel("A_rms of the normalised intensity")
         axi.set_title("the seed's observable (synthetic transmitted light)")
