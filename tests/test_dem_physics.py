@@ -363,6 +363,7 @@ def test_exact_resume_via_get_set_state():
     c.set_state(st)
     c.advance(sched(n2, n1), sched(n2, n1))
     assert c.vlist.rebuilds > 1 and r0 > 1  # the window spans neighbour rebuilds
+    assert c.vlist.sorts > 0                # … and spatial re-sorts of the bead arrays
     sa, sc = a.get_state(), c.get_state()
     assert set(sa) == set(sc)
     for k in sa:

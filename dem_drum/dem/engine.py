@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 STATE_KEYS = ("position", "velocity", "angular_velocity", "radius",
               "slot_bead", "force", "torque", "wall_history", "plug_history",
               "nbr_count", "nbr_index", "nbr_history", "x_ref",
-              "step", "last_omega_fluid", "dt")
+              "rebuilds", "step", "last_omega_fluid", "dt")
 
 #: in debug mode a bead counts as having left the tube when |x_⊥| + r > R + DEBUG_TOL·r
 DEBUG_TOL = 0.2
@@ -521,6 +521,8 @@ class Engine:
                 self.vlist.nbr.from_numpy(np.asarray(state["nbr_index"]).astype(np.int32))
                 self.vlist.hist.from_numpy(np.asarray(state["nbr_history"]).astype(np_real))
                 self.vlist.xref.from_numpy(np.asarray(state["x_ref"]).astype(np_real))
+                self.vlist.rowdone.fill(0)
+                self.vlist.rebuilds = int(state["rebuilds"])
                 self.vlist.build_cells()
             self.step = int(state["step"])
             self.last_omega_fluid = float(state["last_omega_fluid"])
@@ -529,7 +531,8 @@ class Engine:
             self.hplug.fill(0.0)
             if self.pair_contacts:
                 self.vlist.hist.fill(0.0)
-                self.vlist.rebuild(fresh=True)
+                self.vlist.rebuilds = 0
+                self.vlist.rebuild(fresh=True, sort=True, bead_fields=self._bead_fields())
             omw = 2.0 * math.pi * self.cfg.rotation.frequency
             self.vpred.copy_from(self.vel)
             self.wpred.copy_from(self.angv)
@@ -582,6 +585,7 @@ class Engine:
             out["nbr_index"] = np.zeros((self.n, 0), np.int32)
             out["nbr_history"] = np.zeros((self.n, 0, 3))
             out["x_ref"] = np.zeros((self.n, 3))
+        out["rebuilds"] = np.int64(self.vlist.rebuilds if self.vlist is not None else 0)
         out["step"] = np.int64(self.step)
         out["last_omega_fluid"] = np.float64(self.last_omega_fluid)
         out["dt"] = np.float64(self.dt)
@@ -663,12 +667,20 @@ class Engine:
                     self._raise_left(b)
             if vl is not None and flag[None]:
                 flag[None] = 0
-                vl.rebuild()
+                vl.rebuild(sort=self._sort_due(), bead_fields=self._bead_fields())
                 if vl.version != self._kver:
                     self._build_kernels()
             self._k_forces(ow_l[s], dt, 1, 0)
             self.step += 1
         self._k_kick(h2, of_l[-1], al_l[-1])
+
+    def _bead_fields(self):
+        """Per-bead fields that follow a bead when the arrays are re-sorted."""
+        return [self.pos, self.vel, self.angv, self.force, self.torque, self.hwall, self.hplug,
+                self.vpred, self.wpred, self.rad, self.orig]
+
+    def _sort_due(self) -> bool:
+        return self.vlist.rebuilds % self.cfg.neighbor.sort_every == 0
 
     def _raise_left(self, slot):
         bead = int(self.orig[slot])

@@ -24,7 +24,7 @@ Algorithm (all O(N) apart from the cell array, which is O(tube volume / cell vol
    exceeds s/2 (tested per bead, flagged with an integer atomic: deterministic).
 """
 
-from __future__ import annotations
+
 
 import logging
 import math
@@ -99,6 +99,7 @@ class VerletList:
         self.pos, self.rad, self.orig = pos, rad, orig
         self.version = 0          # bumped whenever nbr/hist are reallocated
         self.rebuilds = 0
+        self.sorts = 0
         self.grows = 0
         nb = (grid.n_cells + SCAN_BLOCK - 1) // SCAN_BLOCK
         self._nblocks = nb
@@ -239,17 +240,12 @@ class VerletList:
         half_L = 0.5 * L
 
         @ti.kernel
-        def rows_to_orig():
+        def fill(gen: ti.i32):
+            """Rebuild the rows of the beads not yet done in generation ``gen``: scan the
+            stencil, then carry over the tangential springs of the old row's contacts (entries
+            with a non-zero spring) to the new entries of the same partner."""
             for i in range(n):
-                rowdone[i] = 0
-                for k in range(ncnt[i]):
-                    nbr[i, k] = orig[nbr[i, k]]
-            maxcnt[None] = 0
-
-        @ti.kernel
-        def fill():
-            for i in range(n):
-                if rowdone[i] == 0:
+                if rowdone[i] != gen:
                     xi = pos[i]
                     ri = rad[i]
                     c = cell_of[i]
@@ -293,30 +289,55 @@ class VerletList:
                                                             ids[cnt] = j
                                                         cnt += 1
                     if cnt <= cap:
-                        hx = ti.Vector([0.0] * cap, dt=real)
-                        hy = ti.Vector([0.0] * cap, dt=real)
-                        hz = ti.Vector([0.0] * cap, dt=real)
-                        nold = ncnt[i]
-                        for k in range(cnt):
-                            oj = orig[ids[k]]
-                            for q in range(nold):
-                                if nbr[i, q] == oj:
-                                    h = hist[i, q]
-                                    hx[k] = h[0]
-                                    hy[k] = h[1]
-                                    hz[k] = h[2]
-                                    break
+                        # the old row's contacts (non-zero springs), then the new row in place
+                        oid = ti.Vector([0] * cap, dt=ti.i32)
+                        ohx = ti.Vector([0.0] * cap, dt=real)
+                        ohy = ti.Vector([0.0] * cap, dt=real)
+                        ohz = ti.Vector([0.0] * cap, dt=real)
+                        m = 0
+                        for q in range(ncnt[i]):
+                            h = hist[i, q]
+                            if h[0] != 0.0 or h[1] != 0.0 or h[2] != 0.0:
+                                oid[m] = nbr[i, q]
+                                ohx[m] = h[0]
+                                ohy[m] = h[1]
+                                ohz[m] = h[2]
+                                m += 1
                         for k in range(cnt):
                             nbr[i, k] = ids[k]
-                            hist[i, k] = ti.Vector([hx[k], hy[k], hz[k]])
-                        for k in range(cnt, cap):
-                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
+                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+                        for q in range(m):
+                            for k in range(cnt):
+                                if ids[k] == oid[q]:
+                                    hist[i, k] = ti.Vector([ohx[q], ohy[q], ohz[q]], dt=real)
+                                    break
                         ncnt[i] = cnt
-                        rowdone[i] = 1
+                        rowdone[i] = gen
                         xref[i] = xi
                     ti.atomic_max(maxcnt[None], cnt)
 
-        self._k_rows_to_orig, self._k_fill = rows_to_orig, fill
+        @ti.kernel
+        def permute_rows(perm: ti.types.ndarray(dtype=ti.i32, ndim=1), inv: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                         tn: ti.types.ndarray(dtype=ti.i32, ndim=2), th: ti.types.ndarray(dtype=real, ndim=3),
+                         tc: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+            """Rows follow their beads to the new slots; neighbour ids are renumbered."""
+            for s in range(n):
+                o = perm[s]
+                tc[s] = ncnt[o]
+                for k in range(ncnt[o]):
+                    tn[s, k] = inv[nbr[o, k]]
+                    h = hist[o, k]
+                    th[s, k, 0] = h[0]
+                    th[s, k, 1] = h[1]
+                    th[s, k, 2] = h[2]
+            for s in range(n):
+                ncnt[s] = tc[s]
+                for k in range(tc[s]):
+                    nbr[s, k] = tn[s, k]
+                    hist[s, k] = ti.Vector([th[s, k, 0], th[s, k, 1], th[s, k, 2]], dt=real)
+                cell_beads[s] = s
+
+        self._k_fill, self._k_permute_rows = fill, permute_rows
 
     # ---------------------------------------------------------------- host driver
     def build_cells(self):
@@ -324,17 +345,40 @@ class VerletList:
         self._k_scan()
         self._k_scatter()
 
-    def rebuild(self, fresh: bool = False):
-        """Rebuild cells and the list at the current positions, transferring history.
-        ``fresh``: the rows hold no valid entries (first build)."""
+    def rebuild(self, fresh: bool = False, sort: bool = False, bead_fields=()):
+        """Rebuild cells and the list at the current positions, transferring the springs.
+        ``fresh``: the rows hold no valid entries (first build).  ``sort``: first re-sort the
+        beads by cell (``bead_fields``: the engine's per-bead fields, permuted along; the
+        engine's slot→bead map must be among them)."""
+        import numpy as np
+
         if fresh:
             self.ncnt.fill(0)
-        self._k_rows_to_orig()
+            self.rowdone.fill(0)
         self.build_cells()
-        self._k_fill()
+        if sort and self.n > 1:
+            perm = self.cell_beads.to_numpy().astype(np.int32)   # new slot s ← old slot perm[s]
+            inv = np.empty_like(perm)
+            inv[perm] = np.arange(self.n, dtype=np.int32)
+            permute_bead_fields(list(bead_fields) + [self.xref, self.cell_of], perm)
+            self._k_permute_rows(perm, inv, np.zeros((self.n, self.cap), np.int32),
+                                 np.zeros((self.n, self.cap, 3), np.float32 if self.real == ti.f32 else np.float64),
+                                 np.zeros(self.n, np.int32))
+            self.sorts += 1
+        gen = self.rebuilds + 1
+        self.maxcnt[None] = 0
+        self._k_fill(gen)
         need = int(self.maxcnt[None])
         while need > self.cap:
             self.grow(need + 4)
-            self._k_fill()
+            self._k_fill(gen)
             need = int(self.maxcnt[None])
         self.rebuilds += 1
+
+
+def permute_bead_fields(fields, perm):
+    """field[s] ← field[perm[s]] for each per-bead field (first axis = bead), via numpy (a rare
+    operation: once per ``neighbor.sort_every`` rebuilds)."""
+    for f in fields:
+        a = f.to_numpy()
+        f.from_numpy(np.ascontiguousarray(a[perm]))
