@@ -22,7 +22,7 @@ single_particle:
   f_min: 2.0
   f_max: 5.0
   n_frequencies: 61
-  method: dopri5
+  method: auto
   rtol: 1.0e-08
   plot_frequencies:
   - 3.0
