@@ -57,7 +57,9 @@ method (``dopri5``, chosen by ``scripts/work_precision.py``, see docs/single_par
 adaptive Dormand–Prince 5(4) in numba whose error control automatically takes the short steps
 near the wall.  ``etd4``, a numba exponential integrator (ETDRK4: the drag's linear part exact)
 needs ~10× fewer steps at δ = 1 nm but converges more slowly (order reduction from the varying
-λ); the scipy solvers (Radau, BDF, LSODA, DOP853, RK45) are available for cross-checks.
+λ) — ``auto`` (the default) picks it only when the bead is overdamped even far from the wall
+(k_Stokes > 200 ω, e.g. η = 1 Pa s: 600 steps instead of 1.4e6); the scipy solvers (Radau, BDF,
+LSODA, DOP853, RK45) are available for cross-checks.
 Both numba integrators carry the displacement D = y − y0 from the detachment point as state,
 so that the gap R̃ − |y| = −(2 Re(ȳ0 D) + |D|²)/(R̃ + |y|) is free of cancellation.
 
