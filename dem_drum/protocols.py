@@ -579,7 +579,7 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
             # being retried on 3 more workers (dask's default allowed-failures)
             with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
                 cluster = distributed.LocalCluster(n_workers=nw, threads_per_worker=1, processes=processes,
-                                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                                   dashboard_address=":0", silence_logs=logging.ERROR)
             client = distributed.Client(cluster)
         try:
             futs = {}
