@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -25,6 +26,30 @@ from typing import Any, Optional, Union
 import yaml
 
 from .errors import DemDrumError
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's SafeLoader follows YAML 1.1, which reads ``1e-9`` (no dot) as a string.
+    Physicists write exponents that way, so floats follow the YAML 1.2 core schema here."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+][0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def yaml_load(text_or_stream):
+    """Load YAML with the float rule above (use this for every config text)."""
+    return yaml.load(text_or_stream, Loader=_Loader)
 
 __all__ = [
     "ConfigError",
@@ -549,7 +574,7 @@ def parse_overrides(items: Optional[list[str]]) -> dict:
         if not k:
             raise ConfigError(item, "--set expects dotted.key=value", "--set")
         try:
-            out[k] = yaml.safe_load(v) if v.strip() else None
+            out[k] = yaml_load(v) if v.strip() else None
         except yaml.YAMLError:
             raise ConfigError(k, f"value {v!r} is not valid YAML", "--set") from None
     return out
@@ -567,7 +592,7 @@ def load_config(path: Union[str, os.PathLike, None], overrides: Optional[dict] =
             raise ConfigError("", "is a directory, not a YAML file", source)
         try:
             with open(path, "r", encoding="utf-8") as fh:
-                data = yaml.safe_load(fh)
+                data = yaml_load(fh)
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             line = f" at line {mark.line + 1}" if mark is not None else ""
