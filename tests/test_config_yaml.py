@@ -14,8 +14,8 @@ def test_exponent_without_dot_is_a_float(tmp_path):
 
 
 def test_set_override_with_exponent():
-    ov = parse_overrides(["tube.roughness=1e-9", "initial.n_beads=3", "rotation.kind=steps"])
-    assert ov == {"tube.roughness": 1e-9, "initial.n_beads": 3, "rotation.kind": "steps"}
+    ov = parse_overrides(["tube.roughness=1e-9", "initial.n_beads=3", "rotation.kind=quench"])
+    assert ov == {"tube.roughness": 1e-9, "initial.n_beads": 3, "rotation.kind": "quench"}
     assert load_config(None, ov).tube.roughness == 1e-9
 
 
