@@ -227,7 +227,8 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
     segs = segment_steps(t, plan.ends, average, plan.starts)
     snaps = data.get("snapshots") or {}
     st_t = np.asarray(snaps.get("t", []), dtype=np.float64)
-    have_pos = intensity and "position" in snaps and st_t.size > 0
+    position = _snapshot_positions(data) if intensity else None
+    have_pos = position is not None and st_t.size > 0 and "radius" in snaps
     ssegs = segment_steps(st_t, plan.ends, average, plan.starts) if have_pos else None
     qm = an.nearest_allowed_q(q_mode, L, periodic)
     steps, profiles, inten_profiles = [], [], []
@@ -255,7 +256,7 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
         if have_pos and ssegs[i].size:
             radius = np.asarray(snaps["radius"], dtype=np.float64)
             R = float(data["attrs"].get("tube_radius", cfg.tube.radius if cfg else math.nan))
-            ii = [an.transmitted_intensity(np.asarray(snaps["position"][k], dtype=np.float64), radius, R, L, bins,
+            ii = [an.transmitted_intensity(position(k), radius, R, L, bins,
                                            periodic=periodic) for k in ssegs[i]]
             ip = np.mean(ii, axis=0)
             inten_profiles.append(ip)
@@ -263,7 +264,7 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
             rec["intensity_images"] = int(len(ii))
             # homogeneous level of the intensity: the same beads (same x, y) at uniformly
             # random z, one image
-            pos = np.array(snaps["position"][ssegs[i][-1]], dtype=np.float64)
+            pos = position(ssegs[i][-1]).copy()
             pos[:, 2] = np.random.default_rng(12345 + i).uniform(0, L, pos.shape[0])
             rec["intensity_homogeneous_level"] = an.a_rms(
                 an.transmitted_intensity(pos, radius, R, L, bins, periodic=periodic))
@@ -290,6 +291,31 @@ def sweep_summary(data: dict, *, average: float = 0.8, plan: Optional[SweepPlan]
 def _check_rebin(rebin: int, bins: int) -> None:
     if int(rebin) != rebin or rebin < 1 or bins % rebin:
         raise InputError(f"--rebin {rebin}: must be a positive integer dividing the {bins} profile bins")
+
+
+def _snapshot_positions(data: dict) -> Optional[Callable]:
+    """k → bead positions (N, 3) float64 of snapshot k: from memory when the snapshots were
+    read, else read one at a time from the file (a full-size run's snapshots are GBs)."""
+    snaps = data.get("snapshots") or {}
+    if "position" in snaps:
+        return lambda k: np.asarray(snaps["position"][k], dtype=np.float64)
+    path = data.get("path")
+    if not path:
+        return None
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as fh:
+            if "snapshots/position" not in fh or fh["snapshots/position"].shape[0] == 0:
+                return None
+    except OSError:
+        return None
+
+    def read(k):
+        with h5py.File(path, "r") as fh:
+            return np.asarray(fh["snapshots/position"][int(k)], dtype=np.float64)
+
+    return read
 
 
 def transition_frequencies(freqs: Sequence[float], order_parameter: Sequence[float], branch: Sequence[str],
@@ -1031,7 +1057,7 @@ def run_sweep(cfg: Config, f_from: float, f_to: float, df: float, wait: float, o
         r = _execute(fn, job, arch, overwrite)
         if r.status != "done":
             raise DemDrumError(f"sweep run failed: {r.error}")
-    data = an.read_output(out)
+    data = an.read_output(out, snapshots=False)  # positions are read per snapshot when needed
     summ = sweep_summary(data, average=average, plan=plan, rebin=rebin, threshold=threshold, q_mode=q_mode)
     write_sweep_h5(summ, outdir / "sweep_summary.h5")
     (outdir / "transitions.md").write_text(transitions_markdown(summ), encoding="utf-8")

@@ -45,7 +45,7 @@ def analyze(path, *, rebin: int = 1, average: float = 0.8, q_mode: float = 149.0
     from .. import protocols as pr
     from ..errors import InputError
 
-    data = an.read_output(path, snapshots=True)
+    data = an.read_output(path, snapshots=False)  # bead positions are read one snapshot at a time
     ts = data["timeseries"]
     L = an.output_length(data)
     periodic = an.output_periodic(data)
