@@ -522,7 +522,8 @@ def _local_noise(y: np.ndarray, half: int) -> np.ndarray:
 
 
 def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = None, min_points: int = 6,
-                    z: float = 2.0, max_grid: int = 160, sys_fraction: float = 0.5) -> GrowthFit:
+                    z: float = 2.0, max_grid: int = 160, sys_fraction: float = 0.5,
+                    direction: str = "any", min_rise: float = 1.0) -> GrowthFit:
     """Growth rate σ of eq. (1), ∂A/∂t = σA, i.e. ln A = ln A₀ + σt, on an exponential
     window chosen automatically.
 
@@ -536,6 +537,14 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
     (a flat noise floor, or the approach to it, breaks linearity or adds no rise) and stops
     before saturation (curvature breaks linearity).  If no window's rise is significant the
     fit is the longest linear window, ``significant=False``.
+    A significant window must also span at least ``min_rise`` e-folds (|σ|Δt ≥ 1 by
+    default): the output rows of a DEM run are strongly correlated in time (red noise), so a
+    per-point noise estimate from second differences understates slow wiggles, and a 1 %
+    wiggle must not pass for exponential growth.
+    ``direction="growth"`` (or ``"decay"``) only accepts windows with σ > 0 (σ < 0) as a
+    significant rise — after a quench the seed looks for growth, and a sharp drop of a
+    relaxing initial structure must not be taken for it.  ``significant`` is finally also
+    required to hold for the total error: |σ| ≥ 3 σ_err.
     A window also has to pass a curvature test: the t² coefficient of a weighted quadratic fit
     on it must be within z standard errors of 0.
     σ_err combines the weighted least-squares standard error (scaled by √χ²_red when
@@ -624,7 +633,11 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
     if cand.size:
         # the most e-folds seen as a straight line, measured in error bars of the rise
         rise = np.abs(slope[cand]) * duration[cand]
-        best_sig = cand[rise_sig[cand] >= z_sig]
+        if direction not in ("any", "growth", "decay"):
+            raise ValueError(f"direction must be 'any', 'growth' or 'decay', got {direction!r}")
+        sign_ok = (np.ones(cand.size, bool) if direction == "any"
+                   else (slope[cand] > 0) if direction == "growth" else (slope[cand] < 0))
+        best_sig = cand[(rise_sig[cand] >= z_sig) & sign_ok & (rise >= min_rise)]
         if best_sig.size:
             rs = np.abs(slope[best_sig]) * duration[best_sig]
             # largest rise; among windows within 5 % of it, the longest
@@ -641,6 +654,7 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
     i0, j0 = int(I[m]), int(J[m])
     sig, stat_err = float(slope[m]), float(err[m])
     serr = math.hypot(stat_err, sys_err)
+    significant = significant and abs(sig) >= 3.0 * serr
     a0 = float(np.exp(icpt[m] - slope[m] * tt.mean()))
     return GrowthFit(sig, serr, a0, float(tt[i0]), float(tt[j0]), int(idx_all[i0]), int(idx_all[j0]),
                      float(chi2r[m]), bool(significant), stat_err, sys_err)

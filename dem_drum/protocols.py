@@ -667,7 +667,8 @@ def quench_run_analysis(data: dict, *, q_mode: float = an.SEED_Q_LOW, rebin: int
     """Growth of mode q after the quench in one run: A(t) = relative amplitude of the mode
     (:func:`dem_drum.analysis.mode_amplitude` / mean count; q rounded to an allowed mode in a
     periodic tube), t measured from the quench, and the fit of eq. (1)
-    (:func:`dem_drum.analysis.fit_growth_rate`).  Returns a JSON-ready dict (``t``, ``A`` as
+    (:func:`dem_drum.analysis.fit_growth_rate` with ``direction="growth"``: only growth counts
+    as significant; a decaying initial structure gives σ ≤ 0, not significant).  Returns a JSON-ready dict (``t``, ``A`` as
     lists; ``fit`` None when fewer than 6 rows follow the quench or the fit fails)."""
     cfg = data.get("config")
     ts = data["timeseries"]
@@ -687,7 +688,7 @@ def quench_run_analysis(data: dict, *, q_mode: float = an.SEED_Q_LOW, rebin: int
     out = {"path": data.get("path"), "f_final": float(F), "quench_time": float(tq), "q": float(q),
            "t": tt.tolist(), "A": AA.tolist(), "fit": None, "fit_error": None}
     try:
-        out["fit"] = an.fit_growth_rate(tt, AA).to_dict()
+        out["fit"] = an.fit_growth_rate(tt, AA, direction="growth").to_dict()
     except ValueError as e:
         out["fit_error"] = str(e)
     if tt.size:
@@ -948,6 +949,10 @@ def plot_quench(runs: Sequence[dict], qsum: dict, outdir, prefix: str = "") -> l
             w = (t >= fit["t_start"]) & (t <= fit["t_end"])
             ins.semilogy(t[w], A[w], ".", ms=1.5)
             ins.semilogy(tw, fit["A0"] * np.exp(fit["sigma"] * tw), "r-", lw=1)
+            from matplotlib.ticker import LogFormatterSciNotation, NullFormatter
+
+            ins.yaxis.set_major_formatter(LogFormatterSciNotation())
+            ins.yaxis.set_minor_formatter(NullFormatter())
             ins.tick_params(labelsize=6)
             ins.set_title("fit window, semi-log", fontsize=6)
         ax.set_title(title, fontsize=9)

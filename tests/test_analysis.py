@@ -254,6 +254,24 @@ def test_fit_growth_rate_with_given_errors_and_decay():
     assert g.A0 == pytest.approx(2.0, rel=0.05)
 
 
+def test_fit_growth_rate_growth_only_ignores_a_drop():
+    """A relaxing structure (a sharp drop, then flat noise) is no growth when growth is asked for."""
+    rng = np.random.default_rng(2)
+    t = np.linspace(0, 2, 201)
+    A = (0.1 + 2.0 * np.exp(-t / 0.05)) * np.exp(rng.normal(0, 0.01, t.size))
+    d = an.fit_growth_rate(t, A)  # "any": the drop (3 e-folds) is a significant decay
+    assert d.significant and d.sigma < 0
+    g = an.fit_growth_rate(t, A, direction="growth")
+    assert not g.significant
+    # a 1 % wiggle is not growth, however "significant" its slope against white noise
+    w = 0.1 * (1 + 0.01 * np.sin(2 * np.pi * t)) * np.exp(rng.normal(0, 0.0005, t.size))
+    assert not an.fit_growth_rate(t, w, direction="growth").significant
+    t2, A2 = _growth_series(0)
+    assert an.fit_growth_rate(t2, A2, direction="growth").sigma == pytest.approx(0.08, rel=0.015)
+    with pytest.raises(ValueError):
+        an.fit_growth_rate(t, A, direction="up")
+
+
 def test_fit_growth_rate_no_growth():
     rng = np.random.default_rng(1)
     t = np.linspace(0, 60, 301)
