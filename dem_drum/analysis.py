@@ -482,7 +482,7 @@ class GrowthFit:
     its standard error ``sigma_err``, the amplitude at t = 0 of the fit ``A0``, the window
     [``t_start``, ``t_end``] (and indices ``i_start``..``i_end`` inclusive) and its
     ``chi2_red``; ``significant`` is False when no window shows growth or decay beyond the
-    noise (then the fit covers the longest linear window and σ is compatible with 0)."""
+    noise (then the fit is the net trend over the whole series)."""
 
     sigma: float
     sigma_err: float
@@ -536,7 +536,7 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
     error (|σ|/σ_err ≥ max(3, √(2 ln N_windows)), against the look-elsewhere effect), i.e. the most e-folds seen as a straight line: this skips the initial transient
     (a flat noise floor, or the approach to it, breaks linearity or adds no rise) and stops
     before saturation (curvature breaks linearity).  If no window's rise is significant the
-    fit is the longest linear window, ``significant=False``.
+    fit is the net trend over the whole series, ``significant=False``.
     A significant window must also span at least ``min_rise`` e-folds (|σ|Δt ≥ 1 by
     default): the output rows of a DEM run are strongly correlated in time (red noise), so a
     per-point noise estimate from second differences understates slow wiggles, and a 1 %
@@ -647,14 +647,15 @@ def fit_growth_rate(t: ArrayLike, A: ArrayLike, *, A_err: Optional[ArrayLike] = 
             # systematic error of the window choice: spread of σ over the nearly-as-good windows
             near = best_sig[rs >= sys_fraction * rs.max()]
             sys_err = float(np.std(slope[near])) if near.size > 1 else 0.0
-        else:
-            m = cand[np.argmax(duration[cand] + 1e-9 * rise)]
-    else:  # nothing is linear within noise: take the best-fitting long window, flag it
-        m = int(np.argmin(chi2r / np.sqrt(dof)))
+    if significant and abs(slope[m]) < 3.0 * math.hypot(float(err[m]), sys_err):
+        significant = False  # not significant against the total error either
+    if not significant:  # no growth seen: the net trend over the whole series, flagged
+        full = np.nonzero((I == grid[0]) & (J == grid[-1]))[0]
+        m = int(full[0]) if full.size else int(np.argmax(J - I))
+        sys_err = 0.0
     i0, j0 = int(I[m]), int(J[m])
     sig, stat_err = float(slope[m]), float(err[m])
     serr = math.hypot(stat_err, sys_err)
-    significant = significant and abs(sig) >= 3.0 * serr
     a0 = float(np.exp(icpt[m] - slope[m] * tt.mean()))
     return GrowthFit(sig, serr, a0, float(tt[i0]), float(tt[j0]), int(idx_all[i0]), int(idx_all[j0]),
                      float(chi2r[m]), bool(significant), stat_err, sys_err)
