@@ -22,6 +22,7 @@ contact:
   friction: 0.5
   wall_friction: 0.5
   lammps_wall_damping: true   # wall uses the pair gamma_n with m_eff = m, as LAMMPS' wall/gran (wall e = 0.861)
+  half_step_damping: true     # dashpots on the half-step velocity, as LAMMPS (no predicted velocity)
 forces:
   contacts: true
   gravity: true
