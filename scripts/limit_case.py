@@ -54,6 +54,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
                        radius=np.array([cfg.bead.radius])))
     R, r, delta = cfg.tube.radius, cfg.bead.radius, cfg.tube.roughness
     t0 = time.perf_counter()
+    c0 = time.process_time()
     chunk = 8  # sample d every 8 steps: the sampling error near the maximum is ~1e-5 relative
     om = np.full(chunk, w)
     dmax, steps, t_land = 0.0, 0, None
@@ -72,6 +73,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
             t_land = steps * eng.dt
             break
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     return {
         "f_hz": float(f_hz),
         "dmax_dem_m": float(dmax),
@@ -82,6 +84,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
         "t_flight_s": float(t_land) if t_land is not None else None,
         "t_flight_model_s": float(fl.t_end),
         "wall_s": float(wall),
+        "cpu_s": float(cpu),
     }
 
 

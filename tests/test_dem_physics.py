@@ -377,3 +377,38 @@ def test_dt_beyond_limit_raises_at_construction():
     lim = stable_limit(cfg)
     with pytest.raises(UnstableError, match="stable limit"):
         Engine(cfg.replace(**{"time.dt": 2 * lim}), 10)
+
+
+# -------------------------------------------------------------------- list growth and precision
+def test_neighbour_slots_grow_instead_of_dropping_neighbours():
+    """4 initial slots for a packed bed: the list grows, and the run is bit-identical to one
+    that had enough slots from the start (no neighbour, no spring lost)."""
+    a = 2.02 * R0 * math.sqrt(2.0)      # fcc, nearest neighbours 1.01 d apart: 12 within the cutoff
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+    g = np.arange(-3, 4) * a
+    pts = (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 1, 3) + basis).reshape(-1, 3)
+    pts = pts[np.linalg.norm(pts, axis=1) < 2.6 * 2 * R0]
+    pos = pts + np.array([0.0, -0.006, 0.0015])
+    over = {"tube.periodic": True, "tube.length": 0.003}
+    v = np.random.default_rng(2).normal(size=pos.shape) * 0.02
+    small = make({**over, "neighbor.max_neighbors": 4}, pos, vel=v)
+    big = make({**over, "neighbor.max_neighbors": 32}, pos, vel=v)
+    assert small.vlist.cap > 12 and small.vlist.grows >= 1
+    assert np.array_equal(small.vlist.ncnt.to_numpy(), big.vlist.ncnt.to_numpy())
+    run(small, 30)
+    run(big, 30)
+    assert small.observables()["contact_count"] > 10          # colliding
+    run(small, 270)
+    run(big, 270)
+    assert np.array_equal(small.positions(), big.positions())
+    assert np.array_equal(vel(small), vel(big))
+
+
+def test_single_precision_collision():
+    v0 = 0.05
+    pos = [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]]
+    eng = make({**FREE, "precision": "f32"}, pos, vel=[[v0, 0, 0], [-v0, 0, 0]])
+    assert eng.get_state()["force"].dtype == np.float32
+    run(eng, 400)
+    v = vel(eng)
+    assert (v[1, 0] - v[0, 0]) / (2 * v0) == pytest.approx(0.1, rel=0.02)

@@ -533,6 +533,7 @@ class Engine:
                 self.vlist.hist.fill(0.0)
                 self.vlist.rebuilds = 0
                 self.vlist.rebuild(fresh=True, sort=True, bead_fields=self._bead_fields())
+                self._ensure_kernels()   # the rows may have grown: kernels follow the new fields
             omw = 2.0 * math.pi * self.cfg.rotation.frequency
             self.vpred.copy_from(self.vel)
             self.wpred.copy_from(self.angv)
@@ -739,9 +740,11 @@ class Engine:
 
     # ------------------------------------------------------------------ info
     def bytes_per_bead(self) -> float:
-        """Device memory per bead [bytes] (fields of the state, list, cells/N)."""
+        """Device memory per bead [bytes]: the per-bead fields (position, velocity, spin,
+        force, torque, wall spring, predicted velocities, plug springs, radius, slot map,
+        observables buffers), the neighbour rows and the cell arrays divided by N."""
         rb = 4 if self.cfg.precision == "f32" else 8
-        per = 6 * 3 * rb + rb + 4 + rb + 4 + (1 if self.periodic else 2) * 3 * rb
+        per = 8 * 3 * rb + (1 if self.periodic else 2) * 3 * rb + rb + 4 + rb + 4
         if self.vlist is not None:
             per += self.vlist.bytes_per_bead()
         return per

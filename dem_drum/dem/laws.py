@@ -120,13 +120,14 @@ def tangential_history(xi, vtr, vtr_d, n, kt, ct, fn_max, dt, update):
     x = xi
     if update:
         x = x + vtr * dt
-    shrmag = x.norm()
+    x_pre = x                     # LAMMPS tests |ξ| before the projection
     if update:
         x = x - x.dot(n) * n
     fs = -(kt * x + ct * vtr_d)
-    fsm = fs.norm()
-    if fsm > fn_max:
-        if shrmag != 0.0:
+    fsm2 = fs.dot(fs)
+    if fsm2 > fn_max * fn_max:
+        fsm = ti.sqrt(fsm2)
+        if x_pre.dot(x_pre) != 0.0:
             if kt > 0.0:
                 a = ct / kt
                 x = (fn_max / fsm) * (x + a * vtr_d) - a * vtr_d
