@@ -11,7 +11,7 @@ Algorithm (all O(N) apart from the cell array, which is O(tube volume / cell vol
    scattered and then each cell's short bead list is insertion-sorted by slot index — so the
    cell list, and everything built from it, is bit-for-bit deterministic.
 2. *Verlet list.*  Each bead i scans the 27 cells around its own (all n_z cells once when
-   n_z < 3) in a fixed order and records every j ≠ i with |x_i − x_j| < r_i + r_j + s (minimum
+   n_z < 3) in a fixed order (as 9 contiguous ranges: three consecutive cells of a row) and records every j ≠ i with |x_i − x_j| < r_i + r_j + s (minimum
    image along a periodic axis) in its own row: a *full* list, each pair appears in both rows,
    so each bead sums its own forces in a fixed order without atomics (deterministic) and the
    antisymmetric pair law gives Newton's third law exactly.
@@ -254,6 +254,8 @@ class VerletList:
                     cz = c // (nx * ny)
                     ids = ti.Vector([0] * cap, dt=ti.i32)
                     cnt = 0
+                    x_lo = ti.max(cx - 1, 0)
+                    x_hi = ti.min(cx + 1, nx - 1)
                     for dzi in range(nzs):
                         czz = cz + dzi - 1
                         if ti.static(nzs < 3):
@@ -270,24 +272,22 @@ class VerletList:
                             for dy in range(-1, 2):
                                 cyy = cy + dy
                                 if cyy >= 0 and cyy < ny:
-                                    for dx in range(-1, 2):
-                                        cxx = cx + dx
-                                        if cxx >= 0 and cxx < nx:
-                                            c2 = (czz * ny + cyy) * nx + cxx
-                                            for p in range(cell_start[c2], cell_start[c2 + 1]):
-                                                j = cell_beads[p]
-                                                if j != i:
-                                                    d = xi - pos[j]
-                                                    if ti.static(periodic):
-                                                        if d[2] > half_L:
-                                                            d[2] -= L
-                                                        elif d[2] < -half_L:
-                                                            d[2] += L
-                                                    cut = ri + rad[j] + skin
-                                                    if d.dot(d) < cut * cut:
-                                                        if cnt < cap:
-                                                            ids[cnt] = j
-                                                        cnt += 1
+                                    # the cells cx−1 … cx+1 of a row are consecutive: one range
+                                    base = (czz * ny + cyy) * nx
+                                    for p in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
+                                        j = cell_beads[p]
+                                        if j != i:
+                                            d = xi - pos[j]
+                                            if ti.static(periodic):
+                                                if d[2] > half_L:
+                                                    d[2] -= L
+                                                elif d[2] < -half_L:
+                                                    d[2] += L
+                                            cut = ri + rad[j] + skin
+                                            if d.dot(d) < cut * cut:
+                                                if cnt < cap:
+                                                    ids[cnt] = j
+                                                cnt += 1
                     if cnt <= cap:
                         # the old row's contacts (non-zero springs), then the new row in place
                         oid = ti.Vector([0] * cap, dt=ti.i32)
