@@ -467,3 +467,19 @@ def test_analyze_command_quench_run(tmp_path, capsys):
     fit = res["quench"]["fit"]
     assert fit["significant"] and abs(fit["sigma"] - 0.3) < max(4 * fit["sigma_err"], 0.015)
     assert fit["t_start"] >= 0 and fit["t_end"] < 14  # saturation (A = 0.5 from ≈ 13.6 s) excluded
+
+
+def test_transmitted_intensity_periodic_wrap_and_side_view():
+    R, r, bins, Lp = 0.01, 1e-4, 16, 0.004
+    dz = Lp / bins
+    w = 2e-3
+    pos = np.array([[0.0, R - r, Lp - 0.3 * r]])  # straddles z = L
+    open_ = an.transmitted_intensity(pos, r, R, Lp, bins, reference=None, strip_width=w)
+    per = an.transmitted_intensity(pos, r, R, Lp, bins, reference=None, strip_width=w, periodic=True)
+    full = math.exp(-math.pi * r * r / (dz * w))
+    assert per[0] < 1 and per[-1] < 1 and per[0] * per[-1] == pytest.approx(full, rel=1e-12)  # whole shadow
+    assert open_[0] == 1 and open_[-1] > full  # between plugs the part beyond L is lost
+    # viewed along x, a bead at the side (x = R - r, y = 0) is in the strip, one at the top is not
+    side = np.array([[R - r, 0.0, 0.5 * dz]])
+    assert an.transmitted_intensity(side, r, R, Lp, bins, reference=None, strip_width=w, view_axis="x")[0] < 1
+    assert an.transmitted_intensity(pos, r, R, Lp, bins, reference=None, strip_width=w, view_axis="x").min() == 1
