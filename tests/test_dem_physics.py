@@ -412,3 +412,47 @@ def test_single_precision_collision():
     run(eng, 400)
     v = vel(eng)
     assert (v[1, 0] - v[0, 0]) / (2 * v0) == pytest.approx(0.1, rel=0.02)
+
+
+# -------------------------------------------------------------------- drag laws in the engine
+def _free_fall(over, steps):
+    """One bead released from rest on the axis of a wide tube (walls far), fluid at rest."""
+    base = {"tube.radius": 0.05, "tube.periodic": True, "tube.length": 0.01, "forces.brenner": False,
+            "forces.centrifugal_buoyancy": False, "rotation.frequency": 0.0}
+    eng = make({**base, **over}, [[0, 0.03, 0.005]])
+    ts, vs = [], []
+    for k in range(steps):
+        run(eng, 10)
+        ts.append((k + 1) * 10 * eng.dt)
+        vs.append(vel(eng)[0, 1])
+    return np.array(ts), np.array(vs)
+
+
+def test_stokes_settling_exact_and_added_mass_inertia():
+    """Linear drag, gravity less buoyancy: v(t) = −v_s(1 − e^{−t/τ}) with v_s = V Δρ g/(6πηr) and
+    τ = m/(6πηr) — or (m + ½ρ_f V)/(6πηr) with added mass.  The exponential integrator is exact
+    here (forces frozen over a step are exact for this linear ODE)."""
+    V = 4 / 3 * math.pi * R0 ** 3
+    c = 6 * math.pi * 1.0016e-3 * R0
+    vs_ = V * (2450 - 998.2) * 9.81 / c
+    for am, m_in in ((False, M0), (True, M0 + 0.5 * 998.2 * V)):
+        ts, v = _free_fall({"forces.added_mass": am}, 150)
+        tau = m_in / c
+        np.testing.assert_allclose(v, -vs_ * (1 - np.exp(-ts / tau)), rtol=1e-9)
+
+
+def test_schiller_naumann_terminal_velocity():
+    """Re_p ≈ 10 for these beads: the terminal speed solves V Δρ g = 6πηr v (1 + 0.15 Re^0.687)."""
+    from scipy.optimize import brentq
+
+    ts, v = _free_fall({"forces.schiller_naumann": True}, 300)
+    V = 4 / 3 * math.pi * R0 ** 3
+    eta, rho_f = 1.0016e-3, 998.2
+
+    def bal(u):
+        re = 2 * R0 * rho_f * u / eta
+        return V * (2450 - rho_f) * 9.81 - 6 * math.pi * eta * R0 * u * (1 + 0.15 * re ** 0.687)
+
+    vt = brentq(bal, 1e-4, 1.0)
+    assert -v[-1] == pytest.approx(vt, rel=1e-4)
+    assert 0.03 < vt < 0.05           # ≈ 3.8 cm/s (physics notes), vs 6.7 cm/s for Stokes
