@@ -102,12 +102,21 @@ def write_lammps_data(npz: Path, out: Path) -> int:
 
 
 _LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
+_CPU = re.compile(r"([0-9.]+)% CPU use with (\d+) MPI tasks x (\d+) OpenMP threads")
 
 
 def parse_lammps_log(text: str) -> list[dict]:
     """Per ``run``: loop time, steps, atoms, and the last thermo row (step atoms ke maxov cpu)."""
     runs, rows = [], []
     for line in text.splitlines():
+        c = _CPU.search(line)
+        if c and runs:
+            # "x% CPU use" follows its run's "Loop time" line: CPU seconds of all ranks together
+            r = runs[-1]
+            r["cpu_use_percent"] = float(c.group(1))
+            r["cpu_seconds"] = r["loop_time_s"] * r["procs"] * int(c.group(3)) * float(c.group(1)) / 100.0
+            r["cpu_ns_per_particle_step"] = r["cpu_seconds"] / (r["n"] * r["steps"]) * 1e9
+            continue
         m = _LOOP.search(line)
         if m:
             t, procs, steps, atoms = float(m.group(1)), int(m.group(2)), int(m.group(3)), int(m.group(4))
@@ -276,6 +285,7 @@ def dem_child(args: argparse.Namespace) -> int:
         res[phase] = {
             "steps": steps, "seconds": sec, "cpu_seconds": cpu,
             "particle_steps_per_s": n * steps / sec, "final_step": int(eng.step),
+            "cpu_ns_per_particle_step": cpu / (n * steps) * 1e9,
             # LAMMPS' thermo 'ke' is translational; velocities here are the engine's stored ones
             "kinetic_energy_J": 0.5 * float(np.sum(m * np.sum(v * v, axis=1))),
             "max_overlap_over_d": pair_max_overlap(st["position"], r, cfg.tube.length if cfg.tube.periodic else None),
@@ -357,6 +367,15 @@ def main(argv=None) -> int:
             ratios[key] = {ph: result["dem_drum"][ph]["particle_steps_per_s"] / lr[ph]["particle_steps_per_s"]
                            for ph in ("falling", "settled")}
         result["ratio"] = ratios
+        # CPU time per particle-step (less sensitive to other processes than wall time; MPI
+        # ranks that wait for a descheduled partner still burn CPU, so LAMMPS' is inflated too)
+        cpu_ratio = {}
+        for lr in result["lammps"]:
+            if all("cpu_ns_per_particle_step" in lr[ph] for ph in ("falling", "settled")):
+                cpu_ratio[f"vs_lammps_{lr['ranks']}ranks"] = {
+                    ph: lr[ph]["cpu_ns_per_particle_step"] / result["dem_drum"][ph]["cpu_ns_per_particle_step"]
+                    for ph in ("falling", "settled")}
+        result["cpu_time_ratio"] = cpu_ratio
         ref = result["lammps"][0]["settled"]
         dd = result["dem_drum"]["settled"]
         result["physics_settled"] = {
