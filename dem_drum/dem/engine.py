@@ -95,22 +95,22 @@ class Engine:
         self.force = ti.Vector.field(3, real)
         self.torque = ti.Vector.field(3, real)
         self.hwall = ti.Vector.field(3, real)
-        self.vpred = ti.Vector.field(3, real)   # dashpot velocities predicted for t_{n+1}
-        self.wpred = ti.Vector.field(3, real)
+        self.vpred = ti.Vector.field(3, ti.f32)   # dashpot velocities predicted for t_{n+1} (f32)
+        self.wpred = ti.Vector.field(3, ti.f32)
         self.rad = ti.field(real)
         self.orig = ti.field(ti.i32)
-        self.ovl = ti.field(real)        # per-bead largest overlap (observables only)
-        self.ccnt = ti.field(ti.i32)     # per-bead contact count (observables only)
         fb.dense(ti.i, n).place(self.pos, self.vel, self.angv, self.force, self.torque, self.hwall,
                                 self.vpred, self.wpred,
-                                self.rad, self.orig, self.ovl, self.ccnt)
+                                self.rad, self.orig)
         self.hplug = ti.Vector.field(3, real)
         fb.dense(ti.ij, (n, 1 if self.periodic else 2)).place(self.hplug)
         self.rebuild_flag = ti.field(ti.i32)
         self.bad_bead = ti.field(ti.i32)
         self.nonfinite = ti.field(ti.i32)
         self.bad_step = ti.field(ti.i32)
-        fb.place(self.rebuild_flag, self.bad_bead, self.nonfinite, self.bad_step)
+        self.obs_overlap = ti.field(real)       # observables: largest overlap (atomic max) …
+        self.obs_contacts = ti.field(ti.i32)    # … and contact count (integer atomic add)
+        fb.place(self.rebuild_flag, self.bad_bead, self.nonfinite, self.bad_step, self.obs_overlap, self.obs_contacts)
         self._tree = fb.finalize()
 
     def _setup_neighbors(self, radius: np.ndarray):
@@ -139,7 +139,7 @@ class Engine:
         n, real = self.n, self.real
         pos, vel, angv, force, torque = self.pos, self.vel, self.angv, self.force, self.torque
         rad, hwall, hplug, orig = self.rad, self.hwall, self.hplug, self.orig
-        ovl, ccnt = self.ovl, self.ccnt
+        obs_overlap, obs_contacts = self.obs_overlap, self.obs_contacts
         rebuild_flag, bad_bead, nonfinite = self.rebuild_flag, self.bad_bead, self.nonfinite
         F = cfg.forces
         PAIRS = self.pair_contacts
@@ -266,7 +266,7 @@ class Engine:
             x, v, w, r = pos[i], vel[i], angv[i], rad[i]
             vp, wp = v, w
             if ti.static(PRED):
-                vp, wp = vpred[i], wpred[i]
+                vp, wp = ti.cast(vpred[i], real), ti.cast(wpred[i], real)
             m = mass_of(r)
             f = ti.Vector([0.0, 0.0, 0.0], dt=real)
             t = ti.Vector([0.0, 0.0, 0.0], dt=real)
@@ -291,15 +291,17 @@ class Engine:
                             vn, vtr = laws.contact_velocity(n_, v - vel[j], r * w + rj * angv[j])
                             vtr_d = vtr
                             if ti.static(PRED):
-                                vn, vtr_d = laws.contact_velocity(n_, vp - vpred[j], r * wp + rj * wpred[j])
-                            fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hist[i, k], meff, r * rj / rsum,
+                                vn, vtr_d = laws.contact_velocity(n_, vp - ti.cast(vpred[j], real),
+                                                                  r * wp + rj * ti.cast(wpred[j], real))
+                            fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, ti.cast(hist[i, k], real),
+                                                               meff, r * rj / rsum,
                                                                GN, GT, MU, ZETA, h, upd)
                             if upd:
-                                hist[i, k] = xn
+                                hist[i, k] = ti.cast(xn, ti.f32)
                             f += fn * n_ + fs
                             t += -r * n_.cross(fs)
                     elif upd and not observe:
-                        hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+                        hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
             upd_w = upd and not observe
             fw, tw, ow = wall_contact(i, x, v, w, vp, wp, r, m, omw, h, upd_w)
             f += fw
@@ -330,8 +332,8 @@ class Engine:
                     force[i] = f
                     torque[i] = t
                 else:
-                    ovl[i] = ti.max(omax, 0.0)
-                    ccnt[i] = cc
+                    ti.atomic_max(obs_overlap[None], omax)
+                    ti.atomic_add(obs_contacts[None], cc)
 
         @ti.func
         def kick(i, h2, omf, alf):
@@ -367,8 +369,8 @@ class Engine:
         def predict(i, v0, w0):
             """Dashpot velocities at the end of the step: v_{n+1} ≈ 2 v_{n+1/2} − v_n."""
             if ti.static(PRED):
-                vpred[i] = 2.0 * vel[i] - v0
-                wpred[i] = 2.0 * angv[i] - w0
+                vpred[i] = ti.cast(2.0 * vel[i] - v0, ti.f32)
+                wpred[i] = ti.cast(2.0 * angv[i] - w0, ti.f32)
 
         @ti.func
         def drift(i, h):
@@ -519,8 +521,8 @@ class Engine:
             if self.pair_contacts:
                 self.vlist.ncnt.from_numpy(np.asarray(state["nbr_count"]).astype(np.int32))
                 self.vlist.nbr.from_numpy(np.asarray(state["nbr_index"]).astype(np.int32))
-                self.vlist.hist.from_numpy(np.asarray(state["nbr_history"]).astype(np_real))
-                self.vlist.xref.from_numpy(np.asarray(state["x_ref"]).astype(np_real))
+                self.vlist.hist.from_numpy(np.asarray(state["nbr_history"]).astype(np.float32))
+                self.vlist.xref.from_numpy(np.asarray(state["x_ref"]).astype(np.float32))
                 self.vlist.rowdone.fill(0)
                 self.vlist.rebuilds = int(state["rebuilds"])
                 self.vlist.build_cells()
@@ -535,8 +537,8 @@ class Engine:
                 self.vlist.rebuild(fresh=True, sort=True, bead_fields=self._bead_fields())
                 self._ensure_kernels()   # the rows may have grown: kernels follow the new fields
             omw = 2.0 * math.pi * self.cfg.rotation.frequency
-            self.vpred.copy_from(self.vel)
-            self.wpred.copy_from(self.angv)
+            self.vpred.from_numpy(self.vel.to_numpy().astype(np.float32))
+            self.wpred.from_numpy(self.angv.to_numpy().astype(np.float32))
             self._k_forces(omw, self.dt, 0, 0)
             self.step = 0
             self.last_omega_fluid = math.nan
@@ -716,6 +718,8 @@ class Engine:
         wall_contact_count, mean_wall_gap ⟨R − |x_⊥| − r⟩ [m]."""
         self._need_state()
         self._ensure_kernels()
+        self.obs_overlap[None] = 0.0
+        self.obs_contacts[None] = 0
         self._k_forces(0.0 if omega_wall is None else float(omega_wall), 0.0, 0, 1)
         x = self.pos.to_numpy().astype(np.float64)
         v = self.vel.to_numpy().astype(np.float64)
@@ -724,27 +728,27 @@ class Engine:
         m = self.cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
         et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
         er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
-        ov = self.ovl.to_numpy()
-        cc = self.ccnt.to_numpy()
+        max_ov = float(self.obs_overlap[None])
+        n_cont = int(self.obs_contacts[None]) // 2     # each pair is in both rows
         rho = np.hypot(x[:, 0], x[:, 1])
         gap = self.cfg.tube.radius - rho - r
         wall_touch = int(np.count_nonzero(r + rho - (self.cfg.tube.radius - self.cfg.tube.roughness) > 0))
         return {
             "kinetic_energy": et + er,
             "translational_energy": et,
-            "max_overlap": float(ov.max()) if ov.size else 0.0,
-            "contact_count": int(cc.sum()) // 2,
+            "max_overlap": max_ov,
+            "contact_count": n_cont,
             "wall_contact_count": wall_touch,
             "mean_wall_gap": float(gap.mean()),
         }
 
     # ------------------------------------------------------------------ info
     def bytes_per_bead(self) -> float:
-        """Device memory per bead [bytes]: the per-bead fields (position, velocity, spin,
-        force, torque, wall spring, predicted velocities, plug springs, radius, slot map,
-        observables buffers), the neighbour rows and the cell arrays divided by N."""
+        """Device memory per bead [bytes]: position, velocity, spin, force, torque, wall spring
+        (6 real 3-vectors), the predicted dashpot velocities (2 f32 3-vectors), plug springs
+        (closed tube: 2), radius, slot map; plus the neighbour rows and cells/N."""
         rb = 4 if self.cfg.precision == "f32" else 8
-        per = 8 * 3 * rb + (1 if self.periodic else 2) * 3 * rb + rb + 4 + rb + 4
+        per = 6 * 3 * rb + 2 * 3 * 4 + (1 if self.periodic else 2) * 3 * rb + rb + 4
         if self.vlist is not None:
             per += self.vlist.bytes_per_bead()
         return per

@@ -40,6 +40,9 @@ __all__ = ["CellGrid", "make_cell_grid", "VerletList"]
 log = logging.getLogger(__name__)
 
 SCAN_BLOCK = 1024
+#: the tangential springs are stored in single precision in both precisions (|ξ| ≲ μF_n/k_t ~ 0.1 µm,
+#: f32 keeps it to ~1e-15 m; halves the largest per-bead array)
+HIST_REAL = ti.f32
 
 
 @dataclass(frozen=True)
@@ -106,13 +109,12 @@ class VerletList:
         fb = ti.FieldsBuilder()
         self.ncnt = ti.field(ti.i32)
         self.rowdone = ti.field(ti.i32)
-        self.xref = ti.Vector.field(3, real)
+        self.xref = ti.Vector.field(3, ti.f32)   # f32: only compared with skin/2 ≈ 10 µm
         self.cell_of = ti.field(ti.i32)
         self.cell_beads = ti.field(ti.i32)
         fb.dense(ti.i, self.n).place(self.ncnt, self.rowdone, self.xref, self.cell_of, self.cell_beads)
-        self.cell_count = ti.field(ti.i32)
-        self.cell_fill = ti.field(ti.i32)
-        fb.dense(ti.i, grid.n_cells).place(self.cell_count, self.cell_fill)
+        self.cell_count = ti.field(ti.i32)    # counts, then (after the scan) the fill cursor
+        fb.dense(ti.i, grid.n_cells).place(self.cell_count)
         self.cell_start = ti.field(ti.i32)
         fb.dense(ti.i, grid.n_cells + 1).place(self.cell_start)
         self.block_off = ti.field(ti.i32)
@@ -129,7 +131,7 @@ class VerletList:
     def _alloc_list(self, cap):
         fb = ti.FieldsBuilder()
         self.nbr = ti.field(ti.i32)
-        self.hist = ti.Vector.field(3, self.real)
+        self.hist = ti.Vector.field(3, HIST_REAL)
         fb.dense(ti.ij, (self.n, cap)).place(self.nbr, self.hist)
         self._list_tree = fb.finalize()
         self.cap = cap
@@ -161,9 +163,10 @@ class VerletList:
                 pass
 
     def bytes_per_bead(self) -> float:
-        rb = 4 if self.real == ti.f32 else 8
-        per = 4 * 4 + 3 * rb + self.cap * (4 + 3 * rb)
-        per += (self.grid.n_cells * 3 * 4 + self._nblocks * 4) / max(self.n, 1)
+        """Per-bead bytes of the list: count, generation, cell, cell slot, f32 reference position,
+        ``cap`` × (i32 id + 3 × f32 spring), plus the cell arrays (8 B/cell) divided by N."""
+        per = 4 * 4 + 3 * 4 + self.cap * (4 + 3 * 4)
+        per += (self.grid.n_cells * 2 * 4 + self._nblocks * 4) / max(self.n, 1)
         return per
 
     # ---------------------------------------------------------------- kernels
@@ -171,7 +174,7 @@ class VerletList:
         g = self.grid
         n, real = self.n, self.real
         pos, ncell = self.pos, g.n_cells
-        cell_of, cell_count, cell_fill = self.cell_of, self.cell_count, self.cell_fill
+        cell_of, cell_count = self.cell_of, self.cell_count
         cell_start, cell_beads, block_off = self.cell_start, self.cell_beads, self.block_off
         nx, ny, nz, hx, hz, x0 = g.nx, g.ny, g.nz, g.hx, g.hz, g.x0
         nb = self._nblocks
@@ -181,7 +184,6 @@ class VerletList:
         def assign():
             for c in range(ncell):
                 cell_count[c] = 0
-                cell_fill[c] = 0
             for i in range(n):
                 x = pos[i]
                 cx = ti.min(ti.max(int(ti.floor((x[0] - x0) / hx)), 0), nx - 1)
@@ -206,13 +208,14 @@ class VerletList:
                     block_off[q + 1] += block_off[q]
             for c in range(ncell):
                 cell_start[c] += block_off[c // B]
+                cell_count[c] = 0          # reused as the scatter cursor
             cell_start[ncell] = n
 
         @ti.kernel
         def scatter():
             for i in range(n):
                 c = cell_of[i]
-                p = ti.atomic_add(cell_fill[c], 1)
+                p = ti.atomic_add(cell_count[c], 1)
                 cell_beads[cell_start[c] + p] = i
             for c in range(ncell):
                 a, e = cell_start[c], cell_start[c + 1]
@@ -291,9 +294,9 @@ class VerletList:
                     if cnt <= cap:
                         # the old row's contacts (non-zero springs), then the new row in place
                         oid = ti.Vector([0] * cap, dt=ti.i32)
-                        ohx = ti.Vector([0.0] * cap, dt=real)
-                        ohy = ti.Vector([0.0] * cap, dt=real)
-                        ohz = ti.Vector([0.0] * cap, dt=real)
+                        ohx = ti.Vector([0.0] * cap, dt=HIST_REAL)
+                        ohy = ti.Vector([0.0] * cap, dt=HIST_REAL)
+                        ohz = ti.Vector([0.0] * cap, dt=HIST_REAL)
                         m = 0
                         for q in range(ncnt[i]):
                             h = hist[i, q]
@@ -305,20 +308,20 @@ class VerletList:
                                 m += 1
                         for k in range(cnt):
                             nbr[i, k] = ids[k]
-                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=HIST_REAL)
                         for q in range(m):
                             for k in range(cnt):
                                 if ids[k] == oid[q]:
-                                    hist[i, k] = ti.Vector([ohx[q], ohy[q], ohz[q]], dt=real)
+                                    hist[i, k] = ti.Vector([ohx[q], ohy[q], ohz[q]], dt=HIST_REAL)
                                     break
                         ncnt[i] = cnt
                         rowdone[i] = gen
-                        xref[i] = xi
+                        xref[i] = ti.cast(xi, ti.f32)
                     ti.atomic_max(maxcnt[None], cnt)
 
         @ti.kernel
         def permute_rows(perm: ti.types.ndarray(dtype=ti.i32, ndim=1), inv: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                         tn: ti.types.ndarray(dtype=ti.i32, ndim=2), th: ti.types.ndarray(dtype=real, ndim=3),
+                         tn: ti.types.ndarray(dtype=ti.i32, ndim=2), th: ti.types.ndarray(dtype=HIST_REAL, ndim=3),
                          tc: ti.types.ndarray(dtype=ti.i32, ndim=1)):
             """Rows follow their beads to the new slots; neighbour ids are renumbered."""
             for s in range(n):
@@ -334,7 +337,7 @@ class VerletList:
                 ncnt[s] = tc[s]
                 for k in range(tc[s]):
                     nbr[s, k] = tn[s, k]
-                    hist[s, k] = ti.Vector([th[s, k, 0], th[s, k, 1], th[s, k, 2]], dt=real)
+                    hist[s, k] = ti.Vector([th[s, k, 0], th[s, k, 1], th[s, k, 2]], dt=HIST_REAL)
                 cell_beads[s] = s
 
         self._k_fill, self._k_permute_rows = fill, permute_rows
@@ -362,7 +365,7 @@ class VerletList:
             inv[perm] = np.arange(self.n, dtype=np.int32)
             permute_bead_fields(list(bead_fields) + [self.xref, self.cell_of], perm)
             self._k_permute_rows(perm, inv, np.zeros((self.n, self.cap), np.int32),
-                                 np.zeros((self.n, self.cap, 3), np.float32 if self.real == ti.f32 else np.float64),
+                                 np.zeros((self.n, self.cap, 3), np.float32),
                                  np.zeros(self.n, np.int32))
             self.sorts += 1
         gen = self.rebuilds + 1
