@@ -274,16 +274,19 @@ def main(argv=None) -> int:
         "rss_slope_bytes_per_bead": rss_slope,
     }
     doc = {"meta": meta, "results": results}
+    if not results:
+        log("no point ran; nothing written")
+        return 1
     args.out_dir.mkdir(parents=True, exist_ok=True)
     jpath = args.out_dir / f"scaling_{tag}.json"
     jpath.write_text(json.dumps(doc, indent=2) + "\n")
     log(f"wrote {jpath}")
-    if results and not args.no_plot:
+    if not args.no_plot:
         ppath = args.out_dir / f"scaling_{tag}.png"
         plot(results, ppath, f"{meta['scene']}; {args.arch}, {meta['cores']} cores, {meta['date_utc']}", rss_slope)
         log(f"wrote {ppath}")
     print(json.dumps(doc, indent=2))
-    return 0 if results else 1
+    return 0
 
 
 if __name__ == "__main__":
