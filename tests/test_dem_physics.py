@@ -456,3 +456,30 @@ def test_schiller_naumann_terminal_velocity():
     vt = brentq(bal, 1e-4, 1.0)
     assert -v[-1] == pytest.approx(vt, rel=1e-4)
     assert 0.03 < vt < 0.05           # ≈ 3.8 cm/s (physics notes), vs 6.7 cm/s for Stokes
+
+
+# -------------------------------------------------------------------- cross-check with LAMMPS
+#: LAMMPS 22 Jul 2025 (gran/hooke/history + fix wall/gran/region on a region cylinder rotating
+#: at 3.14159 rad/s, fix viscous 3πηd, gravity 9.81, dt 1e-5; input deck in docs/dem.md):
+#: one bead released at rest on the bottom of the benchmark tube; (step, v_x, v_y, ω_z)
+LAMMPS_ONE_BEAD = [(400, 0.00874965768, -0.0001101429955, 191.952887),
+                   (1000, 0.005932852816, 3.965013662e-05, 213.6288168),
+                   (2000, 0.00278056139, 2.673249288e-05, 236.4254549)]
+
+
+def test_single_bead_on_rotating_wall_matches_lammps():
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.003, "tube.roughness": 1e-9,
+                             "fluid.density": 1e-3, "fluid.viscosity": 1e-3, "contact.restitution": 0.9,
+                             "contact.lammps_wall_damping": True, "contact.half_step_damping": True,
+                             "forces.brenner": False, "forces.centrifugal_buoyancy": False, "time.dt": 1e-5})
+    eng = Engine(cfg, 1)
+    eng.set_state(dict(position=np.array([[0, -0.01172, 0.0015]]), velocity=np.zeros((1, 3)),
+                       angular_velocity=np.zeros((1, 3)), radius=np.array([R0])))
+    done = 0
+    for step, vx, vy, wz in LAMMPS_ONE_BEAD:
+        eng.advance(np.full(step - done, 3.14159), np.zeros(step - done))
+        done = step
+        st = eng.get_state()
+        assert st["velocity"][0, 0] == pytest.approx(vx, rel=0.03)
+        assert st["angular_velocity"][0, 2] == pytest.approx(wz, rel=0.03)
+        assert abs(st["velocity"][0, 1] - vy) < 0.03 * abs(vx)
