@@ -19,7 +19,13 @@ What it does:
    after settling, cores, load average, date.
 
 Particle-steps/s = N * STEPS / (wall time of the phase).  Other processes on the machine slow both
-codes; only the ratio measured in one invocation is meaningful.
+codes; only the ratio measured in one invocation is meaningful (CPU seconds per particle-step are
+reported too: less sensitive to other processes).
+
+Physics: without rotation (``--wall-omega 0``) both codes settle the same bed.  With the wall
+rotating they differ, because LAMMPS' rotating region wall acts without a tangential spring
+(friction = dashpot + Coulomb only; docs/performance.md, section 3) while dem_drum's wall has
+the spring of ``gran/hooke/history``.
 
 Usage::
 
@@ -36,7 +42,6 @@ import json
 import os
 import platform
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
