@@ -281,7 +281,7 @@ class Engine:
                     r2 = d.dot(d)
                     if r2 < rsum * rsum:
                         dist = ti.sqrt(r2)
-                        n_ = d / dist
+                        n_ = d * (1.0 / dist)
                         ov = rsum - dist
                         omax = ti.max(omax, ov)
                         cc += 1
