@@ -483,3 +483,29 @@ def test_single_bead_on_rotating_wall_matches_lammps():
         assert st["velocity"][0, 0] == pytest.approx(vx, rel=0.03)
         assert st["angular_velocity"][0, 2] == pytest.approx(wz, rel=0.03)
         assert abs(st["velocity"][0, 1] - vy) < 0.03 * abs(vx)
+
+
+# -------------------------------------------------------------------- GPU (skipped without --rungpu)
+@pytest.mark.gpu
+def test_gpu_engine_matches_cpu():
+    """The same small bed on CUDA and on the CPU: equal to rounding (no bitwise equality across
+    devices: fused multiply-adds and math libraries differ)."""
+    cfg = _bed_cfg(80, **{"rotation.frequency": 3.5, "initial.co_rotating": True})
+    from dem_drum.dem.initial import initial_state
+
+    st = initial_state(cfg)
+    w = np.full(500, 2 * math.pi * 3.5)
+    cpu = Engine(cfg, len(st["radius"]), arch="cpu")
+    cpu.set_state(st)
+    cpu.advance(w, w)
+    x_cpu = cpu.positions()
+    gpu = Engine(cfg, len(st["radius"]), arch="gpu")   # re-initialises taichi on CUDA
+    gpu.set_state(st)
+    gpu.advance(w, w)
+    np.testing.assert_allclose(gpu.positions(), x_cpu, atol=1e-3 * R0)
+    state = gpu.get_state()
+    resumed = Engine(cfg, len(st["radius"]), arch="gpu")
+    resumed.set_state(state)
+    gpu.advance(w[:100], w[:100])
+    resumed.advance(w[:100], w[:100])
+    assert np.array_equal(gpu.positions(), resumed.positions())   # exact resume on the device
