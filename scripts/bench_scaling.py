@@ -162,6 +162,9 @@ def child(args: argparse.Namespace) -> int:
             c["fraction"] = c["total_ms"] / (sec * 1e3)
         res["profile"] = cats
         res["kernels"] = ks
+        t_min = sum(v["count"] * v["min_ms"] for v in ks.values()) / 1e3
+        # each kernel at its fastest launch: what the step costs without other processes
+        res["particle_steps_per_s_min_based"] = n * args.steps / t_min if t_min > 0 else None
     print(json.dumps(res))
     return 0
 
@@ -194,6 +197,17 @@ def run_one(args: argparse.Namespace, n_target: int, steps: int) -> dict | None:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _min_based(r: dict):
+    """Throughput with every kernel at its fastest launch (needs the profile)."""
+    if r.get("particle_steps_per_s_min_based"):
+        return r["particle_steps_per_s_min_based"]
+    ks = r.get("kernels")
+    if not ks:
+        return None
+    t = sum(v["count"] * v["min_ms"] for v in ks.values()) / 1e3
+    return r["n"] * r["steps"] / t if t > 0 else None
+
+
 def plot(results: list[dict], path: Path, title: str, rss_slope: float | None = None) -> None:
     import matplotlib
 
@@ -202,7 +216,11 @@ def plot(results: list[dict], path: Path, title: str, rss_slope: float | None = 
 
     ns = [r["n"] for r in results]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
-    a1.loglog(ns, [r["particle_steps_per_s"] for r in results], "o-", label="dem_drum")
+    a1.loglog(ns, [r["particle_steps_per_s"] for r in results], "o-", label="wall clock")
+    mb = [_min_based(r) for r in results]
+    if all(m is not None for m in mb):
+        a1.loglog(ns, mb, "s--", label="each kernel at its fastest launch")
+    a1.legend()
     a1.set_xlabel("beads N")
     a1.set_ylabel("particle-steps / s")
     a1.grid(True, which="both", alpha=0.3)
@@ -245,9 +263,16 @@ def main(argv=None) -> int:
     ap.add_argument("--_child", dest="child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--length", type=float, default=FULL_LENGTH, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, default=200, help=argparse.SUPPRESS)
+    ap.add_argument("--replot", type=Path, default=None, help="only redraw the PNG of an existing JSON")
     args = ap.parse_args(argv)
     if args.child:
         return child(args)
+    if args.replot:
+        doc = json.loads(args.replot.read_text())
+        m = doc["meta"]
+        plot(doc["results"], args.replot.with_suffix(".png"),
+             f"{m['scene']}; {m['arch']}, {m['cores']} cores, {m['date_utc']}", m.get("rss_slope_bytes_per_bead"))
+        return 0
 
     results = []
     for nt in args.n:
