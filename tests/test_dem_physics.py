@@ -509,3 +509,21 @@ def test_gpu_engine_matches_cpu():
     gpu.advance(w[:100], w[:100])
     resumed.advance(w[:100], w[:100])
     assert np.array_equal(gpu.positions(), resumed.positions())   # exact resume on the device
+
+
+def test_resume_into_an_engine_with_other_slot_count():
+    """A checkpoint written with 16 neighbour slots resumes bit-identically in an engine
+    configured with 24 (rows padded) — and one with 24 in an engine with 16 (rows grown)."""
+    cfg = _bed_cfg(30, **{"rotation.frequency": 3.5, "initial.co_rotating": True})
+    w = np.full(200, 2 * math.pi * 3.5)
+    a = _engine_from_initial(cfg)
+    a.advance(w, w)
+    st = a.get_state()
+    a.advance(w, w)
+    b = Engine(cfg.replace(**{"neighbor.max_neighbors": 24}), len(st["radius"]))
+    b.set_state(st)
+    b.advance(w, w)
+    assert np.array_equal(a.positions(), b.positions())
+    c = Engine(cfg, len(st["radius"]))
+    c.set_state(b.get_state())
+    assert c.vlist.cap == 24

@@ -508,20 +508,25 @@ class Engine:
         self.bad_bead[None] = n
         self.nonfinite[None] = n
         if full:
-            cap = int(np.asarray(state["nbr_index"]).shape[1]) if self.pair_contacts else 0
-            if self.pair_contacts and cap != self.vlist.cap:
-                self.vlist.grow(cap) if cap > self.vlist.cap else None
-                if cap != self.vlist.cap:
-                    raise DemDrumError("set_state: neighbour-slot count of the state does not match the engine")
-                self._ensure_kernels()
+            nbr_index = np.asarray(state["nbr_index"]).astype(np.int32)
+            nbr_hist = np.asarray(state["nbr_history"]).astype(np.float32)
+            if self.pair_contacts:
+                cap = nbr_index.shape[1]
+                if cap > self.vlist.cap:           # the saved rows are longer: grow
+                    self.vlist.grow(cap)
+                    self._ensure_kernels()
+                elif cap < self.vlist.cap:         # shorter: pad (slots beyond the count are unused)
+                    pad = self.vlist.cap - cap
+                    nbr_index = np.pad(nbr_index, ((0, 0), (0, pad)))
+                    nbr_hist = np.pad(nbr_hist, ((0, 0), (0, pad), (0, 0)))
             self.force.from_numpy(np.asarray(state["force"]).astype(np_real))
             self.torque.from_numpy(np.asarray(state["torque"]).astype(np_real))
             self.hwall.from_numpy(np.asarray(state["wall_history"]).astype(np_real))
             self.hplug.from_numpy(np.asarray(state["plug_history"]).astype(np_real))
             if self.pair_contacts:
                 self.vlist.ncnt.from_numpy(np.asarray(state["nbr_count"]).astype(np.int32))
-                self.vlist.nbr.from_numpy(np.asarray(state["nbr_index"]).astype(np.int32))
-                self.vlist.hist.from_numpy(np.asarray(state["nbr_history"]).astype(np.float32))
+                self.vlist.nbr.from_numpy(nbr_index)
+                self.vlist.hist.from_numpy(nbr_hist)
                 self.vlist.xref.from_numpy(np.asarray(state["x_ref"]).astype(np.float32))
                 self.vlist.rowdone.fill(0)
                 self.vlist.rebuilds = int(state["rebuilds"])
