@@ -685,6 +685,9 @@ def quench_run_analysis(data: dict, *, q_mode: float = an.SEED_Q_LOW, rebin: int
     A = np.asarray(an.mode_amplitude(prof, L, q, relative=True), dtype=np.float64).reshape(-1)
     sel = t >= tq - 1e-9
     tt, AA = t[sel] - tq, A[sel]
+    if tt.size > 1 and np.any(np.diff(tt) <= 0):  # e.g. rows repeated by a resume: keep the last
+        keep = np.concatenate([np.diff(tt) > 0, [True]])
+        tt, AA = tt[keep], AA[keep]
     out = {"path": data.get("path"), "f_final": float(F), "quench_time": float(tq), "q": float(q),
            "t": tt.tolist(), "A": AA.tolist(), "fit": None, "fit_error": None}
     try:
