@@ -527,3 +527,30 @@ def test_resume_into_an_engine_with_other_slot_count():
     c = Engine(cfg, len(st["radius"]))
     c.set_state(b.get_state())
     assert c.vlist.cap == 24
+
+
+def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
+    """Beads riding the wall at 4 Hz barely move relative to the wall: the skin test in the
+    rotating frame spares the rebuilds that the lab frame would need every few steps, and the
+    list still holds every pair that touches."""
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.002, "initial.kind": "monolayer",
+                             "initial.packing_fraction": 0.85, "rotation.frequency": 4.0})
+    eng = _engine_from_initial(cfg)
+    assert eng.n > 1000
+    w = np.full(1500, 2 * math.pi * 4.0)
+    r0 = eng.vlist.rebuilds
+    eng.advance(w, w)
+    # lab-frame displacement ≈ ωR·t = 0.55 m/s · 1500·dt ≫ skin/2: the lab test alone would rebuild ≳ 20×
+    assert 2 * math.pi * 4 * cfg.tube.radius * 1500 * eng.dt > 20 * 0.5 * eng.vlist.skin
+    assert eng.vlist.rebuilds - r0 <= 3
+    st = eng.get_state()
+    x = st["position"][st["slot_bead"]]          # slot order, as the list
+    r = st["radius"][st["slot_bead"]]
+    d = x[:, None, :] - x[None, :, :]
+    d[..., 2] -= cfg.tube.length * np.round(d[..., 2] / cfg.tube.length)
+    dist = np.sqrt((d ** 2).sum(-1)) + np.eye(len(x)) * 1e9
+    # the lattice neighbours (1 % clearance) are all still listed
+    touching = np.argwhere(dist < r[:, None] + r[None, :] + 0.04 * R0)
+    assert len(touching) > len(x)
+    for i, j in touching:
+        assert j in st["nbr_index"][i, : st["nbr_count"][i]]

@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 STATE_KEYS = ("position", "velocity", "angular_velocity", "radius",
               "slot_bead", "force", "torque", "wall_history", "plug_history",
               "nbr_count", "nbr_index", "nbr_history", "x_ref",
-              "rebuilds", "step", "last_omega_fluid", "dt")
+              "rebuilds", "frame_angle", "rebuild_flag", "step", "last_omega_fluid", "dt")
 
 #: in debug mode a bead counts as having left the tube when |x_⊥| + r > R + DEBUG_TOL·r
 DEBUG_TOL = 0.2
@@ -74,6 +74,7 @@ class Engine:
         self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
         self.step = 0
         self.last_omega_fluid = math.nan
+        self.frame_angle = 0.0      # wall rotation since the last neighbour build [rad]
         self.vlist = None
         self._have_state = False
         self._kver = -1
@@ -373,7 +374,7 @@ class Engine:
                 wpred[i] = ti.cast(2.0 * angv[i] - w0, ti.f32)
 
         @ti.func
-        def drift(i, h):
+        def drift(i, h, cth, sth):
             x = pos[i] + h * vel[i]
             if ti.static(PERIODIC):
                 x[2] -= L * ti.floor(x[2] / L)
@@ -381,9 +382,20 @@ class Engine:
                     x[2] -= L
             pos[i] = x
             if ti.static(PAIRS):
-                d = pair_delta(x, xref[i])
+                # skin test in two rigid frames: the lab (bit 1) and the frame turning with the
+                # wall by the angle θ since the last build (bit 2); the list stays valid while
+                # every bead moved less than skin/2 in either one of them
+                xr = ti.cast(xref[i], real)
+                d = pair_delta(x, xr)
+                bits = 0
                 if d.dot(d) > half_skin2:
-                    ti.atomic_max(rebuild_flag[None], 1)
+                    bits = 1
+                xrr = ti.Vector([cth * xr[0] - sth * xr[1], sth * xr[0] + cth * xr[1], xr[2]], dt=real)
+                d2 = pair_delta(x, xrr)
+                if d2.dot(d2) > half_skin2:
+                    bits |= 2
+                if bits != 0:
+                    ti.atomic_or(rebuild_flag[None], bits)
             if ti.static(DEBUG):
                 rho = ti.sqrt(x[0] * x[0] + x[1] * x[1])
                 out = rho + rad[i] > R + TOL * rad[i]
@@ -393,16 +405,16 @@ class Engine:
                     ti.atomic_min(bad_bead[None], i)
 
         @ti.kernel
-        def k_kick_drift(h2: real, h: real, omf: real, alf: real):
+        def k_kick_drift(h2: real, h: real, omf: real, alf: real, cth: real, sth: real):
             ti.loop_config(serialize=SER)
             for i in range(n):
                 v0, w0 = vel[i], angv[i]
                 kick(i, h2, omf, alf)
                 predict(i, v0, w0)
-                drift(i, h)
+                drift(i, h, cth, sth)
 
         @ti.kernel
-        def k_kick_kick_drift(h2: real, h: real, omf0: real, alf0: real, omf: real, alf: real):
+        def k_kick_kick_drift(h2: real, h: real, omf0: real, alf0: real, omf: real, alf: real, cth: real, sth: real):
             """Second half kick of step s fused with the first half kick + drift of step s+1
             (per-bead work only, so the arithmetic is exactly that of the unfused kernels)."""
             ti.loop_config(serialize=SER)
@@ -413,7 +425,7 @@ class Engine:
                         v0, w0 = vel[i], angv[i]
                     kick(i, h2, omf0 if q == 0 else omf, alf0 if q == 0 else alf)
                 predict(i, v0, w0)
-                drift(i, h)
+                drift(i, h, cth, sth)
 
         @ti.kernel
         def k_kick(h2: real, omf: real, alf: real):
@@ -434,7 +446,7 @@ class Engine:
                         v0, w0 = vel[i], angv[i]
                         kick(i, h2, omf, alf)
                         predict(i, v0, w0)
-                        drift(i, h)
+                        drift(i, h, 1.0, 0.0)
                     if bad_bead[None] < n:
                         bad_step[None] = step0 + s + 1
                     for i in range(n):
@@ -533,6 +545,8 @@ class Engine:
                 self.vlist.build_cells()
             self.step = int(state["step"])
             self.last_omega_fluid = float(state["last_omega_fluid"])
+            self.frame_angle = float(state.get("frame_angle", 0.0))
+            self.rebuild_flag[None] = int(state.get("rebuild_flag", 0))
         else:
             self.hwall.fill(0.0)
             self.hplug.fill(0.0)
@@ -547,6 +561,7 @@ class Engine:
             self._k_forces(omw, self.dt, 0, 0)
             self.step = 0
             self.last_omega_fluid = math.nan
+            self.frame_angle = 0.0
         self._have_state = True
 
     def _check_inside(self, x, r):
@@ -594,6 +609,8 @@ class Engine:
             out["nbr_history"] = np.zeros((self.n, 0, 3))
             out["x_ref"] = np.zeros((self.n, 3))
         out["rebuilds"] = np.int64(self.vlist.rebuilds if self.vlist is not None else 0)
+        out["frame_angle"] = np.float64(self.frame_angle)
+        out["rebuild_flag"] = np.int64(self.rebuild_flag[None])
         out["step"] = np.int64(self.step)
         out["last_omega_fluid"] = np.float64(self.last_omega_fluid)
         out["dt"] = np.float64(self.dt)
@@ -614,8 +631,10 @@ class Engine:
            c(x_n)(v − v_f(x_n)) with everything but v frozen (``terms.exponential_kick``;
            F_body = gravity less buoyancy + centrifugal buoyancy [+ added-mass terms]),
            ω_p ← ω_p + T_c dt/(2I), I = 2/5 m r²;
-        2. drift x ← x + dt·v (wrapped on a periodic axis); flag a neighbour rebuild when a
-           bead moved more than half the skin since the last build;
+        2. drift x ← x + dt·v (wrapped on a periodic axis); a neighbour rebuild is due when,
+           both in the lab frame and in the frame turning with the wall (angle ∫ω_wall dt since
+           the last build), some bead moved more than half the skin — a co-rotating monolayer
+           then keeps its list for as long as its beads keep their neighbours;
         3. rebuild the neighbour list if flagged (history transferred by partner id);
         4. contact forces/torques at x_{n+1} with the half-step velocities (bead–bead, wall,
            end plugs; the tangential springs advance by v_tr·dt), wall velocity ω_wall ẑ × x_c;
@@ -664,17 +683,20 @@ class Engine:
         debug = self.debug
         nsteps = len(ow_l)
         for s in range(nsteps):
+            self.frame_angle += ow_l[s] * dt
+            cth, sth = math.cos(self.frame_angle), math.sin(self.frame_angle)
             if s == 0:
-                self._k_kick_drift(h2, dt, of_l[0], al_l[0])
+                self._k_kick_drift(h2, dt, of_l[0], al_l[0], cth, sth)
             else:
-                self._k_kkd(h2, dt, of_l[s - 1], al_l[s - 1], of_l[s], al_l[s])
+                self._k_kkd(h2, dt, of_l[s - 1], al_l[s - 1], of_l[s], al_l[s], cth, sth)
             if debug:
                 b = int(self.bad_bead[None])
                 if b < self.n:
                     self.step += 1
                     self._raise_left(b)
-            if vl is not None and flag[None]:
+            if vl is not None and flag[None] == 3:
                 flag[None] = 0
+                self.frame_angle = 0.0
                 vl.rebuild(sort=self._sort_due(), bead_fields=self._bead_fields())
                 if vl.version != self._kver:
                     self._build_kernels()

@@ -20,8 +20,11 @@ Algorithm (all O(N) apart from the cell array, which is O(tube volume / cell vol
    for j's original id (or zero).  Row slots ``cap`` are fixed per bead; a bead with more
    neighbours leaves its old row untouched, the list is grown (``cap`` → needed + 4) and only
    the unfinished rows are redone — never a silent loss.
-4. *Trigger.*  The engine rebuilds when the largest displacement since the last build
-   exceeds s/2 (tested per bead, flagged with an integer atomic: deterministic).
+4. *Trigger.*  The engine rebuilds when some bead has moved more than s/2 since the last build
+   in the lab frame *and* some bead has in the frame rotating with the wall (tested per bead,
+   flagged with integer atomics: deterministic).  Pair distances do not depend on the frame, so
+   the usual argument (no pair can have come within the cutoff unseen while every bead moved
+   less than s/2) holds in either frame; beads riding the rotating wall keep their list.
 """
 
 
