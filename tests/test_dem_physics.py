@@ -554,3 +554,21 @@ def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
     assert len(touching) > len(x)
     for i, j in touching:
         assert j in st["nbr_index"][i, : st["nbr_count"][i]]
+
+
+def test_set_state_refuses_beads_outside_and_wraps_periodic_z():
+    from dem_drum.errors import DemDrumError
+
+    cfg = load_config(None, {**FREE, "tube.periodic": False})
+    eng = Engine(cfg, 1)
+    st = dict(position=np.array([[0.0, 0.0118, 0.002]]), velocity=np.zeros((1, 3)),
+              angular_velocity=np.zeros((1, 3)), radius=np.array([R0]))
+    with pytest.raises(DemDrumError, match="outside the tube wall"):
+        eng.set_state(st)
+    with pytest.raises(DemDrumError, match="beyond an end plug"):
+        eng.set_state({**st, "position": np.array([[0.0, 0.0, -1e-4]])})
+    with pytest.raises(DemDrumError, match="shape"):
+        eng.set_state({**st, "radius": np.array([R0, R0])})
+    per = Engine(load_config(None, FREE), 1)
+    per.set_state({**st, "position": np.array([[0.0, 0.0, 0.004 + 1e-4]])})
+    assert per.positions()[0, 2] == pytest.approx(1e-4, rel=1e-9)

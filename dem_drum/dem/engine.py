@@ -507,7 +507,8 @@ class Engine:
             if self.step:
                 log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
             self.dt = dt_new
-        self._check_inside(arrs["position"], radius)
+        arrs["position"] = arrs["position"].copy()
+        self._check_inside(arrs["position"], radius)   # (wraps z on a periodic axis)
         np_real = np.float32 if self.cfg.precision == "f32" else np.float64
         self.orig.from_numpy(slot.astype(np.int32))
         self.pos.from_numpy(arrs["position"][slot].astype(np_real))
@@ -575,10 +576,13 @@ class Engine:
             bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
             if bad.size:
                 raise DemDrumError(f"set_state: bead {int(bad[0])} lies beyond an end plug (z = {x[bad[0], 2]:.6g} m, L = {L:.6g} m)")
-        elif np.any((x[:, 2] < 0) | (x[:, 2] >= L)):
-            # periodic: wrap silently is fine, but keep the exact state reproducible: refuse
-            bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] >= L))[0]
-            raise DemDrumError(f"set_state: bead {int(bad[0])} has z = {x[bad[0], 2]:.6g} m outside the period [0, L)")
+        else:
+            # periodic axis: the same physical state, wrapped into [0, L)
+            out = (x[:, 2] < 0) | (x[:, 2] >= L)
+            if np.any(out):
+                z = np.mod(x[out, 2], L)
+                z[z >= L] = 0.0
+                x[out, 2] = z
 
     def get_state(self) -> dict:
         """The full state as numpy arrays (see :data:`STATE_KEYS`): public arrays in the original
