@@ -302,7 +302,11 @@ class Engine:
                             f += fn * n_ + fs
                             t += -r * n_.cross(fs)
                     elif upd and not observe:
-                        hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
+                        # a separated pair forgets its spring (written only when non-zero:
+                        # most listed pairs of a loose scene never touch)
+                        hs = hist[i, k]
+                        if hs[0] != 0.0 or hs[1] != 0.0 or hs[2] != 0.0:
+                            hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f32)
             upd_w = upd and not observe
             fw, tw, ow = wall_contact(i, x, v, w, vp, wp, r, m, omw, h, upd_w)
             f += fw
