@@ -556,7 +556,7 @@ class Engine:
             self.hwall.fill(0.0)
             self.hplug.fill(0.0)
             if self.pair_contacts:
-                self.vlist.hist.fill(0.0)
+                self.vlist.clear_history()
                 self.vlist.rebuilds = 0
                 self.vlist.rebuild(fresh=True, sort=True, bead_fields=self._bead_fields())
                 self._ensure_kernels()   # the rows may have grown: kernels follow the new fields

@@ -343,7 +343,12 @@ class VerletList:
                     hist[s, k] = ti.Vector([th[s, k, 0], th[s, k, 1], th[s, k, 2]], dt=HIST_REAL)
                 cell_beads[s] = s
 
-        self._k_fill, self._k_permute_rows = fill, permute_rows
+        @ti.kernel
+        def clear_history():
+            for i, k in ti.ndrange(n, cap):
+                hist[i, k] = ti.Vector([0.0, 0.0, 0.0], dt=HIST_REAL)
+
+        self._k_fill, self._k_permute_rows, self.clear_history = fill, permute_rows, clear_history
 
     # ---------------------------------------------------------------- host driver
     def build_cells(self):
