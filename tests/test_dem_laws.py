@@ -235,3 +235,16 @@ def test_single_bead_has_only_wall_contacts_in_dt_rule():
     assert name == "bead-wall"
     tc2, _, _ = contact_time(cfg, np.full(2, cfg.bead.radius))
     assert tc1 > tc2
+
+
+def test_gpu_without_cuda_is_a_clear_error():
+    from dem_drum.dem.backend import init_taichi as init
+    from dem_drum.errors import DemDrumError
+
+    if ti.lang.misc.is_arch_supported(ti.cuda):
+        pytest.skip("CUDA is available here")
+    with pytest.raises(DemDrumError, match="needs CUDA"):
+        init("gpu", "f64")
+    with pytest.raises(DemDrumError, match="unknown arch"):
+        init("tpu", "f64")
+    init("cpu", "f64")   # still usable, nothing was re-initialised
