@@ -243,6 +243,10 @@ class Contact:
     #: damping: e = 0.1 comes out 0.088 at dt = t_c/20); false: the velocity predicted at the
     #: end of the step, 2v_{n+1/2} − v_n (second order, e within 1 %)
     half_step_damping: bool = False
+    #: false: bead–wall/plug friction is the tangential dashpot capped by Coulomb, without the
+    #: history spring — how LAMMPS 2025's granular walls behave (docs/performance.md); for the
+    #: benchmark comparison only
+    wall_tangential_spring: bool = True
 
     def validate(self, p: str) -> None:
         _require(self.model in ("hooke", "hertz"), f"{p}.model", f"unknown contact model {self.model!r} (known: hooke, hertz)")

@@ -467,10 +467,14 @@ LAMMPS_ONE_BEAD = [(400, 0.00874965768, -0.0001101429955, 191.952887),
                    (2000, 0.00278056139, 2.673249288e-05, 236.4254549)]
 
 
-def test_single_bead_on_rotating_wall_matches_lammps():
+@pytest.mark.parametrize("spring, tol", [(True, 0.03), (False, 1e-3)])
+def test_single_bead_on_rotating_wall_matches_lammps(spring, tol):
+    """With the wall's tangential spring (our law) within 3 %; without it
+    (``contact.wall_tangential_spring: false``, how LAMMPS' granular walls act) within 0.1 %."""
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.003, "tube.roughness": 1e-9,
                              "fluid.density": 1e-3, "fluid.viscosity": 1e-3, "contact.restitution": 0.9,
                              "contact.lammps_wall_damping": True, "contact.half_step_damping": True,
+                             "contact.wall_tangential_spring": spring,
                              "forces.brenner": False, "forces.centrifugal_buoyancy": False, "time.dt": 1e-5})
     eng = Engine(cfg, 1)
     eng.set_state(dict(position=np.array([[0, -0.01172, 0.0015]]), velocity=np.zeros((1, 3)),
@@ -480,9 +484,9 @@ def test_single_bead_on_rotating_wall_matches_lammps():
         eng.advance(np.full(step - done, 3.14159), np.zeros(step - done))
         done = step
         st = eng.get_state()
-        assert st["velocity"][0, 0] == pytest.approx(vx, rel=0.03)
-        assert st["angular_velocity"][0, 2] == pytest.approx(wz, rel=0.03)
-        assert abs(st["velocity"][0, 1] - vy) < 0.03 * abs(vx)
+        assert st["velocity"][0, 0] == pytest.approx(vx, rel=tol)
+        assert st["angular_velocity"][0, 2] == pytest.approx(wz, rel=tol)
+        assert abs(st["velocity"][0, 1] - vy) < max(tol, 0.01) * abs(vx)
 
 
 # -------------------------------------------------------------------- GPU (skipped without --rungpu)

@@ -166,6 +166,7 @@ class Engine:
         ZETAW = ZETA * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
         TOL = DEBUG_TOL
         PRED = not getattr(cfg.contact, "half_step_damping", False)
+        WALL_SPRING = bool(getattr(cfg.contact, "wall_tangential_spring", True))
         vpred, wpred = self.vpred, self.wpred
         SER = n < SERIAL_BELOW
         MULTI = (not PAIRS) and n <= MULTISTEP_MAX
@@ -187,8 +188,11 @@ class Engine:
             return RHO_P * terms.bead_volume(r)
 
         @ti.func
-        def normal_and_tangential(ov, vn, vtr, vtr_d, n_, xi, meff, rstar, gn, gt, mu, zeta, h, upd):
-            """One contact: (normal force scalar, tangential force, new history)."""
+        def normal_and_tangential(ov, vn, vtr, vtr_d, n_, xi, meff, rstar, gn, gt, mu, zeta, h, upd,
+                                  wall: ti.template()):
+            """One contact: (normal force scalar, tangential force, new history).  ``wall``
+            (compile-time): a bead–wall/plug contact, whose spring is dropped when
+            ``contact.wall_tangential_spring`` is false."""
             fn = ov * 0.0
             kt = ov * 0.0
             ct = ov * 0.0
@@ -200,7 +204,11 @@ class Engine:
                 fn = laws.hooke_normal(ov, vn, KN, meff * gn)
                 kt = KT + ov * 0.0
                 ct = meff * gt
+            if ti.static(wall and not WALL_SPRING):
+                kt = kt * 0.0
             fs, xn = laws.tangential_history(xi, vtr, vtr_d, n_, kt, ct, mu * ti.abs(fn), h, upd)
+            if ti.static(wall and not WALL_SPRING):
+                xn = xn * 0.0
             return fn, fs, xn
 
         @ti.func
@@ -218,7 +226,8 @@ class Engine:
                 vtr_d = vtr
                 if ti.static(PRED):
                     vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd,
+                                                   True)
                 if upd:
                     hwall[i] = xn
                 f = fn * n_ + fs
@@ -243,7 +252,8 @@ class Engine:
                 vtr_d = vtr
                 if ti.static(PRED):
                     vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW, h, upd)
+                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW,
+                                                   h, upd, True)
                 if upd:
                     hplug[i, side] = xn
                 f = fn * n_ + fs
@@ -296,7 +306,7 @@ class Engine:
                                                                   r * wp + rj * ti.cast(wpred[j], real))
                             fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, ti.cast(hist[i, k], real),
                                                                meff, r * rj / rsum,
-                                                               GN, GT, MU, ZETA, h, upd)
+                                                               GN, GT, MU, ZETA, h, upd, False)
                             if upd:
                                 hist[i, k] = ti.cast(xn, ti.f32)
                             f += fn * n_ + fs
