@@ -633,6 +633,27 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
     return [results[j.name] for j in jobs]
 
 
+def add_script_args(p, outdir_default: str) -> None:
+    """The command-line options that ``scripts/sweep.py`` and ``scripts/quench.py`` share."""
+    p.add_argument("--q", dest="q_mode", type=float, default=149.0, help="tracked mode [rad/m] (seed q_low: 149)")
+    p.add_argument("--rebin", type=int, default=1, help="sum adjacent profile bins for the analysis (small scenes)")
+    p.add_argument("-o", "--outdir", default=outdir_default, help=f"output directory ({outdir_default})")
+    p.add_argument("--arch", default="cpu", help="Taichi arch for the DEM (cpu, gpu)")
+    p.add_argument("--engine", default=None, metavar="MODULE:FUNC",
+                   help="run function with the signature of dem_drum.dem.runner.run (default: that)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="rerun outputs in -o that are complete but come from a different config")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+
+
+def configure_script_logging(verbose: int) -> None:
+    """Logging for the protocol scripts: INFO by default, Dask's own INFO chatter only with -vv."""
+    logging.basicConfig(level=logging.WARNING - 10 * min(verbose + 1, 2), format="%(levelname)s %(message)s")
+    if verbose < 2:
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+
+
 def load_run_fn(spec: Optional[str]) -> Optional[Callable]:
     """``"module:function"`` → that function (a run function with the signature of
     ``dem_drum.dem.runner.run``); None → None (the default engine).  InputError if missing."""

@@ -13,13 +13,14 @@ Library code: dem_drum.protocols.run_quench.  Exit codes: 0 ok, 1 some run faile
 """
 
 import argparse
-import logging
 import math
 import sys
 
 
 
 def main(argv=None) -> int:
+    from dem_drum.protocols import add_script_args, configure_script_logging
+
     p = argparse.ArgumentParser(prog="quench.py", description=__doc__.split("\n\n")[0])
     p.add_argument("config", metavar="CONFIG", help="YAML scene (SI units)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -27,22 +28,12 @@ def main(argv=None) -> int:
     p.add_argument("--to", dest="f_to", type=float, nargs="+", required=True, help="final frequencies [Hz]")
     p.add_argument("--duration", type=float, default=None, help="simulated time after the quench [s] (config's)")
     p.add_argument("--quench-time", type=float, default=None, help="time at --from before the quench [s] (config's)")
-    p.add_argument("--q", dest="q_mode", type=float, default=149.0, help="tracked mode [rad/m] (seed q_low: 149)")
-    p.add_argument("--rebin", type=int, default=1)
-    p.add_argument("-o", "--outdir", default="quench_out")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler to use")
     p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: min(runs, CPUs))")
     p.add_argument("--serial", action="store_true", help="run in this process, without Dask")
-    p.add_argument("--arch", default="cpu")
-    p.add_argument("--engine", default=None, metavar="MODULE:FUNC")
-    p.add_argument("--overwrite", action="store_true",
-                   help="rerun outputs in -o that are complete but come from a different config")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("-v", "--verbose", action="count", default=0)
+    add_script_args(p, "quench_out")
     args = p.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose + 1, 2), format="%(levelname)s %(message)s")
-    if args.verbose < 2:  # Dask's own INFO chatter only with -vv
-        logging.getLogger("distributed").setLevel(logging.WARNING)
+    configure_script_logging(args.verbose)
     from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError, InputError
     from dem_drum.protocols import load_run_fn, require_dask, run_quench

@@ -12,11 +12,12 @@ Library code: dem_drum.protocols.run_sweep.  Exit codes: 0 ok, 1 run failed, 2 b
 """
 
 import argparse
-import logging
 import sys
 
 
 def main(argv=None) -> int:
+    from dem_drum.protocols import add_script_args, configure_script_logging
+
     p = argparse.ArgumentParser(prog="sweep.py", description=__doc__.split("\n\n")[0])
     p.add_argument("config", metavar="CONFIG", help="YAML scene (SI units)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -27,22 +28,11 @@ def main(argv=None) -> int:
     p.add_argument("--wait", type=float, default=300.0, help="duration of every step [s] (seed: 300)")
     p.add_argument("--average", type=float, default=0.8, help="profile averaged over the last T s of a step (0.8)")
     p.add_argument("--order", default="up-down", choices=["up-down", "down-up", "up", "down"])
-    p.add_argument("--rebin", type=int, default=1, help="sum adjacent profile bins for the analysis (small scenes)")
     p.add_argument("--threshold", type=float, default=3.0,
                    help="patterned when A_rms/mean > THRESHOLD × homogeneous (Poisson) level (3)")
-    p.add_argument("--q", dest="q_mode", type=float, default=149.0, help="tracked mode [rad/m] (seed q_low: 149)")
-    p.add_argument("-o", "--outdir", default="sweep_out", help="output directory (sweep_out)")
-    p.add_argument("--arch", default="cpu", help="Taichi arch for the DEM (cpu, cuda, …)")
-    p.add_argument("--engine", default=None, metavar="MODULE:FUNC",
-                   help="run function with the signature of dem_drum.dem.runner.run (default: that)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="rerun outputs in -o that are complete but come from a different config")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("-v", "--verbose", action="count", default=0)
+    add_script_args(p, "sweep_out")
     args = p.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose + 1, 2), format="%(levelname)s %(message)s")
-    if args.verbose < 2:  # Dask's own INFO chatter only with -vv
-        logging.getLogger("distributed").setLevel(logging.WARNING)
+    configure_script_logging(args.verbose)
     from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError
     from dem_drum.protocols import load_run_fn, run_sweep
