@@ -23,6 +23,7 @@ contact:
   wall_friction: 0.5
   lammps_wall_damping: true   # wall uses the pair gamma_n with m_eff = m, as LAMMPS' wall/gran (wall e = 0.861)
   half_step_damping: true     # dashpots on the half-step velocity, as LAMMPS (no predicted velocity)
+  wall_tangential_spring: false  # wall friction = Coulomb-capped dashpot, as LAMMPS 2025's granular walls act
 forces:
   contacts: true
   gravity: true
