@@ -351,8 +351,33 @@ class Engine:
                     ti.atomic_add(obs_contacts[None], cc)
 
         @ti.func
-        def kick(i, h2, omf, alf):
-            """Half kick over h2: translational with drag integrated exactly, rotational explicit."""
+        def drag_setup(i, h2):
+            """Position-dependent part of the half kick: c = 6πηrλ(x) (seed eq. 5, λ Brenner's
+            factor) and ome = 1 − e^{−h2·c/m*}.  Both half kicks between two drifts are at the
+            same x, so the fused kernel evaluates this once per bead (the log/series of λ and
+            the exponential are ~15 % of a monolayer step); every kernel uses this same
+            function, so chunked and unchunked advancing stay bit-identical."""
+            x, r = pos[i], rad[i]
+            vol = terms.bead_volume(r)
+            minert = RHO_P * vol
+            if ti.static(AM):
+                minert = minert + CM * RHO_F * vol
+            c = 1.0 + r * 0.0
+            ome = r * 0.0
+            if ti.static(DRAG):
+                lam = 1.0 + r * 0.0
+                if ti.static(BRENNER):
+                    lam = brenner_factor_ti(terms.wall_gap(x, r, R, DELTA), r)
+                c = terms.stokes_drag_coefficient(r, ETA, lam)
+                if ti.static(not SN):
+                    ome = terms.one_minus_exp(h2 * c / minert)
+            return c, ome
+
+        @ti.func
+        def kick(i, h2, omf, alf, c0, ome0):
+            """Half kick over h2: translational with drag integrated exactly
+            (``terms.exponential_kick`` with c0, ome0 from ``drag_setup`` at this x),
+            rotational explicit."""
             x, v, r = pos[i], vel[i], rad[i]
             vol = terms.bead_volume(r)
             m = RHO_P * vol
@@ -367,15 +392,13 @@ class Engine:
             if ti.static(AM):
                 fb += terms.added_mass_force(x, vol, RHO_F, omf, alf, CM)
             if ti.static(DRAG):
-                lam = 1.0 + r * 0.0
-                if ti.static(BRENNER):
-                    lam = brenner_factor_ti(terms.wall_gap(x, r, R, DELTA), r)
                 vf = terms.fluid_velocity(x, omf)
-                c = terms.stokes_drag_coefficient(r, ETA, lam)
+                c, ome = c0, ome0
                 if ti.static(SN):
                     re = 2.0 * r * RHO_F * (v - vf).norm() / ETA
-                    c *= terms.schiller_naumann(re)
-                vel[i] = terms.exponential_kick(v, vf, fb, c, minert, h2)
+                    c = c0 * terms.schiller_naumann(re)
+                    ome = terms.one_minus_exp(h2 * c / minert)
+                vel[i] = terms.exponential_kick_factor(v, vf, fb, c, ome)
             else:
                 vel[i] = v + fb * (h2 / minert)
             angv[i] += torque[i] * (h2 / (0.4 * m * r * r))
@@ -423,7 +446,8 @@ class Engine:
             ti.loop_config(serialize=SER)
             for i in range(n):
                 v0, w0 = vel[i], angv[i]
-                kick(i, h2, omf, alf)
+                c, ome = drag_setup(i, h2)
+                kick(i, h2, omf, alf, c, ome)
                 predict(i, v0, w0)
                 drift(i, h, cth, sth)
 
@@ -434,10 +458,11 @@ class Engine:
             ti.loop_config(serialize=SER)
             for i in range(n):
                 v0, w0 = vel[i], angv[i]
+                c, ome = drag_setup(i, h2)      # once: both half kicks are at x_{n+1}
                 for q in range(2):
                     if q == 1:
                         v0, w0 = vel[i], angv[i]
-                    kick(i, h2, omf0 if q == 0 else omf, alf0 if q == 0 else alf)
+                    kick(i, h2, omf0 if q == 0 else omf, alf0 if q == 0 else alf, c, ome)
                 predict(i, v0, w0)
                 drift(i, h, cth, sth)
 
@@ -445,7 +470,8 @@ class Engine:
         def k_kick(h2: real, omf: real, alf: real):
             ti.loop_config(serialize=SER)
             for i in range(n):
-                kick(i, h2, omf, alf)
+                c, ome = drag_setup(i, h2)
+                kick(i, h2, omf, alf, c, ome)
 
         @ti.kernel
         def k_steps(ow: ti.types.ndarray(dtype=ti.f64, ndim=1), of: ti.types.ndarray(dtype=ti.f64, ndim=1),
@@ -458,7 +484,8 @@ class Engine:
                     alf = ti.cast(al[s], real)
                     for i in range(n):
                         v0, w0 = vel[i], angv[i]
-                        kick(i, h2, omf, alf)
+                        c, ome = drag_setup(i, h2)
+                        kick(i, h2, omf, alf, c, ome)
                         predict(i, v0, w0)
                         drift(i, h, 1.0, 0.0)
                     if bad_bead[None] < n:
@@ -466,7 +493,8 @@ class Engine:
                     for i in range(n):
                         force_one(i, ti.cast(ow[s], real), h)
                     for i in range(n):
-                        kick(i, h2, omf, alf)
+                        c, ome = drag_setup(i, h2)
+                        kick(i, h2, omf, alf, c, ome)
 
         @ti.kernel
         def k_finite():

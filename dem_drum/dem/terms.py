@@ -119,5 +119,12 @@ def one_minus_exp(a):
 def exponential_kick(v, v_f, force, c, mass, h):
     """Exact integration over h of m dv/dt = F − c (v − v_f) with F, c, v_f frozen:
     v + (v_∞ − v)(1 − e^{−hc/m}), v_∞ = v_f + F/c."""
+    return exponential_kick_factor(v, v_f, force, c, one_minus_exp(h * c / mass))
+
+
+@ti.func
+def exponential_kick_factor(v, v_f, force, c, ome):
+    """``exponential_kick`` with the factor ome = 1 − e^{−hc/m} given (computed once when
+    two half kicks share x, hence c): v + (v_f + F/c − v)·ome."""
     v_inf = v_f + force / c
-    return v + (v_inf - v) * one_minus_exp(h * c / mass)
+    return v + (v_inf - v) * ome
