@@ -533,6 +533,34 @@ def test_resume_into_an_engine_with_other_slot_count():
     assert c.vlist.cap == 24
 
 
+def test_monolayer_gets_fewer_slots_same_result_and_under_500_bytes():
+    """A wall monolayer starts with 8 neighbour slots instead of 16 (< 500 B per bead in f64),
+    runs bit-identically to the same engine with 16 slots, and a resume keeps the 8."""
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.001, "initial.kind": "monolayer",
+                             "initial.packing_fraction": 0.7, "rotation.frequency": 2.0})
+    a = _engine_from_initial(cfg)
+    b = _engine_from_initial(cfg)
+    assert a.vlist.cap == 8 and cfg.neighbor.max_neighbors == 16
+    assert a.bytes_per_bead() < 500
+    b.vlist.resize(16)
+    b._ensure_kernels()
+    assert b.bytes_per_bead() - a.bytes_per_bead() == pytest.approx(8 * 16)
+    w = np.full(200, 2 * math.pi * 2.0)
+    a.advance(w, w)
+    b.advance(w, w)
+    st = a.get_state()
+    assert np.array_equal(st["position"], b.get_state()["position"])
+    assert np.array_equal(st["velocity"], b.get_state()["velocity"])
+    c = Engine(cfg, len(st["radius"]))
+    c.set_state(st)
+    assert c.vlist.cap == a.vlist.cap
+    a.advance(w, w)
+    c.advance(w, w)
+    sa, sc = a.get_state(), c.get_state()
+    for k in sa:
+        assert np.array_equal(np.asarray(sa[k]), np.asarray(sc[k])), k
+
+
 def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
     """Beads riding the wall at 4 Hz barely move relative to the wall: the skin test in the
     rotating frame spares the rebuilds that the lab frame would need every few steps, and the

@@ -48,6 +48,8 @@ DEBUG_TOL = 0.2
 SERIAL_BELOW = 1024
 #: without bead–bead contacts and up to this many beads, ``advance`` runs all steps in one launch
 MULTISTEP_MAX = 4096
+#: neighbour slots per bead (at least) when the initial state is a wall monolayer
+MONOLAYER_SLOTS = 8
 
 
 class Engine:
@@ -567,8 +569,11 @@ class Engine:
             nbr_hist = np.asarray(state["nbr_history"]).astype(np.float32)
             if self.pair_contacts:
                 cap = nbr_index.shape[1]
-                if cap > self.vlist.cap:           # the saved rows are longer: grow
-                    self.vlist.grow(cap)
+                if cap > self.vlist.cap or (cap < self.vlist.cap and self.cfg.initial.kind == "monolayer"):
+                    # longer saved rows: grow; shorter ones of a monolayer run: keep their
+                    # length (the saving of ``_shrink_rows_for_monolayer`` survives a resume)
+                    self.vlist.ncnt.fill(0)        # (rows are overwritten below)
+                    self.vlist.resize(cap)
                     self._ensure_kernels()
                 elif cap < self.vlist.cap:         # shorter: pad (slots beyond the count are unused)
                     pad = self.vlist.cap - cap
@@ -597,7 +602,8 @@ class Engine:
                 self.vlist.clear_history()
                 self.vlist.rebuilds = 0
                 self.vlist.rebuild(fresh=True, sort=True, bead_fields=self._bead_fields())
-                self._ensure_kernels()   # the rows may have grown: kernels follow the new fields
+                self._shrink_rows_for_monolayer(arrs["position"], radius)
+                self._ensure_kernels()   # the rows may have grown/shrunk: kernels follow the new fields
             omw = 2.0 * math.pi * self.cfg.rotation.frequency
             self.vpred.from_numpy(self.vel.to_numpy().astype(np.float32))
             self.wpred.from_numpy(self.angv.to_numpy().astype(np.float32))
@@ -606,6 +612,29 @@ class Engine:
             self.last_omega_fluid = math.nan
             self.frame_angle = 0.0
         self._have_state = True
+
+    def _is_monolayer(self, x, r) -> bool:
+        """``initial.kind: monolayer`` and every bead centre within one radius of resting on
+        the wall (ρ ≥ R − δ − 2r)."""
+        if self.cfg.initial.kind != "monolayer":
+            return False
+        R, delta = self.cfg.tube.radius, self.cfg.tube.roughness
+        return bool(np.all(np.hypot(x[:, 0], x[:, 1]) >= R - delta - 2.0 * r))
+
+    def _shrink_rows_for_monolayer(self, x, r):
+        """Fewer neighbour slots when the initial state is a wall monolayer (``initial.kind:
+        monolayer`` and every bead centre within one radius of its resting position
+        ρ = R − δ − r): in one layer on the wall a
+        bead has at most 6 neighbours within d + skin (skin < 0.7 d), so the rows get
+        max(needed + 2, MONOLAYER_SLOTS) slots instead of ``neighbor.max_neighbors`` (never
+        more).  Rows still grow on overflow (``VerletList.rebuild``); the slot count changes
+        no arithmetic, only memory (16 B per slot and bead)."""
+        vl = self.vlist
+        if not self._is_monolayer(x, r):
+            return
+        new_cap = min(vl.cap, max(int(vl.maxcnt[None]) + 2, MONOLAYER_SLOTS))
+        if new_cap < vl.cap:
+            vl.resize(new_cap)
 
     def _check_inside(self, x, r):
         R, L = self.cfg.tube.radius, self.cfg.tube.length

@@ -141,22 +141,31 @@ class VerletList:
 
     def grow(self, new_cap: int) -> None:
         """Reallocate the rows with ``new_cap`` slots, keeping their content."""
+        self.resize(new_cap)
+
+    def resize(self, new_cap: int) -> None:
+        """Reallocate the rows with ``new_cap`` slots, keeping the first min(old, new) slots of
+        every row (shrinking is only valid while every row's count fits ``new_cap``)."""
         old_nbr, old_hist, old_tree, old_cap = self.nbr, self.hist, self._list_tree, self.cap
+        if new_cap < old_cap and int(self.ncnt.to_numpy().max(initial=0)) > new_cap:
+            raise ValueError(f"cannot shrink the neighbour rows to {new_cap} slots: a row holds more")
         self._alloc_list(new_cap)
         nbr, hist = self.nbr, self.hist
+        keep = min(old_cap, new_cap)
 
         @ti.kernel
         def copy_rows():
-            for i, k in ti.ndrange(self.n, old_cap):
+            for i, k in ti.ndrange(self.n, keep):
                 nbr[i, k] = old_nbr[i, k]
                 hist[i, k] = old_hist[i, k]
 
         copy_rows()
         old_tree.destroy()
         self.version += 1
-        self.grows += 1
+        if new_cap > old_cap:
+            self.grows += 1
         self._build_list_kernels()
-        log.info("neighbour list grown from %d to %d slots per bead", old_cap, new_cap)
+        log.info("neighbour list resized from %d to %d slots per bead", old_cap, new_cap)
 
     def destroy(self):
         for t in (self._list_tree, self._tree):
