@@ -373,13 +373,17 @@ class Neighbor:
     """Neighbour search: Verlet list with ``skin`` (in bead diameters) rebuilt when a bead has
     moved more than half the skin; ``max_neighbors`` initial slots per bead (grown automatically
     when a bead has more neighbours, never silently truncated); ``sort_every`` rebuilds
-    between spatial re-sorts of the bead arrays."""
+    between spatial re-sorts of the bead arrays.  ``list``: ``full`` (default; every pair in
+    both beads' rows, bit-reproducible) or ``half`` (each pair once, forces on the partner by
+    atomic adds: faster, best with ``precision: f32``, NOT bit-reproducible run to run)."""
 
     skin: float = 0.3
     max_neighbors: int = 16
     sort_every: int = 20
+    list: str = "full"
 
     def validate(self, p: str) -> None:
+        _require(self.list in ("full", "half"), f"{p}.list", f"must be 'full' or 'half', got {self.list!r}")
         _positive(self.skin, f"{p}.skin")
         _require(self.max_neighbors >= 4, f"{p}.max_neighbors", "must be at least 4")
         _require(self.sort_every >= 1, f"{p}.sort_every", "must be at least 1")

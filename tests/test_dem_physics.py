@@ -92,6 +92,57 @@ def test_newton_third_law_momentum_conserved():
     assert np.abs(p1 - p0).max() < 1e-12 * M0 * np.abs(v).sum()
 
 
+HALF = {"neighbor.list": "half"}
+
+
+@pytest.mark.parametrize("prec", ["f64", "f32"])
+def test_half_list_restitution_and_momentum(prec):
+    """``neighbor.list: half`` (each pair once, atomic adds to the partner): the head-on
+    restitution and the total momentum of a colliding cluster as with the full list."""
+    v0, e = 0.05, 0.5
+    eng = make({**FREE, **HALF, "precision": prec, "contact.restitution": e},
+               [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]], vel=[[v0, 0, 0], [-v0, 0, 0]])
+    assert eng.half_list and eng.vlist.ncnt.to_numpy().sum() == 1    # the pair is listed once
+    run(eng, 400)
+    v = vel(eng)
+    assert (v[1, 0] - v[0, 0]) / (2 * v0) == pytest.approx(e, rel=0.02)
+    assert v[0, 0] == pytest.approx(-v[1, 0], rel=1e-5 if prec == "f32" else 1e-12)
+
+    rng = np.random.default_rng(5)
+    pos = np.array([[0.0, 0.0, 0.002], [2 * R0 - 2e-6, 0.0, 0.002], [R0, 1.7 * R0, 0.002], [-R0, 1.8 * R0, 0.0021]])
+    v = rng.normal(size=(4, 3)) * 0.02
+    eng = make({**FREE, **HALF, "precision": prec, "contact.restitution": 0.3}, pos, vel=v,
+               angv=rng.normal(size=(4, 3)) * 50)
+    p0 = M0 * v.sum(axis=0)
+    run(eng, 300)
+    p1 = M0 * vel(eng).sum(axis=0)
+    assert np.abs(vel(eng) - v).max() > 0.1 * np.abs(v).max()    # they collided
+    tol = 1e-6 if prec == "f32" else 1e-12
+    assert np.abs(p1 - p0).max() < tol * M0 * np.abs(v).sum()
+
+
+def test_half_list_bed_matches_full_list():
+    """A colliding packed cluster (re-sorts, rebuilds, springs carried over): the half list
+    gives the full list's trajectories to round-off (the summation order differs)."""
+    a = 2.02 * R0 * math.sqrt(2.0)
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+    g = np.arange(-3, 4) * a
+    pts = (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 1, 3) + basis).reshape(-1, 3)
+    pts = pts[np.linalg.norm(pts, axis=1) < 2.6 * 2 * R0]
+    pos = pts + np.array([0.0, -0.006, 0.0015])
+    over = {"tube.periodic": True, "tube.length": 0.003, "neighbor.sort_every": 1}
+    v = np.random.default_rng(2).normal(size=pos.shape) * 0.02
+    full = make(over, pos, vel=v)
+    half = make({**over, **HALF}, pos, vel=v)
+    assert half.vlist.ncnt.to_numpy().sum() * 2 == full.vlist.ncnt.to_numpy().sum()
+    run(full, 300)
+    run(half, 300)
+    assert half.vlist.rebuilds > 2 and half.vlist.sorts > 2
+    assert half.observables()["contact_count"] == full.observables()["contact_count"]
+    assert np.abs(half.positions() - full.positions()).max() < 1e-9 * R0
+    assert np.abs(vel(half) - vel(full)).max() < 1e-7 * np.abs(v).max()
+
+
 # -------------------------------------------------------------------- friction
 def test_sliding_bead_starts_rolling_at_five_sevenths():
     """A bead launched without spin sliding on a flat wall (the bottom generator of a 5 m tube,

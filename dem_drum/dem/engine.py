@@ -73,6 +73,8 @@ class Engine:
         self.params = contact_parameters(cfg)
         self.pair_contacts = bool(cfg.forces.contacts) and self.n >= 2
         self.periodic = bool(cfg.tube.periodic)
+        # half neighbour list + atomic adds (not bit-reproducible); full list by default
+        self.half_list = self.pair_contacts and getattr(cfg.neighbor, "list", "full") == "half"
         self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
         self.step = 0
         self.last_omega_fluid = math.nan
@@ -129,7 +131,7 @@ class Engine:
                 return
             self.vlist.destroy()
         self.vlist = VerletList(self.n, grid, self.cfg.neighbor.max_neighbors, skin, self.real,
-                                self.pos, self.rad, self.orig)
+                                self.pos, self.rad, self.orig, half=self.half_list)
         self._kver = -1
 
     # ------------------------------------------------------------------ kernels
@@ -146,6 +148,8 @@ class Engine:
         rebuild_flag, bad_bead, nonfinite = self.rebuild_flag, self.bad_bead, self.nonfinite
         F = cfg.forces
         PAIRS = self.pair_contacts
+        HALF = self.half_list
+        CC_PER_PAIR = 2 if HALF else 1     # a listed contact counts for both beads
         PERIODIC = self.periodic
         HERTZ = p.model == "hertz"
         DRAG, BRENNER = bool(F.drag), bool(F.drag and F.brenner)
@@ -297,7 +301,7 @@ class Engine:
                         n_ = d * (1.0 / dist)
                         ov = rsum - dist
                         omax = ti.max(omax, ov)
-                        cc += 1
+                        cc += CC_PER_PAIR
                         if not observe:
                             mj = mass_of(rj)
                             meff = m * mj / (m + mj)
@@ -313,6 +317,10 @@ class Engine:
                                 hist[i, k] = ti.cast(xn, ti.f32)
                             f += fn * n_ + fs
                             t += -r * n_.cross(fs)
+                            if ti.static(HALF):
+                                # the partner's share (its row does not hold this pair)
+                                ti.atomic_sub(force[j], fn * n_ + fs)
+                                ti.atomic_add(torque[j], -rj * n_.cross(fs))
                     elif upd and not observe:
                         # a separated pair forgets its spring (written only when non-zero:
                         # most listed pairs of a loose scene never touch)
@@ -346,8 +354,12 @@ class Engine:
             for i in range(n):
                 f, t, omax, cc = contact_forces(i, omw, h, upd != 0 and observe == 0, observe != 0)
                 if observe == 0:
-                    force[i] = f
-                    torque[i] = t
+                    if ti.static(HALF):     # partners add into force[i] concurrently
+                        ti.atomic_add(force[i], f)
+                        ti.atomic_add(torque[i], t)
+                    else:
+                        force[i] = f
+                        torque[i] = t
                 else:
                     ti.atomic_max(obs_overlap[None], omax)
                     ti.atomic_add(obs_contacts[None], cc)
@@ -499,13 +511,26 @@ class Engine:
                         kick(i, h2, omf, alf, c, ome)
 
         @ti.kernel
+        def k_zero_forces():
+            for i in range(n):
+                force[i] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+                torque[i] = ti.Vector([0.0, 0.0, 0.0], dt=real)
+
+        @ti.kernel
         def k_finite():
             for i in range(n):
                 s = pos[i].sum() + vel[i].sum() + angv[i].sum()
                 if ti.math.isnan(s) or ti.math.isinf(s):
                     ti.atomic_min(nonfinite[None], i)
 
-        self._k_forces = k_forces
+        if HALF:
+            def forces_half(omw, h, upd, observe):
+                if not observe:
+                    k_zero_forces()
+                k_forces(omw, h, upd, observe)
+            self._k_forces = forces_half
+        else:
+            self._k_forces = k_forces
         self._k_kick_drift, self._k_kick, self._k_finite = k_kick_drift, k_kick, k_finite
         self._k_kkd, self._k_steps = k_kick_kick_drift, (k_steps if MULTI else None)
         self._kver = self.vlist.version if self.vlist is not None else 0

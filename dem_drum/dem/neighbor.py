@@ -96,8 +96,10 @@ class VerletList:
     ``ncnt`` (n,) entries used, ``hist`` (n, cap) 3-vector tangential spring [m] of the
     contact with that neighbour, ``xref`` (n,) positions at the last build."""
 
-    def __init__(self, n: int, grid: CellGrid, capacity: int, skin: float, real, pos, rad, orig):
+    def __init__(self, n: int, grid: CellGrid, capacity: int, skin: float, real, pos, rad, orig,
+                 half: bool = False):
         self.n = int(n)
+        self.half = bool(half)    # half list: a pair only in the row of the smaller original id
         self.grid = grid
         self.cap = int(capacity)
         self.skin = float(skin)
@@ -253,6 +255,7 @@ class VerletList:
         nzs = g.nz_stencil
         skin = self.skin
         half_L = 0.5 * L
+        HALF = self.half
 
         @ti.kernel
         def fill(gen: ti.i32):
@@ -291,7 +294,12 @@ class VerletList:
                                     base = (czz * ny + cyy) * nx
                                     for p in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
                                         j = cell_beads[p]
-                                        if j != i:
+                                        take = j != i
+                                        if ti.static(HALF):
+                                            # half list: by original id, which a re-sort keeps,
+                                            # so a pair's row (and spring) never changes bead
+                                            take = orig[j] > orig[i]
+                                        if take:
                                             d = xi - pos[j]
                                             if ti.static(periodic):
                                                 if d[2] > half_L:
