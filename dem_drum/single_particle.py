@@ -347,6 +347,27 @@ def _step_events(t, h, y, w, a, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_
 
 
 @numba.njit(cache=True)
+def _record(rec_t, rec_y, n_rec, t, y):
+    """Append (t, y) to the trajectory record while it has room; returns the new count."""
+    if n_rec < rec_t.shape[0]:
+        rec_t[n_rec] = t
+        rec_y[n_rec] = y
+        n_rec += 1
+    return n_rec
+
+
+@numba.njit(cache=True)
+def _step_factor(err, fmax):
+    """Step-size factor after an accepted step: 0.9 err^(-1/5), clamped to [0.2, fmax]."""
+    fac = 0.9 * err ** -0.2 if err > 1e-10 else fmax
+    if fac > fmax:
+        fac = fmax
+    if fac < 0.2:
+        fac = 0.2
+    return fac
+
+
+@numba.njit(cache=True)
 def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_steps,
                    rec_t, rec_y):
     """Integrate one flight.  Returns (status, d_max, t_dmax, t_end, n_steps, n_rejected, n_rec).
@@ -450,26 +471,15 @@ def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_
         d_max, t_dmax, armed, event, t_end, p_end = _step_events(
             t, h, y, w, a, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed)
         if event > 0:
-            if nrec_max > 0 and n_rec < nrec_max:
-                rec_t[n_rec] = t_end
-                rec_y[n_rec] = y0 + p_end
-                n_rec += 1
+            n_rec = _record(rec_t, rec_y, n_rec, t_end, y0 + p_end)
             status = 0 if event == 1 else 4
             return status, d_max, t_dmax, t_end, n_steps, n_rej, n_rec
         t = t + h
         y = yn
         w = wn
         a = an
-        if nrec_max > 0 and n_rec < nrec_max:
-            rec_t[n_rec] = t
-            rec_y[n_rec] = y0 + y
-            n_rec += 1
-        fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-        if fac > 5.0:
-            fac = 5.0
-        if fac < 0.2:
-            fac = 0.2
-        h *= fac
+        n_rec = _record(rec_t, rec_y, n_rec, t, y0 + y)
+        h *= _step_factor(err, 5.0)
     return status, d_max, t_dmax, t, n_steps, n_rej, n_rec
 
 
@@ -611,26 +621,15 @@ def _flight_etd4(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_st
             d_max, t_dmax, armed, event, t_end, p_end = _step_events(
                 t + hh, hh, ym, wm, am, yn, wn, an, y0, Rt, r, delta, eta_arm, d_max, t_dmax, armed)
         if event > 0:
-            if nrec_max > 0 and n_rec < nrec_max:
-                rec_t[n_rec] = t_end
-                rec_y[n_rec] = y0 + p_end
-                n_rec += 1
+            n_rec = _record(rec_t, rec_y, n_rec, t_end, y0 + p_end)
             status = 0 if event == 1 else 4
             return status, d_max, t_dmax, t_end, n_steps, n_rej, n_rec
         t = t + h
         y = yn
         w = wn
         a = an
-        if nrec_max > 0 and n_rec < nrec_max:
-            rec_t[n_rec] = t
-            rec_y[n_rec] = y0 + y
-            n_rec += 1
-        fac = 0.9 * err ** -0.2 if err > 1e-10 else 4.0
-        if fac > 4.0:
-            fac = 4.0
-        if fac < 0.2:
-            fac = 0.2
-        h *= fac
+        n_rec = _record(rec_t, rec_y, n_rec, t, y0 + y)
+        h *= _step_factor(err, 4.0)
     return status, d_max, t_dmax, t, n_steps, n_rej, n_rec
 
 
