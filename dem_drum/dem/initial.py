@@ -228,6 +228,13 @@ def _segment_height(R: float, area: float) -> float:
     return hi
 
 
+def _require_sites(cfg, n: int, n_sites: int, what: str, sites: str) -> None:
+    """ConfigError naming the key that set N when the lattice has fewer than N sites."""
+    if n_sites < n:
+        raise ConfigError("initial.n_beads" if cfg.initial.n_beads else "initial.volume_fraction",
+                          f"{n} beads do not fit into the tube as {what} (at most {n_sites} {sites})")
+
+
 def _bulk_sites(cfg: Config, spacing: float, lattice: str, r: float, y_max: float = math.inf) -> np.ndarray:
     """Lattice sites (centres with y ≤ ``y_max``) whose beads of radius r lie inside the tube."""
     R, L, delta = cfg.tube.radius, cfg.tube.length, cfg.tube.roughness
@@ -276,10 +283,7 @@ def _bulk(cfg: Config, n: int, rng: np.random.Generator, radius: np.ndarray, kin
         if len(sites) < n:
             sites = _bulk_sites(cfg, dmin, "fcc", r)
             spacing = dmin
-        if len(sites) < n:
-            raise ConfigError("initial.n_beads" if cfg.initial.n_beads else "initial.volume_fraction",
-                              f"{n} beads do not fit into the tube as a suspension "
-                              f"(at most {len(sites)} non-overlapping lattice sites)")
+        _require_sites(cfg, n, len(sites), "a suspension", "non-overlapping lattice sites")
         idx = rng.choice(len(sites), size=n, replace=False)
     else:  # bed: lowest sites of an fcc pack
         # only build the lattice up to the height that holds ~1.3 N sites (fcc: √2/s³ per volume)
@@ -291,10 +295,7 @@ def _bulk(cfg: Config, n: int, rng: np.random.Generator, radius: np.ndarray, kin
         if len(sites) < n:
             sites = _bulk_sites(cfg, dmin, "fcc", r)
         spacing = dmin
-        if len(sites) < n:
-            raise ConfigError("initial.n_beads" if cfg.initial.n_beads else "initial.volume_fraction",
-                              f"{n} beads do not fit into the tube as a bed "
-                              f"(at most {len(sites)} fcc sites)")
+        _require_sites(cfg, n, len(sites), "a bed", "fcc sites")
         # lowest first; random tie-break within a layer so the top layer has random vacancies
         order = np.lexsort((rng.uniform(size=len(sites)), np.round(sites[:, 1] / (1e-3 * spacing))))
         idx = order[:n]
