@@ -368,29 +368,37 @@ def _step_factor(err, fmax):
 
 
 @numba.njit(cache=True)
+def _flight_start(R, r, delta, beta, kst, omega, g, phi_d, rtol):
+    """Initial state and tolerances shared by the flight integrators.
+
+    Returns (R̃, eta_arm, y0, D, w, t, a, sw).  The state is the displacement D = y − y0 from the
+    detachment point y0 (so that the gap, the quantity that matters, is computed without the
+    cancellation R̃ − |y| of two ~1e-2 m numbers).  The bead must be inside by eta_arm (well above
+    the error allowed near the wall) before touchdown is armed, so that integration noise cannot
+    end the flight at once.  Error scales: position relative to the current gap (clipped to
+    [δ, r]) so that the near-wall part is resolved however small δ is; slip velocity relative to
+    v_Stokes (sw)."""
+    Rt = R - r - delta
+    eta_arm = max(1e-12 * r, 100.0 * rtol * delta)
+    y0 = Rt * np.exp(1j * phi_d)
+    y = 0.0 + 0.0j
+    w = 0.0 + 0.0j
+    t = 0.0
+    a = _accel_d(t, y, w, y0, Rt, r, delta, beta, kst, omega, g)
+    vs = beta * g / kst
+    if vs < 1e-3 * omega * r:
+        vs = 1e-3 * omega * r
+    return Rt, eta_arm, y0, y, w, t, a, rtol * vs
+
+
+@numba.njit(cache=True)
 def _flight_dopri5(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_steps,
                    rec_t, rec_y):
     """Integrate one flight.  Returns (status, d_max, t_dmax, t_end, n_steps, n_rejected, n_rec).
 
     status: 0 touched down, 1 max_time reached, 2 max_steps reached, 3 non-finite state,
     4 left through the wall without having been inside (grazing flight, d_max ≈ 0)."""
-    Rt = R - r - delta
-    # the bead must be inside by this much (well above the error allowed near the wall)
-    # before touchdown is armed, so that integration noise cannot end the flight at once
-    eta_arm = max(1e-12 * r, 100.0 * rtol * delta)
-    # state: displacement D = y − y0 from the detachment point (so that the gap, the quantity
-    # that matters, is computed without the cancellation R̃ − |y| of two ~1e-2 m numbers)
-    y0 = Rt * np.exp(1j * phi_d)
-    y = 0.0 + 0.0j
-    w = 0.0 + 0.0j
-    t = 0.0
-    a = _accel_d(t, y, w, y0, Rt, r, delta, beta, kst, omega, g)
-    # error scales: position relative to the current gap (clipped to [δ, r]) so that the
-    # near-wall part of the flight is resolved however small δ is; slip relative to v_Stokes
-    vs = beta * g / kst
-    if vs < 1e-3 * omega * r:
-        vs = 1e-3 * omega * r
-    sw = rtol * vs  # ... and of the slip velocity
+    Rt, eta_arm, y0, y, w, t, a, sw = _flight_start(R, r, delta, beta, kst, omega, g, phi_d, rtol)
     k0 = kst * brenner_factor_nb(delta, r)
     h = 0.05 / (k0 + omega) * rtol ** 0.2 * 10.0
     if h > 1e-3:
@@ -552,17 +560,7 @@ def _flight_etd4(R, r, delta, beta, kst, omega, g, phi_d, rtol, max_time, max_st
     integrated exactly, so the step is limited by accuracy, not by the 1/k ≈ 80 µs stability
     limit of explicit methods.  Error control by step doubling (local error ≈ (u_h/2 − u_h)/15);
     the two half steps are kept."""
-    Rt = R - r - delta
-    eta_arm = max(1e-12 * r, 100.0 * rtol * delta)
-    y0 = Rt * np.exp(1j * phi_d)
-    y = 0.0 + 0.0j
-    w = 0.0 + 0.0j
-    t = 0.0
-    a = _accel_d(t, y, w, y0, Rt, r, delta, beta, kst, omega, g)
-    vs = beta * g / kst
-    if vs < 1e-3 * omega * r:
-        vs = 1e-3 * omega * r
-    sw = rtol * vs
+    Rt, eta_arm, y0, y, w, t, a, sw = _flight_start(R, r, delta, beta, kst, omega, g, phi_d, rtol)
     h = 1e-5
     d_max = delta
     t_dmax = 0.0
