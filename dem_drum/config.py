@@ -424,10 +424,17 @@ class Config:
     neighbor: Neighbor = field(default_factory=Neighbor)
     output: Output = field(default_factory=Output)
     precision: str = "f64"
+    #: DEM backend: ``numba`` (CPU, float64: half list, two-colour chunks, the fast path),
+    #: ``taichi`` (CPU or CUDA, f32/f64), or ``auto``: numba for ``--arch cpu`` with f64, else taichi
+    engine: str = "auto"
 
     def validate(self, p: str = "") -> None:
         _nonneg(self.gravity, "gravity")
         _require(self.precision in ("f32", "f64"), "precision", f"must be 'f32' or 'f64', got {self.precision!r}")
+        _require(self.engine in ("auto", "taichi", "numba"), "engine",
+                 f"must be 'auto', 'taichi' or 'numba', got {self.engine!r}")
+        _require(not (self.engine == "numba" and self.precision != "f64"), "engine",
+                 "the numba engine computes in float64 only: use precision: f64 or engine: taichi")
         # cross-section physical consistency
         R, r, d = self.tube.radius, self.bead.radius, self.tube.roughness
         _require(r < R, "bead.radius", f"must be smaller than tube.radius ({r!r} >= {R!r})")

@@ -91,7 +91,7 @@ def child(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     from dem_drum.config import load_config, parse_overrides
-    from dem_drum.dem.engine import Engine
+    from dem_drum.dem.factory import make_engine, resolve_engine
     from dem_drum.dem.initial import initial_state
 
     overrides = parse_overrides(args.set)
@@ -106,7 +106,7 @@ def child(args: argparse.Namespace) -> int:
 
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     t0 = time.perf_counter()
-    eng = Engine(cfg, n, arch=args.arch)
+    eng = make_engine(cfg, n, arch=args.arch)
     eng.set_state(state)
     omega = 2.0 * math.pi * cfg.rotation.frequency
     warm = args.warmup
@@ -127,6 +127,7 @@ def child(args: argparse.Namespace) -> int:
     obs = eng.observables(omega)
     res = {
         "n": n, "tube_length_m": cfg.tube.length, "steps": args.steps, "dt": eng.dt, "arch": args.arch,
+        "engine": resolve_engine(cfg, args.arch),
         "precision": cfg.precision, "seconds": sec, "cpu_seconds": cpu,
         "particle_steps_per_s": n * args.steps / sec,
         "engine_bytes_per_bead": float(eng.bytes_per_bead()),

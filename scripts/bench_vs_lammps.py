@@ -191,6 +191,7 @@ def run_dem(config: Path, steps: int, threads: int | None, extra_sets: list[str]
     env = dict(os.environ)
     if threads:
         env["TI_CPU_MAX_NUM_THREADS"] = str(threads)
+        env["NUMBA_NUM_THREADS"] = str(threads)
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env)
     if out.returncode != 0:
         sys.stderr.write(out.stderr[-4000:])
@@ -254,14 +255,14 @@ def dem_child(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.WARNING)
     from dem_drum.config import load_config, parse_overrides
-    from dem_drum.dem.engine import Engine
+    from dem_drum.dem.factory import make_engine, resolve_engine
     from dem_drum.dem.initial import initial_state
 
     cfg = load_config(args.config, parse_overrides(args.set))
     state = initial_state(cfg)
     n = len(state["radius"])
     omega = 2.0 * math.pi * cfg.rotation.frequency
-    eng = Engine(cfg, n, arch="cpu")
+    eng = make_engine(cfg, n, arch="cpu")
     t0 = time.perf_counter()
     eng.set_state(state)
     ow, of = np.full(1, omega), np.zeros(1)
@@ -269,6 +270,7 @@ def dem_child(args: argparse.Namespace) -> int:
     eng.positions()
     setup = time.perf_counter() - t0
     res = {"n": n, "dt": eng.dt, "precision": cfg.precision, "setup_and_compile_s": setup,
+           "engine": resolve_engine(cfg, "cpu"), "neighbor_skin_d": cfg.neighbor.skin,
            "threads": int(os.environ.get("TI_CPU_MAX_NUM_THREADS", "0")) or os.cpu_count(),
            "omega_wall_rad_s": omega, "omega_fluid_rad_s": 0.0}
     try:

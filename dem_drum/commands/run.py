@@ -93,7 +93,11 @@ def _export(args) -> int:
     return 0
 
 
-def _threads(arch: str):
+def _threads(arch: str, engine: str = "taichi"):
+    if engine == "numba":
+        import numba
+
+        return int(numba.get_num_threads())
     try:
         from taichi.lang import impl
 
@@ -122,10 +126,11 @@ def _bench(args) -> int:
     except ConfigError as e:
         raise (e.with_source(args.config) if not e.source else e) from None
     n = len(state["radius"])
-    from ..dem.engine import Engine
+    from ..dem.factory import make_engine, resolve_engine
 
     t0 = time.perf_counter()
-    eng = Engine(cfg, n, arch=args.arch, debug=args.debug)
+    kind = resolve_engine(cfg, args.arch)
+    eng = make_engine(cfg, n, arch=args.arch, debug=args.debug)
     eng.set_state(state)
     dt = eng.dt
     if warm:
@@ -140,12 +145,14 @@ def _bench(args) -> int:
     sec = time.perf_counter() - t1
     eng.check_finite()
     res = dict(n=n, steps=args.steps, seconds=sec, particle_steps_per_s=n * args.steps / sec,
-               arch=args.arch, threads=_threads(args.arch), precision=cfg.precision, dt=dt,
+               arch=args.arch, engine=kind, threads=_threads(args.arch, kind),
+               precision=cfg.precision, dt=dt,
                warmup_steps=warm, setup_seconds=t_setup)
     if args.json:
         print(json.dumps(res))
     else:
         print(f"{n} beads, {args.steps} steps (dt = {dt:.3g} s) in {sec:.3f} s: "
               f"{res['particle_steps_per_s']:.4g} particle-steps/s "
-              f"[{args.arch}, {res['threads']} threads, {cfg.precision}; setup+warm-up {t_setup:.1f} s]")
+              f"[{args.arch}, {res['engine']} engine, {res['threads']} threads, {cfg.precision}; "
+              f"setup+warm-up {t_setup:.1f} s]")
     return 0

@@ -104,9 +104,11 @@ class Engine:
         self.wpred = ti.Vector.field(3, ti.f32)
         self.rad = ti.field(real)
         self.orig = ti.field(ti.i32)
-        fb.dense(ti.i, n).place(self.pos, self.vel, self.angv, self.force, self.torque, self.hwall,
-                                self.vpred, self.wpred,
-                                self.rad, self.orig)
+        # structure of arrays: one dense node per quantity, so that the neighbour gathers in the
+        # contact loop (x, v, ω, r of bead j) touch only the bytes they use
+        for fld in (self.pos, self.vel, self.angv, self.force, self.torque, self.hwall,
+                    self.vpred, self.wpred, self.rad, self.orig):
+            fb.dense(ti.i, n).place(fld)
         self.hplug = ti.Vector.field(3, real)
         fb.dense(ti.ij, (n, 1 if self.periodic else 2)).place(self.hplug)
         self.rebuild_flag = ti.field(ti.i32)

@@ -114,9 +114,9 @@ class _SigintFlag:
 
 
 def _default_engine(cfg, n, arch, debug):
-    from .engine import Engine
+    from .factory import make_engine
 
-    return Engine(cfg, n, arch=arch, debug=debug)
+    return make_engine(cfg, n, arch=arch, debug=debug)
 
 
 def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",

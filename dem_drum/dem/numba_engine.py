@@ -1,0 +1,471 @@
+r"""The CPU engine: the DEM of :mod:`dem_drum.dem.engine` compiled with numba for x86/ARM cores.
+
+Same physics, same interface (``set_state``, ``advance``, ``get_state``, ``observables``,
+``positions``, ``check_finite``, ``bytes_per_bead``, ``close``), same order of one step (see
+:meth:`dem_drum.dem.engine.Engine.advance`); the laws are in :mod:`dem_drum.dem.nb_kernels`,
+one ``@njit`` function each, with the equations they implement in
+:mod:`dem_drum.dem.laws` and :mod:`dem_drum.dem.terms`.  Why a second backend: a Taichi CPU
+parallel loop costs ~85 µs of thread-pool wake-up per launch here, two or three launches per
+step, and the full neighbour list evaluates every contact twice.  This engine uses a half list
+with two-colour chunking (no atomics, bit-reproducible whatever the number of threads) and runs
+all steps of an ``advance`` call, neighbour rebuilds included, in one compiled loop.
+``docs/performance.md`` has the measurements.
+
+Selected by ``engine: numba`` (or ``engine: auto`` with ``--arch cpu`` and ``precision: f64``,
+the default); the Taichi engine remains for ``--arch gpu`` and for ``precision: f32``.
+
+State layout: beads live in *slots* (sorted by cell every ``neighbor.sort_every`` rebuilds,
+``slot_bead[s]`` the original index); every public array is in the original bead order.  The
+neighbour rows (``nbr_index``) hold, for slot i, the slots j > i within the cutoff; the springs
+(``nbr_history``, f32) are ξ of the pair oriented from i to j.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Optional
+
+import numpy as np
+
+from ..errors import DemDrumError, UnstableError
+from . import nb_kernels as K
+from .timestep import choose_dt, contact_parameters
+
+__all__ = ["NumbaEngine", "LIST_LAYOUT"]
+
+log = logging.getLogger(__name__)
+
+#: ``get_state()['list_layout']``: half rows by slot (this engine)
+LIST_LAYOUT = 3
+DEBUG_TOL = 0.2
+MONOLAYER_SLOTS = 8
+
+
+class _ListInfo:
+    """What callers read of the neighbour list: ``rebuilds``, ``sorts``, ``skin`` [m], ``cap``."""
+
+    def __init__(self, eng):
+        self._e = eng
+        self.skin = eng.skin
+
+    @property
+    def rebuilds(self) -> int:
+        return int(self._e._IS[K.S_REBUILDS])
+
+    @property
+    def sorts(self) -> int:
+        return int(self._e._IS[K.S_SORTS])
+
+    @property
+    def cap(self) -> int:
+        return int(self._e.nbr.shape[1])
+
+    @property
+    def nchunk(self) -> int:
+        return int(self._e._IS[K.S_NCHUNK])
+
+
+class NumbaEngine:
+    """Soft-sphere DEM of ``n_beads`` beads for the scene ``cfg`` on the CPU (numba).
+
+    ``debug``: check every step that no bead has left the tube (UnstableError naming the bead
+    and step).  Raises UnstableError when a user-set ``time.dt`` exceeds the stable limit and
+    DemDrumError for what this engine does not do (``precision: f32``)."""
+
+    arch = "cpu"
+    half_list = True
+
+    def __init__(self, cfg, n_beads: int, arch: str = "cpu", debug: bool = False):
+        if int(n_beads) < 1:
+            raise DemDrumError(f"the DEM needs at least one bead, got n_beads = {n_beads}")
+        if arch != "cpu":
+            raise DemDrumError(f"engine: numba runs on the CPU only (got arch {arch!r}); use engine: taichi")
+        if cfg.precision != "f64":
+            raise DemDrumError("engine: numba computes in float64 only; use precision: f64 or engine: taichi")
+        self.cfg = cfg
+        self.n = int(n_beads)
+        self.debug = bool(debug)
+        self.params = contact_parameters(cfg)
+        self.pair_contacts = bool(cfg.forces.contacts) and self.n >= 2
+        self.periodic = bool(cfg.tube.periodic)
+        self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
+        self.skin = cfg.neighbor.skin * 2.0 * cfg.bead.radius
+        self.last_omega_fluid = math.nan
+        self._FA = np.zeros(1)
+        self._IS = np.zeros(K.N_IS, np.int64)
+        self._IS[K.S_SORT_EVERY] = cfg.neighbor.sort_every
+        self._IS[K.S_NCHUNK] = 1
+        self._bounds = np.zeros(K.NCHUNK_MAX + 1, np.int64)
+        self._have_state = False
+        n = self.n
+        self.x = np.zeros((n, 3))
+        self.v = np.zeros((n, 3))
+        self.w = np.zeros((n, 3))
+        self.force = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self.hwall = np.zeros((n, 3))
+        self.hplug = np.zeros((n, 1 if self.periodic else 2, 3))
+        self.vp = np.zeros((n, 3), np.float32)
+        self.wp = np.zeros((n, 3), np.float32)
+        self.xref = np.zeros((n, 3), np.float32)
+        self.rad = np.zeros(n)
+        self.orig = np.arange(n, dtype=np.int32)
+        cap = cfg.neighbor.max_neighbors if self.pair_contacts else 0
+        self._alloc_rows(cap)
+        self.cell_of = np.zeros(n, np.int64)
+        self.cell_beads = np.zeros(n, np.int64)
+        self._GI = np.zeros(4, np.int64)
+        self._GF = np.zeros(3)
+        self.cell_start = np.zeros(2, np.int64)
+        self._P, self._FL = self._parameters()
+        self.vlist = _ListInfo(self) if self.pair_contacts else None
+
+    # ------------------------------------------------------------------ setup
+    def _cfg_r_min(self):
+        b = self.cfg.bead
+        return b.radius_min if (b.polydisperse and b.radius_min is not None) else b.radius
+
+    def _alloc_rows(self, cap):
+        self.nbr = np.zeros((self.n, cap), np.int32)
+        self.ncnt = np.zeros(self.n, np.int32)
+        self.hist = np.zeros((self.n, cap, 3), np.float32)
+
+    def _grow_rows(self, cap):
+        """Rows with ``cap`` slots, keeping the first min(old, new) slots of every row."""
+        old_n, old_h = self.nbr, self.hist
+        keep = min(old_n.shape[1], cap)
+        self.nbr = np.zeros((self.n, cap), np.int32)
+        self.hist = np.zeros((self.n, cap, 3), np.float32)
+        self.nbr[:, :keep] = old_n[:, :keep]
+        self.hist[:, :keep] = old_h[:, :keep]
+        log.info("neighbour list resized from %d to %d slots per bead", old_n.shape[1], cap)
+
+    def _parameters(self):
+        cfg, p = self.cfg, self.params
+        F = cfg.forces
+        P = np.zeros(K.N_P)
+        P[K.P_KN], P[K.P_KT] = p.kn, p.kt
+        P[K.P_GN], P[K.P_GT], P[K.P_GNW], P[K.P_GTW] = p.gamma_n, p.gamma_t, p.gamma_n_wall, p.gamma_t_wall
+        P[K.P_MU], P[K.P_MUW], P[K.P_ZETA] = p.mu, p.mu_wall, p.zeta
+        P[K.P_ZETAW] = p.zeta * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
+        P[K.P_ES], P[K.P_GS] = p.e_star, p.g_star
+        P[K.P_R], P[K.P_DELTA] = cfg.tube.radius, cfg.tube.roughness
+        P[K.P_RC], P[K.P_L] = cfg.tube.radius - cfg.tube.roughness, cfg.tube.length
+        P[K.P_RHOP], P[K.P_RHOF] = cfg.bead.density, cfg.fluid.density
+        P[K.P_ETA], P[K.P_G] = cfg.fluid.viscosity, cfg.gravity
+        from .terms import ADDED_MASS_COEFFICIENT
+        P[K.P_CM] = ADDED_MASS_COEFFICIENT
+        P[K.P_HALFSKIN2] = (0.5 * self.skin) ** 2
+        P[K.P_TOL] = DEBUG_TOL
+        P[K.P_SKIN] = self.skin
+        FL = np.zeros(K.N_FL, np.int64)
+        FL[K.F_PERIODIC] = self.periodic
+        FL[K.F_HERTZ] = p.model == "hertz"
+        FL[K.F_DRAG] = bool(F.drag)
+        FL[K.F_BRENNER] = bool(F.drag and F.brenner)
+        FL[K.F_GRAV] = bool(F.gravity)
+        FL[K.F_CB] = bool(F.centrifugal_buoyancy)
+        FL[K.F_SN] = bool(F.drag and F.schiller_naumann)
+        FL[K.F_AM] = bool(F.added_mass)
+        FL[K.F_PRED] = not getattr(cfg.contact, "half_step_damping", False)
+        FL[K.F_WALLSPRING] = bool(getattr(cfg.contact, "wall_tangential_spring", True))
+        FL[K.F_PAIRS] = self.pair_contacts
+        FL[K.F_DEBUG] = self.debug
+        return P, FL
+
+    def _setup_grid(self, radius):
+        from .neighbor import make_cell_grid
+
+        if not self.pair_contacts:
+            return
+        g = make_cell_grid(self.cfg.tube.radius, self.cfg.tube.length, self.periodic, float(radius.max()),
+                           self.skin)
+        self._GI[:] = (g.nx, g.ny, g.nz, g.nz_stencil)
+        self._GF[:] = (g.hx, g.hz, g.x0)
+        self.cell_start = np.zeros(g.n_cells + 1, np.int64)
+
+    def _arrays(self):
+        return (self.x, self.v, self.w, self.vp, self.wp, self.rad, self.orig, self.force, self.torque, self.hwall,
+                self.hplug, self.xref, self.nbr, self.ncnt, self.hist)
+
+    def _finish_fill(self, springs):
+        """rebuild_fill with the springs of the old list, growing the rows until they fit."""
+        ostart, opart, oxi = springs
+        while True:
+            need = K.rebuild_fill(self.x, self.rad, self.orig, self.xref, self.nbr, self.ncnt, self.hist,
+                                  self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P,
+                                  self._FL, ostart, opart, oxi, self._bounds, self._IS)
+            if need <= self.nbr.shape[1]:
+                return need
+            self._grow_rows(int(need) + 4)
+
+    def _rebuild(self, sort: bool):
+        springs = K.rebuild_begin(sort, *self._arrays(), self.cell_of, self.cell_start, self.cell_beads,
+                                  self._GI, self._GF)
+        if sort:
+            self._IS[K.S_SORTS] += 1
+        return self._finish_fill(springs)
+
+    def _forces(self, omw, upd):
+        K.forces_all(self._bounds, int(self._IS[K.S_NCHUNK]), self.x, self.v, self.w, self.vp, self.wp, self.rad,
+                     self.force, self.torque, self.hwall, self.hplug, self.nbr, self.ncnt, self.hist, float(omw),
+                     self.dt, bool(upd), True, self._P, self._FL)
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, state: dict) -> None:
+        """As :meth:`dem_drum.dem.engine.Engine.set_state`: the four public arrays start a run
+        (list built, forces evaluated without advancing the springs); a full state of this
+        engine (``list_layout`` 3) continues bit-identically; a full state of the Taichi engine
+        continues with its springs carried into a fresh list."""
+        from .engine import Engine
+
+        n = self.n
+        arrs = {}
+        for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
+            if key not in state:
+                raise DemDrumError(f"set_state: missing '{key}'")
+            a = np.asarray(state[key], dtype=np.float64)
+            if a.shape != shape:
+                raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
+            if not np.all(np.isfinite(a)):
+                raise DemDrumError(f"set_state: '{key}' has non-finite values")
+            arrs[key] = a
+        radius = arrs["radius"]
+        if np.any(radius <= 0):
+            raise DemDrumError("set_state: radii must be positive")
+        full = "slot_bead" in state
+        slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
+        if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
+            raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
+        dt_new = choose_dt(self.cfg, radius)
+        if full and "dt" in state:
+            self.dt = float(state["dt"])
+        elif dt_new != self.dt:
+            if int(self._IS[K.S_STEP]):
+                log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
+            self.dt = dt_new
+        pos = arrs["position"].copy()
+        Engine._check_inside(self, pos, radius)      # the same checks (and z wrapping) as the Taichi engine
+        self.orig[:] = slot.astype(np.int32)
+        self.x[:] = pos[slot]
+        self.v[:] = arrs["velocity"][slot]
+        self.w[:] = arrs["angular_velocity"][slot]
+        self.rad[:] = radius[slot]
+        self._setup_grid(radius)
+        self._IS[:] = 0
+        self._IS[K.S_SORT_EVERY] = self.cfg.neighbor.sort_every
+        self._IS[K.S_NCHUNK] = 1
+        same = full and int(np.asarray(state.get("list_layout", 0))) == LIST_LAYOUT
+        if full:
+            self.force[:] = np.asarray(state["force"], dtype=np.float64)
+            self.torque[:] = np.asarray(state["torque"], dtype=np.float64)
+            self.hwall[:] = np.asarray(state["wall_history"], dtype=np.float64)
+            self.hplug[:] = np.asarray(state["plug_history"], dtype=np.float64).reshape(self.hplug.shape)
+            self._IS[K.S_STEP] = int(state["step"])
+            self.last_omega_fluid = float(state["last_omega_fluid"])
+            # (the predicted dashpot velocities are recomputed by every step before use)
+            self.vp[:] = self.v.astype(np.float32)
+            self.wp[:] = self.w.astype(np.float32)
+            if self.pair_contacts:
+                nbr_index = np.asarray(state["nbr_index"]).astype(np.int32)
+                nbr_hist = np.asarray(state["nbr_history"]).astype(np.float32)
+                cap = max(nbr_index.shape[1], 1)
+                self._alloc_rows(cap)
+                self.nbr[:, :nbr_index.shape[1]] = nbr_index
+                self.hist[:, :nbr_index.shape[1]] = nbr_hist
+                self.ncnt[:] = np.asarray(state["nbr_count"]).astype(np.int32)
+                if same:
+                    self.xref[:] = np.asarray(state["x_ref"]).astype(np.float32)
+                    self._IS[K.S_REBUILDS] = int(state["rebuilds"])
+                    self._IS[K.S_SORTS] = int(state.get("sorts", 0))
+                    self._IS[K.S_FLAG] = int(state.get("rebuild_flag", 0))
+                    self._FA[0] = float(state.get("frame_angle", 0.0))
+                    K.cell_index(self.x, self.rad, *self._GI[:3], *self._GF, self.cell_of)
+                    K.counting_sort(self.cell_of, int(np.prod(self._GI[:3])), self.cell_start, self.cell_beads)
+                    nchunk = int(state.get("nchunk", 1))
+                    self._IS[K.S_NCHUNK] = nchunk
+                    self._bounds[:nchunk + 1] = (np.arange(nchunk + 1) * n) // nchunk
+                else:
+                    # the springs of a Taichi-engine list (either layout) by pair, into a fresh list
+                    self._IS[K.S_REBUILDS] = int(state.get("rebuilds", 0))
+                    self._rebuild(sort=False)
+                    self._FA[0] = 0.0
+            else:
+                self._FA[0] = float(state.get("frame_angle", 0.0))
+        else:
+            self.hwall[:] = 0.0
+            self.hplug[:] = 0.0
+            if self.pair_contacts:
+                self.ncnt[:] = 0
+                self.hist[:] = 0.0
+                self._rebuild(sort=True)
+                self._shrink_rows_for_monolayer(pos, radius)
+            omw = 2.0 * math.pi * self.cfg.rotation.frequency
+            self.vp[:] = self.v.astype(np.float32)
+            self.wp[:] = self.w.astype(np.float32)
+            self._forces(omw, upd=False)
+            self.last_omega_fluid = math.nan
+            self._FA[0] = 0.0
+        self._have_state = True
+
+    def _shrink_rows_for_monolayer(self, x, r):
+        """As the Taichi engine: fewer slots per row for a wall monolayer (memory only)."""
+        cfg = self.cfg
+        if cfg.initial.kind != "monolayer":
+            return
+        if not np.all(np.hypot(x[:, 0], x[:, 1]) >= cfg.tube.radius - cfg.tube.roughness - 2.0 * r):
+            return
+        need = int(self.ncnt.max(initial=0))
+        new_cap = min(self.nbr.shape[1], max(need + 2, MONOLAYER_SLOTS))
+        if new_cap < self.nbr.shape[1]:
+            self._grow_rows(new_cap)
+
+    def _check_inside(self, x, r):
+        from .engine import Engine
+
+        Engine._check_inside(self, x, r)
+
+    @property
+    def step(self) -> int:
+        return int(self._IS[K.S_STEP])
+
+    @property
+    def frame_angle(self) -> float:
+        return float(self._FA[0])
+
+    def get_state(self) -> dict:
+        """The full state (keys of :data:`dem_drum.dem.engine.STATE_KEYS` plus ``list_layout``,
+        ``sorts``, ``nchunk``): public arrays in the
+        original bead order, internal ones in slot order."""
+        self._need_state()
+        slot = self.orig.astype(np.int64)
+        out = {}
+        for key, a in (("position", self.x), ("velocity", self.v), ("angular_velocity", self.w)):
+            b = np.empty((self.n, 3))
+            b[slot] = a
+            out[key] = b
+        r = np.empty(self.n)
+        r[slot] = self.rad
+        out["radius"] = r
+        out["slot_bead"] = slot
+        out["force"] = self.force.copy()
+        out["torque"] = self.torque.copy()
+        out["wall_history"] = self.hwall.copy()
+        out["plug_history"] = self.hplug.copy()
+        if self.pair_contacts:
+            out["nbr_count"] = self.ncnt.copy()
+            out["nbr_index"] = self.nbr.copy()
+            out["nbr_history"] = self.hist.copy()
+            out["x_ref"] = self.xref.copy()
+        else:
+            out["nbr_count"] = np.zeros(self.n, np.int32)
+            out["nbr_index"] = np.zeros((self.n, 0), np.int32)
+            out["nbr_history"] = np.zeros((self.n, 0, 3))
+            out["x_ref"] = np.zeros((self.n, 3))
+        out["rebuilds"] = np.int64(self._IS[K.S_REBUILDS])
+        out["sorts"] = np.int64(self._IS[K.S_SORTS])
+        out["nchunk"] = np.int64(self._IS[K.S_NCHUNK])
+        out["frame_angle"] = np.float64(self._FA[0])
+        out["rebuild_flag"] = np.int64(self._IS[K.S_FLAG])
+        out["step"] = np.int64(self._IS[K.S_STEP])
+        out["last_omega_fluid"] = np.float64(self.last_omega_fluid)
+        out["dt"] = np.float64(self.dt)
+        out["list_layout"] = np.int64(LIST_LAYOUT)
+        return out
+
+    def _need_state(self):
+        if not self._have_state:
+            raise DemDrumError("the engine has no state yet: call set_state first")
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, omega_wall, omega_fluid) -> None:
+        """Advance len(omega_wall) steps of ``self.dt`` (the order of one step:
+        :meth:`dem_drum.dem.engine.Engine.advance`)."""
+        self._need_state()
+        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
+        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
+        if ow.shape != of.shape:
+            raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
+        if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
+            raise DemDrumError("advance: non-finite angular velocity")
+        if ow.size == 0:
+            return
+        dt = self.dt
+        prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
+        alpha = np.diff(np.concatenate(([prev], of))) / dt
+        start, phase = 0, 0
+        while True:
+            status, s, ostart, opart, oxi = K.run_steps(
+                start, phase, ow, of, alpha, dt, self._FA, self._IS, self._bounds, *self._arrays(),
+                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL)
+            if status == K.OK:
+                break
+            if status == K.NEED_GROW:
+                self._grow_rows(int(self._IS[K.S_NEED]) + 4)
+                self._finish_fill((ostart, opart, oxi))
+                start, phase = int(s), 1
+                continue
+            self._raise_left(int(self._IS[K.S_BAD]))
+        self.last_omega_fluid = float(of[-1])
+        self.check_finite()
+
+    def _raise_left(self, slot):
+        bead = int(self.orig[slot])
+        x = self.x[slot]
+        raise UnstableError(
+            f"bead {bead} left the tube at step {self.step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
+            f"reduce time.dt or raise contact.stiffness")
+
+    def check_finite(self) -> None:
+        """Raise UnstableError if any position/velocity/angular velocity is non-finite."""
+        self._need_state()
+        bad = ~(np.isfinite(self.x).all(axis=1) & np.isfinite(self.v).all(axis=1) & np.isfinite(self.w).all(axis=1))
+        if bad.any():
+            b = int(np.argmax(bad))
+            raise UnstableError(
+                f"non-finite state of bead {int(self.orig[b])} at step {self.step}: the integration blew up; "
+                f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
+
+    # ------------------------------------------------------------------ output
+    def positions(self) -> np.ndarray:
+        """(N, 3) positions [m], float64, original bead order."""
+        self._need_state()
+        a = np.empty((self.n, 3))
+        a[self.orig.astype(np.int64)] = self.x
+        return a
+
+    def observables(self, omega_wall: Optional[float] = None) -> dict:
+        """As :meth:`dem_drum.dem.engine.Engine.observables`."""
+        self._need_state()
+        omax, cc = K.observe(self.x, self.rad, self.nbr, self.ncnt, self._P, self._FL)
+        x, v, w, r = self.x, self.v, self.w, self.rad
+        m = self.cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
+        et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
+        er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
+        rho = np.hypot(x[:, 0], x[:, 1])
+        gap = self.cfg.tube.radius - rho - r
+        wall_touch = int(np.count_nonzero(r + rho - (self.cfg.tube.radius - self.cfg.tube.roughness) > 0))
+        return {
+            "kinetic_energy": et + er,
+            "translational_energy": et,
+            "max_overlap": max(float(omax), 0.0),
+            "contact_count": int(cc),
+            "wall_contact_count": wall_touch,
+            "mean_wall_gap": float(gap.mean()),
+        }
+
+    # ------------------------------------------------------------------ info
+    def bytes_per_bead(self) -> float:
+        """Memory per bead [bytes]: 6 float64 3-vectors (x, v, ω, force, torque, wall spring),
+        the plug springs (closed tube), 3 f32 3-vectors (predicted dashpot velocities, list
+        reference position), radius, slot map, cell index and cell slot, the rows (i32 id + f32
+        spring per slot, count) and the cell array divided by N."""
+        per = 6 * 24 + (0 if self.periodic else 2 * 24) + 3 * 12 + 8 + 4 + 16
+        per += self.nbr.shape[1] * (4 + 12) + 4
+        per += self.cell_start.size * 8 / max(self.n, 1)
+        return per
+
+    def close(self) -> None:
+        """Release the arrays (the engine is unusable afterwards)."""
+        self._have_state = False
