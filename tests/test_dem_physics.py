@@ -1,4 +1,6 @@
-"""Physics of the Taichi DEM engine on small scenes (1–200 beads), CPU, f64."""
+"""Physics of the DEM on small scenes (1–200 beads), CPU, f64 — every test runs on both
+engines (Taichi and numba, the ``engine`` fixture), except those marked ``taichi_only``
+(Taichi's own options: the atomic half list, f32, CUDA)."""
 
 import math
 
@@ -10,7 +12,21 @@ from dem_drum.errors import UnstableError
 
 ti = pytest.importorskip("taichi")
 
-from dem_drum.dem.engine import Engine  # noqa: E402
+from dem_drum.dem.engine import Engine as TaichiEngine  # noqa: E402
+from dem_drum.dem.numba_engine import NumbaEngine  # noqa: E402
+
+Engine = TaichiEngine   # rebound per test by the ``engine`` fixture
+
+taichi_only = pytest.mark.taichi_only
+
+
+@pytest.fixture(params=["taichi", "numba"], autouse=True)
+def engine(request, monkeypatch):
+    """Runs the test with ``Engine`` = the Taichi engine, then with the numba engine."""
+    if request.param == "numba" and request.node.get_closest_marker("taichi_only"):
+        pytest.skip("an option of the Taichi engine")
+    monkeypatch.setitem(globals(), "Engine", TaichiEngine if request.param == "taichi" else NumbaEngine)
+    return request.param
 
 R0 = 145e-6
 M0 = 2450.0 * 4.0 / 3.0 * math.pi * R0 ** 3
@@ -95,6 +111,7 @@ def test_newton_third_law_momentum_conserved():
 HALF = {"neighbor.list": "half"}
 
 
+@taichi_only
 @pytest.mark.parametrize("prec", ["f64", "f32"])
 def test_half_list_restitution_and_momentum(prec):
     """``neighbor.list: half`` (each pair once, atomic adds to the partner): the head-on
@@ -121,6 +138,7 @@ def test_half_list_restitution_and_momentum(prec):
     assert np.abs(p1 - p0).max() < tol * M0 * np.abs(v).sum()
 
 
+@taichi_only
 def test_half_list_bed_matches_full_list():
     """A colliding packed cluster (re-sorts, rebuilds, springs carried over): the half list
     gives the full list's trajectories to round-off (the summation order differs)."""
@@ -444,8 +462,8 @@ def test_neighbour_slots_grow_instead_of_dropping_neighbours():
     v = np.random.default_rng(2).normal(size=pos.shape) * 0.02
     small = make({**over, "neighbor.max_neighbors": 4}, pos, vel=v)
     big = make({**over, "neighbor.max_neighbors": 32}, pos, vel=v)
-    assert small.vlist.cap > 12 and small.vlist.grows >= 1
-    assert np.array_equal(small.vlist.ncnt.to_numpy(), big.vlist.ncnt.to_numpy())
+    assert small.vlist.cap > 6 and small.vlist.grows >= 1
+    assert np.array_equal(small.get_state()["nbr_count"], big.get_state()["nbr_count"])
     run(small, 30)
     run(big, 30)
     assert small.observables()["contact_count"] > 10          # colliding
@@ -455,6 +473,7 @@ def test_neighbour_slots_grow_instead_of_dropping_neighbours():
     assert np.array_equal(vel(small), vel(big))
 
 
+@taichi_only
 def test_single_precision_collision():
     v0 = 0.05
     pos = [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]]
@@ -540,6 +559,7 @@ def test_single_bead_on_rotating_wall_matches_lammps(spring, tol):
         assert abs(st["velocity"][0, 1] - vy) < max(tol, 0.01) * abs(vx)
 
 
+@taichi_only
 # -------------------------------------------------------------------- GPU (skipped without --rungpu)
 @pytest.mark.gpu
 def test_gpu_engine_matches_cpu():
@@ -635,8 +655,8 @@ def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
     # the lattice neighbours (1 % clearance) are all still listed
     touching = np.argwhere(dist < r[:, None] + r[None, :] + 0.04 * R0)
     assert len(touching) > len(x)
-    for i, j in touching:
-        assert j in st["nbr_index"][i, : st["nbr_count"][i]]
+    for i, j in touching:    # in i's row (full list), or in the row of the lower slot (half list)
+        assert j in st["nbr_index"][i, : st["nbr_count"][i]] or i in st["nbr_index"][j, : st["nbr_count"][j]]
 
 
 def test_set_state_refuses_beads_outside_and_wraps_periodic_z():

@@ -52,7 +52,9 @@ N_FL = 12
 OK, NEED_GROW, LEFT_TUBE = 0, 1, 2
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-_FAST = dict(_JIT, fastmath=True)
+#: the step kernels: LLVM may contract to FMA, reassociate and use reciprocals (results stay
+#: deterministic; NaN/inf semantics are kept so that a blow-up still shows as non-finite)
+_FAST = dict(_JIT, fastmath={"contract", "arcp", "reassoc", "nsz", "afn"})
 
 
 # ---------------------------------------------------------------------------- laws (scalar)
@@ -344,7 +346,7 @@ def forces_colour(colour, bounds, nchunk, x, v, w, vp, wp, rad, force, torque, h
             _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**_FAST)
 def forces_all(bounds, nchunk, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, zero, P, FL):
     """[Zero the forces (``zero``), then] both colours: the contact forces/torques at the
     current state (``upd``: advance the tangential springs by one step)."""
@@ -510,7 +512,7 @@ def kick_drift(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0
     return m1, m2
 
 
-@nb.njit(parallel=True, **_JIT)
+@nb.njit(parallel=True, **_FAST)
 def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL):
     for i in nb.prange(x.shape[0]):
         c, ome = drag_setup(i, x, rad[i], h2, P, FL)

@@ -65,6 +65,17 @@ class _ListInfo:
     def nchunk(self) -> int:
         return int(self._e._IS[K.S_NCHUNK])
 
+    @property
+    def grows(self) -> int:
+        return self._e._grows
+
+    def resize(self, cap: int) -> None:
+        """Rows with ``cap`` slots (keeping the first min(old, new) of each; only valid while
+        every row fits)."""
+        if cap < int(self._e.ncnt.max(initial=0)):
+            raise ValueError(f"cannot shrink the neighbour rows to {cap} slots: a row holds more")
+        self._e._grow_rows(int(cap))
+
 
 class NumbaEngine:
     """Soft-sphere DEM of ``n_beads`` beads for the scene ``cfg`` on the CPU (numba).
@@ -98,6 +109,7 @@ class NumbaEngine:
         self._IS[K.S_NCHUNK] = 1
         self._bounds = np.zeros(K.NCHUNK_MAX + 1, np.int64)
         self._have_state = False
+        self._grows = 0
         n = self.n
         self.x = np.zeros((n, 3))
         self.v = np.zeros((n, 3))
@@ -134,6 +146,8 @@ class NumbaEngine:
     def _grow_rows(self, cap):
         """Rows with ``cap`` slots, keeping the first min(old, new) slots of every row."""
         old_n, old_h = self.nbr, self.hist
+        if cap > old_n.shape[1]:
+            self._grows += 1
         keep = min(old_n.shape[1], cap)
         self.nbr = np.zeros((self.n, cap), np.int32)
         self.hist = np.zeros((self.n, cap, 3), np.float32)
@@ -270,7 +284,13 @@ class NumbaEngine:
             if self.pair_contacts:
                 nbr_index = np.asarray(state["nbr_index"]).astype(np.int32)
                 nbr_hist = np.asarray(state["nbr_history"]).astype(np.float32)
-                cap = max(nbr_index.shape[1], 1)
+                # as the Taichi engine: longer saved rows grow this engine's; shorter ones are
+                # padded, except for a monolayer run, whose short rows are kept
+                cap = nbr_index.shape[1]
+                if not (cap < self.nbr.shape[1] and self.cfg.initial.kind != "monolayer"):
+                    cap = max(cap, 1)
+                else:
+                    cap = self.nbr.shape[1]
                 self._alloc_rows(cap)
                 self.nbr[:, :nbr_index.shape[1]] = nbr_index
                 self.hist[:, :nbr_index.shape[1]] = nbr_hist
@@ -320,6 +340,10 @@ class NumbaEngine:
         new_cap = min(self.nbr.shape[1], max(need + 2, MONOLAYER_SLOTS))
         if new_cap < self.nbr.shape[1]:
             self._grow_rows(new_cap)
+
+    def _ensure_kernels(self):
+        """(Nothing to do: the kernels take the arrays as arguments; kept for the Taichi
+        engine's interface.)"""
 
     def _check_inside(self, x, r):
         from .engine import Engine
