@@ -44,5 +44,7 @@ time:
   dt: 1.0e-5
   duration: 0.04              # 2 x 2000 steps (falling, settled)
 neighbor:
-  skin: 0.1                   # 2.9e-5 m, LAMMPS' neighbor skin
+  skin: 0.3                   # 8.7e-5 m: the list is exact for any skin (no physics changes); 0.3 d is
+                              # this engine's best here (LAMMPS' input has 2.9e-5 m; bench_vs_lammps.py
+                              # --lammps-skin 2.9e-5 8.7e-5 runs LAMMPS with both)
 precision: f64

@@ -146,9 +146,10 @@ def parse_lammps_log(text: str) -> list[dict]:
 
 
 def run_lammps(lmp: Path, mpirun: Path, bench_dir: Path, npz: Path, ranks: int, steps: int,
-               workdir: Path, timeout: float, omega: float | None = None) -> dict:
+               workdir: Path, timeout: float, omega: float | None = None, skin: float | None = None) -> dict:
     """One LAMMPS run of ``in.drum_bench`` (2 x ``steps``); ``omega`` replaces the wall's angular
-    velocity [rad/s] in a copy of the input (None: as shipped, 3.14159)."""
+    velocity [rad/s] and ``skin`` the neighbour skin [m] in a copy of the input (None: as
+    shipped, 3.14159 rad/s and 2.9e-5 m)."""
     data = workdir / "drum20k.data"
     if not data.exists():
         write_lammps_data(npz, data)
@@ -158,6 +159,11 @@ def run_lammps(lmp: Path, mpirun: Path, bench_dir: Path, npz: Path, ranks: int, 
         text, k = re.subn(r"^variable\s+omega\s+equal\s+\S+", f"variable        omega equal {omega!r}", text, flags=re.M)
         if k != 1:
             raise SystemExit("in.drum_bench: could not set the wall's omega (no 'variable omega equal' line)")
+    if skin is not None:
+        text, k = re.subn(r"^neighbor\s+\S+\s+bin", f"neighbor        {skin!r} bin", text, flags=re.M)
+        if k != 1:
+            raise SystemExit("in.drum_bench: could not set the neighbour skin (no 'neighbor ... bin' line)")
+    m = re.search(r"^neighbor\s+(\S+)\s+bin", text, flags=re.M)
     inp.write_text(text)
     logf = workdir / f"log.np{ranks}.lammps"
     cmd = [str(mpirun), "-np", str(ranks), str(lmp), "-in", inp.name, "-var", "nrun", str(steps),
@@ -170,7 +176,8 @@ def run_lammps(lmp: Path, mpirun: Path, bench_dir: Path, npz: Path, ranks: int, 
     runs = parse_lammps_log(logf.read_text())
     if len(runs) != 2:
         raise SystemExit(f"expected two 'Loop time' lines in {logf}, found {len(runs)}")
-    return {"ranks": ranks, "falling": runs[0], "settled": runs[1], "process_wall_s": wall,
+    return {"ranks": ranks, "skin_m": float(m.group(1)) if m else None,
+            "falling": runs[0], "settled": runs[1], "process_wall_s": wall,
             "command": " ".join(["mpirun", "-np", str(ranks), "lmp", "-in", "in.drum_bench", "-var", "nrun", str(steps)])}
 
 
@@ -337,6 +344,9 @@ def main(argv=None) -> int:
     ap.add_argument("--wall-omega", type=float, default=None,
                     help="wall angular velocity [rad/s] for both codes (default: the scene's pi); 0 gives the "
                          "non-rotating physics check")
+    ap.add_argument("--lammps-skin", type=float, nargs="+", default=[None],
+                    help="LAMMPS neighbour skins [m] to run (default: as shipped, 2.9e-5); the ratios are "
+                         "also given against the fastest of them")
     ap.add_argument("--cli", action="store_true", help="also time `dem-drum bench` for the falling phase")
     ap.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     ap.add_argument("--timeout", type=float, default=900.0, help="per child process [s]")
@@ -356,7 +366,7 @@ def main(argv=None) -> int:
         result["lammps_version"] = lammps_version(lmp)
         with tempfile.TemporaryDirectory(prefix="dem_drum_lammps_") as tmp:
             result["lammps"] = [run_lammps(lmp, mpirun, args.bench_dir, npz, r, args.steps, Path(tmp), args.timeout,
-                                           args.wall_omega) for r in args.ranks]
+                                           args.wall_omega, sk) for r in args.ranks for sk in args.lammps_skin]
     if not args.no_dem:
         sets = list(args.set)
         if args.wall_omega is not None:
@@ -370,16 +380,22 @@ def main(argv=None) -> int:
     if "lammps" in result and "dem_drum" in result:
         ratios = {}
         for lr in result["lammps"]:
-            key = f"vs_lammps_{lr['ranks']}ranks"
+            key = f"vs_lammps_{lr['ranks']}ranks" + (f"_skin{lr['skin_m']:.3g}" if len(args.lammps_skin) > 1 else "")
             ratios[key] = {ph: result["dem_drum"][ph]["particle_steps_per_s"] / lr[ph]["particle_steps_per_s"]
                            for ph in ("falling", "settled")}
+        for r in args.ranks:        # against LAMMPS' best skin, phase by phase
+            runs = [lr for lr in result["lammps"] if lr["ranks"] == r]
+            ratios[f"vs_best_lammps_{r}ranks"] = {
+                ph: result["dem_drum"][ph]["particle_steps_per_s"] / max(lr[ph]["particle_steps_per_s"] for lr in runs)
+                for ph in ("falling", "settled")}
         result["ratio"] = ratios
         # CPU time per particle-step (less sensitive to other processes than wall time; MPI
         # ranks that wait for a descheduled partner still burn CPU, so LAMMPS' is inflated too)
         cpu_ratio = {}
         for lr in result["lammps"]:
             if all("cpu_ns_per_particle_step" in lr[ph] for ph in ("falling", "settled")):
-                cpu_ratio[f"vs_lammps_{lr['ranks']}ranks"] = {
+                cpu_ratio[f"vs_lammps_{lr['ranks']}ranks" + (f"_skin{lr['skin_m']:.3g}" if len(args.lammps_skin) > 1
+                                                            else "")] = {
                     ph: lr[ph]["cpu_ns_per_particle_step"] / result["dem_drum"][ph]["cpu_ns_per_particle_step"]
                     for ph in ("falling", "settled")}
         result["cpu_time_ratio"] = cpu_ratio
