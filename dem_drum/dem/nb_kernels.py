@@ -535,11 +535,11 @@ def first_outside(x, rad, P, FL):
 
 
 # ---------------------------------------------------------------------------- neighbour list
-@nb.njit(**_JIT)
+@nb.njit(parallel=True, **_JIT)
 def cell_index(x, rad, nx, ny, nz, hx, hz, x0, cell_of):
     """Cell of each bead, key (c_x·n_y + c_y)·n_z + c_z: x slowest, so that a spatially sorted
     bead array has its neighbours close in slot."""
-    for i in range(x.shape[0]):
+    for i in nb.prange(x.shape[0]):
         cx = min(max(int(math.floor((x[i, 0] - x0) / hx)), 0), nx - 1)
         cy = min(max(int(math.floor((x[i, 1] - x0) / hx)), 0), ny - 1)
         cz = min(max(int(math.floor(x[i, 2] / hz)), 0), nz - 1)
@@ -562,29 +562,30 @@ def counting_sort(cell_of, ncell, cell_start, cell_beads):
         cur[c] += 1
 
 
-@nb.njit(**_JIT)
+@nb.njit(parallel=True, **_JIT)
 def old_contacts(orig, nbr, ncnt, hist, ostart, opart, oxi):
     """The springs of the current list as (original id of i, original id of j, ξ_ij) in CSR
     form by the original id of i (the carrier of the history across a rebuild and a re-sort).
     Returns the number of springs."""
     n = orig.shape[0]
-    ostart[:] = 0
-    for i in range(n):
+    ostart[0] = 0
+    for i in nb.prange(n):
+        c = 0
         for k in range(ncnt[i]):
             if hist[i, k, 0] != 0.0 or hist[i, k, 1] != 0.0 or hist[i, k, 2] != 0.0:
-                ostart[orig[i] + 1] += 1
+                c += 1
+        ostart[orig[i] + 1] = c
     for a in range(n):
         ostart[a + 1] += ostart[a]
-    cur = ostart[:-1].copy()
-    for i in range(n):
+    for i in nb.prange(n):
+        p = ostart[orig[i]]
         for k in range(ncnt[i]):
             if hist[i, k, 0] != 0.0 or hist[i, k, 1] != 0.0 or hist[i, k, 2] != 0.0:
-                p = cur[orig[i]]
                 opart[p] = orig[nbr[i, k]]
                 oxi[p, 0] = hist[i, k, 0]
                 oxi[p, 1] = hist[i, k, 1]
                 oxi[p, 2] = hist[i, k, 2]
-                cur[orig[i]] += 1
+                p += 1
     return ostart[n]
 
 
@@ -594,6 +595,29 @@ def _find_spring(a, b, ostart, opart):
         if opart[p] == b:
             return p
     return -1
+
+
+@nb.njit(inline="always", **_JIT)
+def _scan_cells(p0, p1, i, xi0, xi1, xi2, ri, x, rad, cell_beads, nbr, cap, cnt, span, periodic, L, HL, skin):
+    """Append to row i every j > i of cell_beads[p0:p1] within r_i + r_j + skin."""
+    for p in range(p0, p1):
+        j = cell_beads[p]
+        if j > i:
+            d0 = xi0 - x[j, 0]
+            d1 = xi1 - x[j, 1]
+            d2 = xi2 - x[j, 2]
+            if periodic:
+                if d2 > HL:
+                    d2 -= L
+                elif d2 < -HL:
+                    d2 += L
+            cut = ri + rad[j] + skin
+            if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+                if cnt < cap:
+                    nbr[i, cnt] = j
+                cnt += 1
+                span = max(span, j - i)
+    return cnt, span
 
 
 @nb.njit(parallel=True, **_JIT)
@@ -624,35 +648,26 @@ def fill_rows(x, rad, orig, cell_of, cell_start, cell_beads, nx, ny, nz, nzs, L,
                 cyy = cy + ddy
                 if cyy < 0 or cyy >= ny:
                     continue
-                for dzi in range(nzs):
-                    czz = cz + dzi - 1
-                    if nzs < 3:
-                        czz = dzi
-                    if periodic:
-                        if czz < 0:
-                            czz += nz
-                        if czz >= nz:
-                            czz -= nz
-                    elif czz < 0 or czz >= nz:
-                        continue
-                    cc = (cxx * ny + cyy) * nz + czz
-                    for p in range(cell_start[cc], cell_start[cc + 1]):
-                        j = cell_beads[p]
-                        if j > i:
-                            d0 = xi0 - x[j, 0]
-                            d1 = xi1 - x[j, 1]
-                            d2 = xi2 - x[j, 2]
-                            if periodic:
-                                if d2 > HL:
-                                    d2 -= L
-                                elif d2 < -HL:
-                                    d2 += L
-                            cut = ri + rad[j] + skin
-                            if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
-                                if cnt < cap:
-                                    nbr[i, cnt] = j
-                                cnt += 1
-                                span = max(span, j - i)
+                base = (cxx * ny + cyy) * nz
+                if nzs == 3 and cz >= 1 and cz + 1 < nz:
+                    # cells z−1, z, z+1 of a column are consecutive: one range
+                    cnt, span = _scan_cells(cell_start[base + cz - 1], cell_start[base + cz + 2], i, xi0, xi1, xi2,
+                                            ri, x, rad, cell_beads, nbr, cap, cnt, span, periodic, L, HL, skin)
+                else:
+                    for dzi in range(nzs):
+                        czz = cz + dzi - 1
+                        if nzs < 3:
+                            czz = dzi
+                        if periodic:
+                            if czz < 0:
+                                czz += nz
+                            if czz >= nz:
+                                czz -= nz
+                        elif czz < 0 or czz >= nz:
+                            continue
+                        cnt, span = _scan_cells(cell_start[base + czz], cell_start[base + czz + 1], i, xi0, xi1,
+                                                xi2, ri, x, rad, cell_beads, nbr, cap, cnt, span, periodic, L, HL,
+                                                skin)
         rowmax[i] = cnt
         rowspan[i] = span
         if cnt <= cap:

@@ -125,11 +125,11 @@ class NumbaEngine:
         self.orig = np.arange(n, dtype=np.int32)
         cap = cfg.neighbor.max_neighbors if self.pair_contacts else 0
         self._alloc_rows(cap)
-        self.cell_of = np.zeros(n, np.int64)
-        self.cell_beads = np.zeros(n, np.int64)
+        self.cell_of = np.zeros(n, np.int32)
+        self.cell_beads = np.zeros(n, np.int32)
         self._GI = np.zeros(4, np.int64)
         self._GF = np.zeros(3)
-        self.cell_start = np.zeros(2, np.int64)
+        self.cell_start = np.zeros(2, np.int32)
         self._P, self._FL = self._parameters()
         self.vlist = _ListInfo(self) if self.pair_contacts else None
 
@@ -197,7 +197,7 @@ class NumbaEngine:
                            self.skin)
         self._GI[:] = (g.nx, g.ny, g.nz, g.nz_stencil)
         self._GF[:] = (g.hx, g.hz, g.x0)
-        self.cell_start = np.zeros(g.n_cells + 1, np.int64)
+        self.cell_start = np.zeros(g.n_cells + 1, np.int32)
 
     def _arrays(self):
         return (self.x, self.v, self.w, self.vp, self.wp, self.rad, self.orig, self.force, self.torque, self.hwall,
@@ -485,9 +485,9 @@ class NumbaEngine:
         the plug springs (closed tube), 3 f32 3-vectors (predicted dashpot velocities, list
         reference position), radius, slot map, cell index and cell slot, the rows (i32 id + f32
         spring per slot, count) and the cell array divided by N."""
-        per = 6 * 24 + (0 if self.periodic else 2 * 24) + 3 * 12 + 8 + 4 + 16
+        per = 6 * 24 + (0 if self.periodic else 2 * 24) + 3 * 12 + 8 + 4 + 8
         per += self.nbr.shape[1] * (4 + 12) + 4
-        per += self.cell_start.size * 8 / max(self.n, 1)
+        per += self.cell_start.size * 4 / max(self.n, 1)
         return per
 
     def close(self) -> None:
