@@ -227,3 +227,21 @@ def test_single_bead_needs_no_list():
     w = np.full(200, 2 * math.pi * 3.0)
     e.advance(w, w)
     assert np.all(np.isfinite(e.positions()))
+
+
+def test_profiled_advance_is_the_same_computation():
+    """``advance_profiled`` (the step loop from Python, timed per phase) gives the bits of
+    ``advance`` (the compiled loop), rebuilds and re-sorts included."""
+    pos = _fcc_cluster()
+    v = np.random.default_rng(4).normal(size=pos.shape) * 0.02
+    over = {"tube.periodic": True, "tube.length": 0.003, "neighbor.sort_every": 2}
+    a = _start(NumbaEngine, over, pos, v)
+    b = _start(NumbaEngine, over, pos, v)
+    w = np.full(250, 2 * math.pi)
+    a.advance(w, w)
+    prof = b.advance_profiled(w, w)
+    assert prof["steps"] == 250 and prof["rebuilds"] >= 2 and b.vlist.sorts >= 2
+    assert all(prof[k] > 0 for k in ("kick_drift", "neighbour_rebuild", "contacts", "final_kick"))
+    sa, sb = a.get_state(), b.get_state()
+    for k in sa:
+        assert np.array_equal(np.asarray(sa[k]), np.asarray(sb[k])), k

@@ -52,9 +52,11 @@ N_FL = 12
 OK, NEED_GROW, LEFT_TUBE = 0, 1, 2
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-#: the step kernels: LLVM may contract to FMA, reassociate and use reciprocals (results stay
-#: deterministic; NaN/inf semantics are kept so that a blow-up still shows as non-finite)
-_FAST = dict(_JIT, fastmath={"contract", "arcp", "reassoc", "nsz", "afn"})
+#: the step kernels: LLVM may use reciprocals and ignore the sign of zero, but neither fuse
+#: multiply-adds nor reassociate (those make the rounding depend on how a kernel is inlined,
+#: and the compiled step loop would then differ from the profiled one); NaN/inf semantics are
+#: kept so that a blow-up still shows as non-finite
+_FAST = dict(_JIT, fastmath={"arcp", "nsz", "afn"})
 
 
 # ---------------------------------------------------------------------------- laws (scalar)

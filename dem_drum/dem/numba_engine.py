@@ -434,6 +434,63 @@ class NumbaEngine:
         self.last_omega_fluid = float(of[-1])
         self.check_finite()
 
+    def advance_profiled(self, omega_wall, omega_fluid) -> dict:
+        """:meth:`advance` step by step from Python, timing each phase: the same kernels in
+        the same order (bit-identical results, tested), plus a few µs of Python per call.
+        Returns seconds per phase: ``kick_drift`` (kicks, drag, body forces, drift, skin test),
+        ``neighbour_rebuild`` (springs, cells, re-sort, rows), ``contacts`` (pairs, wall,
+        plugs: both colours), ``final_kick``, and ``steps``, ``rebuilds``."""
+        import time
+
+        self._need_state()
+        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
+        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
+        if ow.size == 0 or ow.shape != of.shape:
+            raise DemDrumError("advance_profiled: omega_wall and omega_fluid must be non-empty, of one length")
+        dt, h2 = self.dt, 0.5 * self.dt
+        prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
+        al = np.diff(np.concatenate(([prev], of))) / dt
+        t = dict(kick_drift=0.0, neighbour_rebuild=0.0, contacts=0.0, final_kick=0.0)
+        r0 = int(self._IS[K.S_REBUILDS])
+        clock = time.perf_counter
+        IS, FA = self._IS, self._FA
+        for s in range(ow.size):
+            t0 = clock()
+            FA[0] += ow[s] * dt
+            cth, sth = math.cos(FA[0]), math.sin(FA[0])
+            two = s > 0
+            m1, m2 = K.kick_drift(two, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
+                                  self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
+                                  of[s], al[s], cth, sth, self._P, self._FL)
+            t1 = clock()
+            t["kick_drift"] += t1 - t0
+            if self.debug:
+                b = K.first_outside(self.x, self.rad, self._P, self._FL)
+                if b >= 0:
+                    IS[K.S_STEP] += 1
+                    self._raise_left(int(b))
+            if self.pair_contacts:
+                IS[K.S_FLAG] |= (1 if m1 > 0 else 0) | (2 if m2 > 0 else 0)
+                if IS[K.S_FLAG] == 3:
+                    IS[K.S_FLAG] = 0
+                    FA[0] = 0.0
+                    self._rebuild(sort=bool(IS[K.S_REBUILDS] % IS[K.S_SORT_EVERY] == 0))
+            t2 = clock()
+            t["neighbour_rebuild"] += t2 - t1
+            K.forces_all(self._bounds, int(IS[K.S_NCHUNK]), self.x, self.v, self.w, self.vp, self.wp, self.rad,
+                         self.force, self.torque, self.hwall, self.hplug, self.nbr, self.ncnt, self.hist, ow[s],
+                         dt, True, False, self._P, self._FL)
+            t["contacts"] += clock() - t2
+            IS[K.S_STEP] += 1
+        t3 = clock()
+        K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL)
+        t["final_kick"] = clock() - t3
+        self.last_omega_fluid = float(of[-1])
+        self.check_finite()
+        t["steps"] = int(ow.size)
+        t["rebuilds"] = int(IS[K.S_REBUILDS]) - r0
+        return t
+
     def _raise_left(self, slot):
         bead = int(self.orig[slot])
         x = self.x[slot]
