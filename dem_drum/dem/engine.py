@@ -549,23 +549,8 @@ class Engine:
         engine continues bit-identically.  With only the four, the neighbour list is built and
         the contact forces are evaluated (without advancing the tangential springs)."""
         n = self.n
-        arrs = {}
-        for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
-            if key not in state:
-                raise DemDrumError(f"set_state: missing '{key}'")
-            a = np.asarray(state[key], dtype=np.float64)
-            if a.shape != shape:
-                raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
-            if not np.all(np.isfinite(a)):
-                raise DemDrumError(f"set_state: '{key}' has non-finite values")
-            arrs[key] = a
+        arrs, full, slot = checked_state(state, n)
         radius = arrs["radius"]
-        if np.any(radius <= 0):
-            raise DemDrumError("set_state: radii must be positive")
-        full = "slot_bead" in state
-        slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
-        if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
-            raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
         # the time step follows the actual radii (auto) / is re-checked (user dt)
         if full and "dt" in state:
             dt_saved = float(state["dt"])
@@ -750,12 +735,7 @@ class Engine:
         import taichi as ti  # noqa: F401
 
         self._need_state()
-        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
-        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
-        if ow.shape != of.shape:
-            raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
-        if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
-            raise DemDrumError("advance: non-finite angular velocity")
+        ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
         self._ensure_kernels()
@@ -815,11 +795,7 @@ class Engine:
         return self.vlist.rebuilds % self.cfg.neighbor.sort_every == 0
 
     def _raise_left(self, slot):
-        bead = int(self.orig[slot])
-        x = self.pos[slot]
-        raise UnstableError(
-            f"bead {bead} left the tube at step {self.step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
-            f"reduce time.dt or raise contact.stiffness")
+        raise left_tube_error(int(self.orig[slot]), self.step, self.pos[slot])
 
     def check_finite(self) -> None:
         """Raise UnstableError if any position/velocity/angular velocity is non-finite."""
@@ -828,9 +804,7 @@ class Engine:
         self._k_finite()
         b = int(self.nonfinite[None])
         if b < self.n:
-            raise UnstableError(
-                f"non-finite state of bead {int(self.orig[b])} at step {self.step}: the integration blew up; "
-                f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
+            raise nonfinite_error(int(self.orig[b]), self.step)
 
     # ------------------------------------------------------------------ output
     def positions(self) -> np.ndarray:
@@ -850,26 +824,10 @@ class Engine:
         self.obs_overlap[None] = 0.0
         self.obs_contacts[None] = 0
         self._k_forces(0.0 if omega_wall is None else float(omega_wall), 0.0, 0, 1)
-        x = self.pos.to_numpy().astype(np.float64)
-        v = self.vel.to_numpy().astype(np.float64)
-        w = self.angv.to_numpy().astype(np.float64)
-        r = self.rad.to_numpy().astype(np.float64)
-        m = self.cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
-        et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
-        er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
-        max_ov = float(self.obs_overlap[None])
-        n_cont = int(self.obs_contacts[None]) // 2     # each pair is in both rows
-        rho = np.hypot(x[:, 0], x[:, 1])
-        gap = self.cfg.tube.radius - rho - r
-        wall_touch = int(np.count_nonzero(r + rho - (self.cfg.tube.radius - self.cfg.tube.roughness) > 0))
-        return {
-            "kinetic_energy": et + er,
-            "translational_energy": et,
-            "max_overlap": max_ov,
-            "contact_count": n_cont,
-            "wall_contact_count": wall_touch,
-            "mean_wall_gap": float(gap.mean()),
-        }
+        return observables_of(self.cfg, self.pos.to_numpy().astype(np.float64), self.vel.to_numpy().astype(np.float64),
+                              self.angv.to_numpy().astype(np.float64), self.rad.to_numpy().astype(np.float64),
+                              float(self.obs_overlap[None]),
+                              int(self.obs_contacts[None]) // 2)     # each pair is in both rows
 
     # ------------------------------------------------------------------ info
     def bytes_per_bead(self) -> float:
@@ -890,3 +848,73 @@ class Engine:
             self._tree.destroy()
         except Exception:  # pragma: no cover
             pass
+
+
+def checked_state(state: dict, n: int):
+    """The four public arrays of a state as float64 (``position``, ``velocity``,
+    ``angular_velocity`` (n,3), ``radius`` (n,)), whether it is a full state (has ``slot_bead``)
+    and its slot → bead map; a one-line DemDrumError for a missing key, a wrong shape, a
+    non-finite value, a non-positive radius or a slot map that is not a permutation.  (Both
+    engines' ``set_state``.)"""
+    arrs = {}
+    for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
+        if key not in state:
+            raise DemDrumError(f"set_state: missing '{key}'")
+        a = np.asarray(state[key], dtype=np.float64)
+        if a.shape != shape:
+            raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
+        if not np.all(np.isfinite(a)):
+            raise DemDrumError(f"set_state: '{key}' has non-finite values")
+        arrs[key] = a
+    if np.any(arrs["radius"] <= 0):
+        raise DemDrumError("set_state: radii must be positive")
+    full = "slot_bead" in state
+    slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
+    if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
+        raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
+    return arrs, full, slot
+
+
+def checked_omegas(omega_wall, omega_fluid):
+    """The per-step angular velocities of ``advance`` as contiguous float64 arrays; a one-line
+    DemDrumError when their lengths differ or a value is not finite.  (Both engines.)"""
+    ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
+    of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
+    if ow.shape != of.shape:
+        raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
+    if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
+        raise DemDrumError("advance: non-finite angular velocity")
+    return ow, of
+
+
+def left_tube_error(bead: int, step: int, x) -> UnstableError:
+    """Debug mode: bead ``bead`` is outside the tube after ``step``."""
+    return UnstableError(
+        f"bead {bead} left the tube at step {step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
+        f"reduce time.dt or raise contact.stiffness")
+
+
+def nonfinite_error(bead: int, step: int) -> UnstableError:
+    return UnstableError(
+        f"non-finite state of bead {bead} at step {step}: the integration blew up; "
+        f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
+
+
+def observables_of(cfg, x, v, w, r, max_overlap: float, contact_count: int) -> dict:
+    """``observables()`` from slot-order arrays [SI] and the engine's overlap/contact reduction:
+    kinetic_energy (translational + rotational, I = 2/5 m r²), translational_energy,
+    max_overlap, contact_count, wall_contact_count, mean_wall_gap ⟨R − |x_⊥| − r⟩."""
+    m = cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
+    et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
+    er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
+    rho = np.hypot(x[:, 0], x[:, 1])
+    gap = cfg.tube.radius - rho - r
+    wall_touch = int(np.count_nonzero(r + rho - (cfg.tube.radius - cfg.tube.roughness) > 0))
+    return {
+        "kinetic_energy": et + er,
+        "translational_energy": et,
+        "max_overlap": max_overlap,
+        "contact_count": contact_count,
+        "wall_contact_count": wall_touch,
+        "mean_wall_gap": float(gap.mean()),
+    }

@@ -226,6 +226,20 @@ def plug_contact(i, side, x, v, w, vp, wp, r, m, omw, hplug, dt, upd, P, FL):
 
 # ---------------------------------------------------------------------------- contacts
 @nb.njit(inline="always", **_JIT)
+def separation(xi0, xi1, xi2, x, j, periodic, L, HL):
+    """x_i − x_j, minimum image along a periodic axis of length L (HL = L/2)."""
+    d0 = xi0 - x[j, 0]
+    d1 = xi1 - x[j, 1]
+    d2 = xi2 - x[j, 2]
+    if periodic:
+        if d2 > HL:
+            d2 -= L
+        elif d2 < -HL:
+            d2 += L
+    return d0, d1, d2
+
+
+@nb.njit(inline="always", **_JIT)
 def _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL):
     """Row i of the half list (pairs i < j), then the wall and the plugs on bead i."""
     L = P[P_L]
@@ -247,14 +261,7 @@ def _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, 
     t2 = 0.0
     for k in range(ncnt[i]):
         j = nbr[i, k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
-        if periodic:
-            if d2 > HL:
-                d2 -= L
-            elif d2 < -HL:
-                d2 += L
+        d0, d1, d2 = separation(xi0, xi1, xi2, x, j, periodic, L, HL)
         rj = rad[j]
         rsum = r + rj
         r2 = d0 * d0 + d1 * d1 + d2 * d2
@@ -605,14 +612,7 @@ def _scan_cells(p0, p1, i, xi0, xi1, xi2, ri, x, rad, cell_beads, nbr, cap, cnt,
     for p in range(p0, p1):
         j = cell_beads[p]
         if j > i:
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
-            d2 = xi2 - x[j, 2]
-            if periodic:
-                if d2 > HL:
-                    d2 -= L
-                elif d2 < -HL:
-                    d2 += L
+            d0, d1, d2 = separation(xi0, xi1, xi2, x, j, periodic, L, HL)
             cut = ri + rad[j] + skin
             if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
                 if cnt < cap:
@@ -711,14 +711,7 @@ def observe(x, rad, nbr, ncnt, P, FL):
         om = -r
         for k in range(ncnt[i]):
             j = nbr[i, k]
-            d0 = x[i, 0] - x[j, 0]
-            d1 = x[i, 1] - x[j, 1]
-            d2 = x[i, 2] - x[j, 2]
-            if FL[F_PERIODIC]:
-                if d2 > HL:
-                    d2 -= L
-                elif d2 < -HL:
-                    d2 += L
+            d0, d1, d2 = separation(x[i, 0], x[i, 1], x[i, 2], x, j, FL[F_PERIODIC], L, HL)
             rs = r + rad[j]
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 < rs * rs:

@@ -28,8 +28,9 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import DemDrumError, UnstableError
+from ..errors import DemDrumError
 from . import nb_kernels as K
+from .engine import checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
 from .timestep import choose_dt, contact_parameters
 
 __all__ = ["NumbaEngine", "LIST_LAYOUT"]
@@ -235,23 +236,8 @@ class NumbaEngine:
         from .engine import Engine
 
         n = self.n
-        arrs = {}
-        for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
-            if key not in state:
-                raise DemDrumError(f"set_state: missing '{key}'")
-            a = np.asarray(state[key], dtype=np.float64)
-            if a.shape != shape:
-                raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
-            if not np.all(np.isfinite(a)):
-                raise DemDrumError(f"set_state: '{key}' has non-finite values")
-            arrs[key] = a
+        arrs, full, slot = checked_state(state, n)
         radius = arrs["radius"]
-        if np.any(radius <= 0):
-            raise DemDrumError("set_state: radii must be positive")
-        full = "slot_bead" in state
-        slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
-        if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
-            raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
         dt_new = choose_dt(self.cfg, radius)
         if full and "dt" in state:
             self.dt = float(state["dt"])
@@ -407,12 +393,7 @@ class NumbaEngine:
         """Advance len(omega_wall) steps of ``self.dt`` (the order of one step:
         :meth:`dem_drum.dem.engine.Engine.advance`)."""
         self._need_state()
-        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
-        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
-        if ow.shape != of.shape:
-            raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
-        if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
-            raise DemDrumError("advance: non-finite angular velocity")
+        ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
         dt = self.dt
@@ -443,10 +424,9 @@ class NumbaEngine:
         import time
 
         self._need_state()
-        ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
-        of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
-        if ow.size == 0 or ow.shape != of.shape:
-            raise DemDrumError("advance_profiled: omega_wall and omega_fluid must be non-empty, of one length")
+        ow, of = checked_omegas(omega_wall, omega_fluid)
+        if ow.size == 0:
+            raise DemDrumError("advance_profiled: no steps")
         dt, h2 = self.dt, 0.5 * self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         al = np.diff(np.concatenate(([prev], of))) / dt
@@ -492,11 +472,7 @@ class NumbaEngine:
         return t
 
     def _raise_left(self, slot):
-        bead = int(self.orig[slot])
-        x = self.x[slot]
-        raise UnstableError(
-            f"bead {bead} left the tube at step {self.step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
-            f"reduce time.dt or raise contact.stiffness")
+        raise left_tube_error(int(self.orig[slot]), self.step, self.x[slot])
 
     def check_finite(self) -> None:
         """Raise UnstableError if any position/velocity/angular velocity is non-finite."""
@@ -504,9 +480,7 @@ class NumbaEngine:
         bad = ~(np.isfinite(self.x).all(axis=1) & np.isfinite(self.v).all(axis=1) & np.isfinite(self.w).all(axis=1))
         if bad.any():
             b = int(np.argmax(bad))
-            raise UnstableError(
-                f"non-finite state of bead {int(self.orig[b])} at step {self.step}: the integration blew up; "
-                f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
+            raise nonfinite_error(int(self.orig[b]), self.step)
 
     # ------------------------------------------------------------------ output
     def positions(self) -> np.ndarray:
@@ -520,21 +494,7 @@ class NumbaEngine:
         """As :meth:`dem_drum.dem.engine.Engine.observables`."""
         self._need_state()
         omax, cc = K.observe(self.x, self.rad, self.nbr, self.ncnt, self._P, self._FL)
-        x, v, w, r = self.x, self.v, self.w, self.rad
-        m = self.cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
-        et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
-        er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
-        rho = np.hypot(x[:, 0], x[:, 1])
-        gap = self.cfg.tube.radius - rho - r
-        wall_touch = int(np.count_nonzero(r + rho - (self.cfg.tube.radius - self.cfg.tube.roughness) > 0))
-        return {
-            "kinetic_energy": et + er,
-            "translational_energy": et,
-            "max_overlap": max(float(omax), 0.0),
-            "contact_count": int(cc),
-            "wall_contact_count": wall_touch,
-            "mean_wall_gap": float(gap.mean()),
-        }
+        return observables_of(self.cfg, self.x, self.v, self.w, self.rad, max(float(omax), 0.0), int(cc))
 
     # ------------------------------------------------------------------ info
     def bytes_per_bead(self) -> float:
