@@ -1,5 +1,6 @@
 """`dem-drum run / export / bench` through the CLI: bad configs give one line and exit 2,
-outputs are never overwritten, and (with the Taichi engine) a short run, export and bench work."""
+outputs are never overwritten, and a short run, export and bench work (the default engine, numba on
+the CPU; bench also with the Taichi engine)."""
 
 import json
 import os
@@ -175,6 +176,11 @@ def test_bench_json(capsys):
         assert k in res
     assert res["steps"] == 20 and res["n"] > 1000
     assert res["particle_steps_per_s"] == pytest.approx(res["n"] * res["steps"] / res["seconds"])
+    assert res["engine"] == "numba" and res["threads"] >= 1      # engine: auto on the CPU in f64
+    rc = main(["bench", str(CONFIGS / "quickstart.yaml"), "--steps", "5", "--warmup", "1", "--json",
+               "--set", "engine=taichi"])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["engine"] == "taichi"
 
 
 @pytest.mark.slow
