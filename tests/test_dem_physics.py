@@ -675,3 +675,23 @@ def test_set_state_refuses_beads_outside_and_wraps_periodic_z():
     per = Engine(load_config(None, FREE), 1)
     per.set_state({**st, "position": np.array([[0.0, 0.0, 0.004 + 1e-4]])})
     assert per.positions()[0, 2] == pytest.approx(1e-4, rel=1e-9)
+
+
+def test_resume_accepts_a_bead_pressed_into_the_wall():
+    """A checkpoint may hold a bead whose soft contact overlaps the wall beyond R (found resuming
+    a 36k-bead run at 3.5 Hz): a full state loads, a starting state with it is refused."""
+    from dem_drum.errors import DemDrumError
+
+    cfg = load_config(None, {**FREE, "rotation.frequency": 3.5})
+    R = cfg.tube.radius
+    eng = Engine(cfg, 1)
+    eng.set_state(dict(position=np.array([[0.0, -(R - R0 - 1e-6), 0.002]]), velocity=np.zeros((1, 3)),
+                       angular_velocity=np.zeros((1, 3)), radius=np.array([R0])))
+    st = eng.get_state()
+    st["position"] = np.array([[0.0, -(R - R0 + 4e-7), 0.002]])    # 0.4 µm beyond R
+    Engine(cfg, 1).set_state(st)                                     # full state: accepted
+    with pytest.raises(DemDrumError, match="outside the tube wall"):
+        Engine(cfg, 1).set_state({k: st[k] for k in ("position", "velocity", "angular_velocity", "radius")})
+    st["position"] = np.array([[0.0, -(R + 1e-6), 0.002]])          # centre beyond the wall
+    with pytest.raises(DemDrumError, match="outside the tube wall"):
+        Engine(cfg, 1).set_state(st)

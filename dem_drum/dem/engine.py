@@ -564,7 +564,7 @@ class Engine:
                 log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
             self.dt = dt_new
         arrs["position"] = arrs["position"].copy()
-        self._check_inside(arrs["position"], radius)   # (wraps z on a periodic axis)
+        self._check_inside(arrs["position"], radius, full)   # (wraps z on a periodic axis)
         np_real = np.float32 if self.cfg.precision == "f32" else np.float64
         self.orig.from_numpy(slot.astype(np.int32))
         self.pos.from_numpy(arrs["position"][slot].astype(np_real))
@@ -648,13 +648,19 @@ class Engine:
         if new_cap < vl.cap:
             vl.resize(new_cap)
 
-    def _check_inside(self, x, r):
+    def _check_inside(self, x, r, full: bool = False):
+        """Refuse beads outside the tube: a starting state must lie within the wall
+        (|x_⊥| + r ≤ R); a full state (a checkpoint) may hold the soft overlaps of a running
+        contact, so there only a bead whose overlap with the wall exceeds its radius (centre
+        beyond R) is refused.  Beyond an end plug: the centre outside [0, L]."""
         R, L = self.cfg.tube.radius, self.cfg.tube.length
         rho = np.hypot(x[:, 0], x[:, 1])
-        bad = np.nonzero(rho + r > R + 1e-12)[0]
+        bad = np.nonzero((rho > R) if full else (rho + r > R + 1e-12))[0]
         if bad.size:
-            raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall (|x_perp| + r = "
-                               f"{rho[bad[0]] + r[bad[0]]:.6g} m > R = {R:.6g} m)")
+            what = "|x_perp|" if full else "|x_perp| + r"
+            val = rho[bad[0]] + (0.0 if full else r[bad[0]])
+            raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall ({what} = "
+                               f"{val:.6g} m > R = {R:.6g} m)")
         if not self.periodic:
             bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
             if bad.size:

@@ -246,7 +246,7 @@ class NumbaEngine:
                 log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
             self.dt = dt_new
         pos = arrs["position"].copy()
-        Engine._check_inside(self, pos, radius)      # the same checks (and z wrapping) as the Taichi engine
+        Engine._check_inside(self, pos, radius, full)   # the same checks (and z wrapping) as the Taichi engine
         self.orig[:] = slot.astype(np.int32)
         self.x[:] = pos[slot]
         self.v[:] = arrs["velocity"][slot]
@@ -331,10 +331,10 @@ class NumbaEngine:
         """(Nothing to do: the kernels take the arrays as arguments; kept for the Taichi
         engine's interface.)"""
 
-    def _check_inside(self, x, r):
+    def _check_inside(self, x, r, full: bool = False):
         from .engine import Engine
 
-        Engine._check_inside(self, x, r)
+        Engine._check_inside(self, x, r, full)
 
     @property
     def step(self) -> int:
