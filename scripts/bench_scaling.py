@@ -10,8 +10,9 @@ runtime, clean memory figures): build the initial state, ``set_state`` + a few w
 
 Per N it records: particle-steps/s (wall clock), CPU seconds, the engine's device memory per
 bead (``Engine.bytes_per_bead``) and the process' peak RSS growth per bead.  With
-``--profile`` (Taichi's kernel profiler) it also splits a step into neighbour-list build,
-contacts + walls, integration + drag (per-bead kicks), other kernels and host (Python) time.
+``--profile`` it also splits a step into neighbour-list build, contacts + walls, integration +
+drag (per-bead kicks) [and, for the Taichi engine (its kernel profiler), other kernels and host
+time; the numba engine is timed by ``NumbaEngine.advance_profiled``].
 
 Usage::
 
@@ -102,7 +103,9 @@ def child(args: argparse.Namespace) -> int:
     state = initial_state(cfg)
     t_init = time.perf_counter() - t0
     n = len(state["radius"])
-    import taichi as ti  # noqa: F401  (imported by the engine; here for the profiler API)
+    kind = resolve_engine(cfg, args.arch)
+    if kind == "taichi":
+        import taichi as ti  # noqa: F401  (imported by the engine; here for the profiler API)
 
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     t0 = time.perf_counter()
@@ -113,12 +116,16 @@ def child(args: argparse.Namespace) -> int:
     eng.advance(np.full(warm, omega), np.full(warm, omega))
     eng.positions()
     t_setup = time.perf_counter() - t0
-    if args.profile:
+    if args.profile and kind == "taichi":
         ti.profiler.clear_kernel_profiler_info()
     ow = np.full(args.steps, omega)
     c0 = time.process_time()
     t1 = time.perf_counter()
-    eng.advance(ow, ow)
+    phases = None
+    if args.profile and kind == "numba":
+        phases = eng.advance_profiled(ow, ow)     # the same computation, timed per phase
+    else:
+        eng.advance(ow, ow)
     eng.positions()  # synchronise (GPU runs asynchronously)
     sec = time.perf_counter() - t1
     cpu = time.process_time() - c0
@@ -127,7 +134,7 @@ def child(args: argparse.Namespace) -> int:
     obs = eng.observables(omega)
     res = {
         "n": n, "tube_length_m": cfg.tube.length, "steps": args.steps, "dt": eng.dt, "arch": args.arch,
-        "engine": resolve_engine(cfg, args.arch),
+        "engine": kind,
         "precision": cfg.precision, "seconds": sec, "cpu_seconds": cpu,
         "particle_steps_per_s": n * args.steps / sec,
         "engine_bytes_per_bead": float(eng.bytes_per_bead()),
@@ -147,7 +154,11 @@ def child(args: argparse.Namespace) -> int:
                     res[f"vlist_{attr}"] = int(getattr(vl, attr))
                 except (TypeError, ValueError):
                     pass
-    if args.profile:
+    if phases is not None:
+        res["profile"] = {k: {"total_ms": 1e3 * phases[k], "per_step_us": 1e6 * phases[k] / args.steps,
+                              "fraction": phases[k] / sec}
+                          for k in ("kick_drift", "neighbour_rebuild", "contacts", "final_kick")}
+    elif args.profile:
         ks = _kernel_summary()
         cats: dict = {}
         for name, v in ks.items():
