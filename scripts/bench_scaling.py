@@ -232,6 +232,10 @@ def plot(results: list[dict], path: Path, title: str, rss_slope: float | None = 
     mb = [_min_based(r) for r in results]
     if all(m is not None for m in mb):
         a1.loglog(ns, mb, "s--", label="each kernel at its fastest launch")
+    ys = [r["particle_steps_per_s"] for r in results] + [m for m in mb if m is not None]
+    # a decade or more on the axis: run-to-run noise of ±20 % should not look like a trend
+    top = max(ys)
+    a1.set_ylim(min(min(ys), top) / 3.0, top * 3.0)
     a1.legend()
     a1.set_xlabel("beads N")
     a1.set_ylabel("particle-steps / s")
@@ -241,6 +245,7 @@ def plot(results: list[dict], path: Path, title: str, rss_slope: float | None = 
     if rss_slope is not None:
         a2.axhline(rss_slope, color="C1", ls="--", label=f"process RSS slope {rss_slope:.0f} B")
     a2.axhline(500, color="grey", lw=0.8, ls=":", label="goal 500 B")
+    a2.set_ylim(0, max([500.0, rss_slope or 0.0] + [r["engine_bytes_per_bead"] for r in results]) * 1.15)
     a2.set_xlabel("beads N")
     a2.set_ylabel("bytes per bead")
     a2.grid(True, which="both", alpha=0.3)
