@@ -62,7 +62,7 @@ def test_auto_selects_numba_on_cpu_f64_and_taichi_otherwise():
         load_config(None, {"engine": "numba", "precision": "f32"})
     with pytest.raises(ConfigError, match="'engine'"):
         load_config(None, {"engine": "cuda"})
-    with pytest.raises(DemDrumError, match="CPU only"):
+    with pytest.raises(ConfigError, match="'engine'.*CPU only"):
         NumbaEngine(cfg, 2, arch="gpu")
 
 

@@ -91,10 +91,13 @@ class NumbaEngine:
     def __init__(self, cfg, n_beads: int, arch: str = "cpu", debug: bool = False):
         if int(n_beads) < 1:
             raise DemDrumError(f"the DEM needs at least one bead, got n_beads = {n_beads}")
+        from ..config import ConfigError
+
         if arch != "cpu":
-            raise DemDrumError(f"engine: numba runs on the CPU only (got arch {arch!r}); use engine: taichi")
+            raise ConfigError("engine", f"the numba engine runs on the CPU only (got --arch {arch}): "
+                                        f"use engine: taichi (or auto) for the GPU")
         if cfg.precision != "f64":
-            raise DemDrumError("engine: numba computes in float64 only; use precision: f64 or engine: taichi")
+            raise ConfigError("engine", "the numba engine computes in float64 only: use precision: f64 or engine: taichi")
         self.cfg = cfg
         self.n = int(n_beads)
         self.debug = bool(debug)
@@ -107,8 +110,8 @@ class NumbaEngine:
         self._FA = np.zeros(1)
         self._IS = np.zeros(K.N_IS, np.int64)
         self._IS[K.S_SORT_EVERY] = cfg.neighbor.sort_every
-        self._IS[K.S_NCHUNK] = 1
         self._bounds = np.zeros(K.NCHUNK_MAX + 1, np.int64)
+        self._default_chunks()
         self._have_state = False
         self._grows = 0
         n = self.n
@@ -135,6 +138,15 @@ class NumbaEngine:
         self.vlist = _ListInfo(self) if self.pair_contacts else None
 
     # ------------------------------------------------------------------ setup
+    def _default_chunks(self):
+        """Chunks before any list build: one, or — without bead–bead contacts, when a row writes
+        only its own bead — up to 64 of ≥ 512 beads, so that the walls run in parallel too (a list
+        build sets its own)."""
+        nchunk = 1 if self.pair_contacts else max(1, min(K.NCHUNK_MAX, self.n // 512))
+        self._IS[K.S_NCHUNK] = nchunk
+        self._bounds[:] = 0
+        self._bounds[:nchunk + 1] = (np.arange(nchunk + 1) * self.n) // nchunk
+
     def _cfg_r_min(self):
         b = self.cfg.bead
         return b.radius_min if (b.polydisperse and b.radius_min is not None) else b.radius
@@ -255,7 +267,7 @@ class NumbaEngine:
         self._setup_grid(radius)
         self._IS[:] = 0
         self._IS[K.S_SORT_EVERY] = self.cfg.neighbor.sort_every
-        self._IS[K.S_NCHUNK] = 1
+        self._default_chunks()
         same = full and int(np.asarray(state.get("list_layout", 0))) == LIST_LAYOUT
         if full:
             self.force[:] = np.asarray(state["force"], dtype=np.float64)
