@@ -40,13 +40,13 @@ def _limit_case():
 
 def many_bead(safety: float, t_end: float = 0.03, n: int = 150) -> dict:
     from dem_drum.config import load_config
-    from dem_drum.dem.engine import Engine
+    from dem_drum.dem.factory import make_engine
     from dem_drum.dem.initial import initial_state
 
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "initial.kind": "monolayer",
                              "initial.n_beads": n, "rotation.frequency": 4.0, "time.safety": safety})
     st = initial_state(cfg)
-    eng = Engine(cfg, len(st["radius"]))
+    eng = make_engine(cfg, len(st["radius"]))
     eng.set_state(st)
     steps = int(round(t_end / eng.dt))
     w = np.full(steps, 2 * math.pi * 3.5)

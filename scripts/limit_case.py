@@ -31,7 +31,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
     made periodic so that no end plug interferes).  ``safety``/``dt`` override the time step."""
     from dem_drum import single_particle as sp
     from dem_drum.config import Config
-    from dem_drum.dem.engine import Engine
+    from dem_drum.dem.factory import make_engine, resolve_engine
 
     if cfg is None:
         cfg = Config()
@@ -49,7 +49,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
     Rt = p.R_tilde
     x0 = np.array([[Rt * math.cos(fl.phi_d), Rt * math.sin(fl.phi_d), 0.5 * cfg.tube.length]])
     v0 = w * np.array([[-x0[0, 1], x0[0, 0], 0.0]])
-    eng = Engine(cfg, 1)
+    eng = make_engine(cfg, 1)
     eng.set_state(dict(position=x0, velocity=v0, angular_velocity=np.array([[0.0, 0.0, w]]),
                        radius=np.array([cfg.bead.radius])))
     R, r, delta = cfg.tube.radius, cfg.bead.radius, cfg.tube.roughness
@@ -76,6 +76,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
     cpu = time.process_time() - c0
     return {
         "f_hz": float(f_hz),
+        "engine": resolve_engine(cfg, "cpu"),
         "dmax_dem_m": float(dmax),
         "dmax_model_m": float(fl.d_max),
         "rel_error": float(abs(dmax - fl.d_max) / fl.d_max),

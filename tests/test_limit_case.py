@@ -37,6 +37,21 @@ def test_limit_case_script_json_below_one_percent():
     assert abs(res["t_flight_s"] - res["t_flight_model_s"]) < 5 * res["dt_s"]
 
 
+def test_limit_case_is_the_same_on_both_engines():
+    """The Taichi and the numba engine give the same flight: the same laws in the same order of
+    operations, but Brenner's factor differs in its last bits between its Taichi and numba forms
+    and the two compilers round a few operations differently; measured 4e-9 relative in d_max."""
+    from dem_drum.config import Config
+
+    mod = _module()
+    a = mod.limit_case(3.5, cfg=Config().replace(engine="taichi"))
+    b = mod.limit_case(3.5, cfg=Config().replace(engine="numba"))
+    assert (a["engine"], b["engine"]) == ("taichi", "numba")
+    assert b["rel_error"] < 0.01
+    assert b["dmax_dem_m"] == pytest.approx(a["dmax_dem_m"], rel=1e-7)
+    assert b["t_flight_s"] == a["t_flight_s"]
+
+
 @pytest.mark.slow
 def test_limit_case_converges_at_second_order():
     mod = _module()
