@@ -483,8 +483,28 @@ def _min_image(d, FL, L):
 
 
 @nb.njit(parallel=True, **_FAST)
+def drag_all(x, rad, h2, P, FL, DR):
+    """DR[0, i], DR[1, i] = c, 1 − e^{−h2 c/m*} of every bead at its position (``drag_setup``):
+    a loop of its own, so that the cores overlap the logarithms (Brenner) and exponentials of
+    many beads instead of waiting for each inside the kick (−25 % on a wall monolayer)."""
+    for i in nb.prange(x.shape[0]):
+        c, ome = drag_setup(i, x, rad[i], h2, P, FL)
+        DR[0, i] = c
+        DR[1, i] = ome
+
+
+@nb.njit(**_FAST)
 def kick_drift(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-               P, FL):
+               P, FL, DR):
+    """``drag_all`` (into the scratch DR, (2, N)), then ``kick_drift_beads``; returns its counts."""
+    drag_all(x, rad, h2, P, FL, DR)
+    return kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
+                            cth, sth, P, FL, DR)
+
+
+@nb.njit(parallel=True, **_FAST)
+def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
+                     P, FL, DR):
     """Per bead: [second half kick of the previous step (``two_kicks``)] + half kick + predicted
     dashpot velocities + zeroed contact forces + drift + skin test.  Returns (#beads moved > skin/2 in the lab frame,
     in the turning frame)."""
@@ -495,7 +515,7 @@ def kick_drift(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0
         r = rad[i]
         v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
         w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
-        c, ome = drag_setup(i, x, r, h2, P, FL)
+        c, ome = DR[0, i], DR[1, i]      # drag_setup at this x (both half kicks are at x_{n+1})
         if two_kicks:
             kick(i, x, v, w, force, torque, r, h2, omf0, alf0, c, ome, P, FL)
             v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
@@ -820,16 +840,17 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
     e0 = np.empty(1, np.int64)
     e1 = np.empty(1, np.int32)
     e2 = np.empty((1, 3), np.float32)
+    DR = np.empty((2, x.shape[0]))
     for s in range(start, nsteps):
         if phase == 0 or s > start:
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
                 m1, m2 = kick_drift(False, x, v, w, vp, wp, rad, force, torque, xref, h2, dt, 0.0, 0.0,
-                                    of[0], al[0], cth, sth, P, FL)
+                                    of[0], al[0], cth, sth, P, FL, DR)
             else:
                 m1, m2 = kick_drift(True, x, v, w, vp, wp, rad, force, torque, xref, h2, dt, of[s - 1], al[s - 1],
-                                    of[s], al[s], cth, sth, P, FL)
+                                    of[s], al[s], cth, sth, P, FL, DR)
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
                 if b >= 0:

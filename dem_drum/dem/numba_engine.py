@@ -446,6 +446,7 @@ class NumbaEngine:
         r0 = int(self._IS[K.S_REBUILDS])
         clock = time.perf_counter
         IS, FA = self._IS, self._FA
+        DR = np.empty((2, self.n))
         for s in range(ow.size):
             t0 = clock()
             FA[0] += ow[s] * dt
@@ -453,7 +454,7 @@ class NumbaEngine:
             two = s > 0
             m1, m2 = K.kick_drift(two, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
-                                  of[s], al[s], cth, sth, self._P, self._FL)
+                                  of[s], al[s], cth, sth, self._P, self._FL, DR)
             t1 = clock()
             t["kick_drift"] += t1 - t0
             if self.debug:
@@ -512,9 +513,10 @@ class NumbaEngine:
     def bytes_per_bead(self) -> float:
         """Memory per bead [bytes]: 6 float64 3-vectors (x, v, ω, force, torque, wall spring),
         the plug springs (closed tube), 3 f32 3-vectors (predicted dashpot velocities, list
-        reference position), radius, slot map, cell index and cell slot, the rows (i32 id + f32
-        spring per slot, count) and the cell array divided by N."""
-        per = 6 * 24 + (0 if self.periodic else 2 * 24) + 3 * 12 + 8 + 4 + 8
+        reference position), radius, slot map, cell index and cell slot, the drag scratch of a
+        step (2 float64), the rows (i32 id + f32 spring per slot, count) and the cell array
+        divided by N."""
+        per = 6 * 24 + (0 if self.periodic else 2 * 24) + 3 * 12 + 8 + 4 + 8 + 16
         per += self.nbr.shape[1] * (4 + 12) + 4
         per += self.cell_start.size * 4 / max(self.n, 1)
         return per
