@@ -22,8 +22,12 @@ neighbour rows (``nbr_index``) hold, for slot i, the slots j > i within the cuto
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import logging
 import math
+import os
+import tempfile
 from typing import Optional
 
 import numpy as np
@@ -41,6 +45,61 @@ log = logging.getLogger(__name__)
 LIST_LAYOUT = 3
 DEBUG_TOL = 0.2
 MONOLAYER_SLOTS = 8
+
+
+@contextlib.contextmanager
+def _cache_lock():
+    """An exclusive lock (``flock``) on a file beside numba's cache of ``nb_kernels``: two
+    processes that compile the kernels at the same time would otherwise both write the cache,
+    and a mix of their files crashes a later process that loads it (seen with pytest-xdist)."""
+    try:
+        import fcntl
+    except ImportError:                       # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.dirname(K.__file__), "__pycache__")
+    fh = None
+    for d in (base, tempfile.gettempdir()):
+        try:
+            os.makedirs(d, exist_ok=True)
+            fh = open(os.path.join(d, "dem_drum_nb_kernels.lock"), "a+")
+            break
+        except OSError:
+            continue
+    if fh is None:                            # pragma: no cover - nowhere writable: no lock
+        yield
+        return
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+    finally:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        fh.close()
+
+
+@functools.lru_cache(maxsize=None)
+def compile_kernels() -> bool:
+    """Compile (or load from numba's cache) every kernel once per process, under
+    :func:`_cache_lock`: a closed tube and a periodic section of a few touching beads, each
+    through set_state, advance (rebuilds and a re-sort), the profiled loop, observables and the
+    debug check — every call signature the engine uses."""
+    from ..config import load_config
+
+    with _cache_lock():
+        for periodic in (False, True):
+            cfg = load_config(None, {"tube.periodic": periodic, "tube.length": 0.004, "neighbor.sort_every": 1})
+            r = cfg.bead.radius
+            x = np.array([[0.0, -0.0105, 0.002], [2.0 * r - 1e-6, -0.0105, 0.002], [r, -0.0105 + 1.7 * r, 0.002]])
+            eng = NumbaEngine(cfg, 3, debug=True, _compile=False)
+            eng.set_state(dict(position=x, velocity=np.full((3, 3), 0.01), angular_velocity=np.zeros((3, 3)),
+                               radius=np.full(3, r)))
+            w = np.full(4, 2.0 * math.pi)
+            eng.advance(w, w)
+            eng._rebuild(sort=True)
+            eng.advance_profiled(w, w)
+            eng.observables(w[0])
+            eng.set_state(eng.get_state())
+    return True
 
 
 class _ListInfo:
@@ -88,7 +147,7 @@ class NumbaEngine:
     arch = "cpu"
     half_list = True
 
-    def __init__(self, cfg, n_beads: int, arch: str = "cpu", debug: bool = False):
+    def __init__(self, cfg, n_beads: int, arch: str = "cpu", debug: bool = False, _compile: bool = True):
         if int(n_beads) < 1:
             raise DemDrumError(f"the DEM needs at least one bead, got n_beads = {n_beads}")
         from ..config import ConfigError
@@ -136,6 +195,8 @@ class NumbaEngine:
         self.cell_start = np.zeros(2, np.int32)
         self._P, self._FL = self._parameters()
         self.vlist = _ListInfo(self) if self.pair_contacts else None
+        if _compile:
+            compile_kernels()
 
     # ------------------------------------------------------------------ setup
     def _default_chunks(self):
