@@ -16,7 +16,6 @@ from dem_drum.dem.factory import make_engine, resolve_engine
 from dem_drum.dem.initial import initial_state
 from dem_drum.dem.numba_engine import NumbaEngine
 from dem_drum.config import ConfigError
-from dem_drum.errors import DemDrumError
 
 ti = pytest.importorskip("taichi")
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import DemDrumError, UnstableError
 from .backend import init_taichi, real_type
-from .timestep import STABLE_FRACTION, bead_mass, choose_dt, contact_parameters, contact_time
+from .timestep import choose_dt, contact_parameters
 
 __all__ = ["Engine", "STATE_KEYS"]
 
