@@ -187,6 +187,7 @@ def test_ctrl_c_writes_checkpoint_and_resumes_exactly(tmp_path, how):
                 raise KeyboardInterrupt
             signal.raise_signal(signal.SIGINT)  # handled by the runner: checkpoint at this boundary
 
+    before = signal.getsignal(signal.SIGINT)
     with pytest.raises(KeyboardInterrupt):
         run(scene(), out, engine_factory=fake, callback=cb)
     ck = dio.read_checkpoint(dio.checkpoint_path(out))
@@ -194,8 +195,9 @@ def test_ctrl_c_writes_checkpoint_and_resumes_exactly(tmp_path, how):
     d = dio.read_output(out)
     assert d["attrs"]["complete"] is False
     assert d["timeseries"]["step"][-1] == 70
-    # the default SIGINT handler is back
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # the SIGINT handler of before the run is back (Python's default one, or SIG_IGN when the
+    # tests run as a background job of a non-interactive shell)
+    assert signal.getsignal(signal.SIGINT) is before
     run(scene(), out, resume=True, engine_factory=fake)
     _assert_same(*_final(full), *_final(out))
 
