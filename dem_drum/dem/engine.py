@@ -649,29 +649,7 @@ class Engine:
             vl.resize(new_cap)
 
     def _check_inside(self, x, r, full: bool = False):
-        """Refuse beads outside the tube: a starting state must lie within the wall
-        (|x_⊥| + r ≤ R); a full state (a checkpoint) may hold the soft overlaps of a running
-        contact, so there only a bead whose overlap with the wall exceeds its radius (centre
-        beyond R) is refused.  Beyond an end plug: the centre outside [0, L]."""
-        R, L = self.cfg.tube.radius, self.cfg.tube.length
-        rho = np.hypot(x[:, 0], x[:, 1])
-        bad = np.nonzero((rho > R) if full else (rho + r > R + 1e-12))[0]
-        if bad.size:
-            what = "|x_perp|" if full else "|x_perp| + r"
-            val = rho[bad[0]] + (0.0 if full else r[bad[0]])
-            raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall ({what} = "
-                               f"{val:.6g} m > R = {R:.6g} m)")
-        if not self.periodic:
-            bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
-            if bad.size:
-                raise DemDrumError(f"set_state: bead {int(bad[0])} lies beyond an end plug (z = {x[bad[0], 2]:.6g} m, L = {L:.6g} m)")
-        else:
-            # periodic axis: the same physical state, wrapped into [0, L)
-            out = (x[:, 2] < 0) | (x[:, 2] >= L)
-            if np.any(out):
-                z = np.mod(x[out, 2], L)
-                z[z >= L] = 0.0
-                x[out, 2] = z
+        check_inside(self.cfg, x, r, full)
 
     def get_state(self) -> dict:
         """The full state as numpy arrays (see :data:`STATE_KEYS`): public arrays in the original
@@ -924,3 +902,29 @@ def observables_of(cfg, x, v, w, r, max_overlap: float, contact_count: int) -> d
         "wall_contact_count": wall_touch,
         "mean_wall_gap": float(gap.mean()),
     }
+
+
+def check_inside(cfg, x, r, full: bool = False) -> None:
+    """Refuse beads outside the tube: a starting state must lie within the wall
+    (|x_⊥| + r ≤ R); a full state (a checkpoint) may hold the soft overlaps of a running
+    contact, so there only a bead whose overlap with the wall exceeds its radius (centre
+    beyond R) is refused.  Beyond an end plug: the centre outside [0, L]."""
+    R, L = cfg.tube.radius, cfg.tube.length
+    rho = np.hypot(x[:, 0], x[:, 1])
+    bad = np.nonzero((rho > R) if full else (rho + r > R + 1e-12))[0]
+    if bad.size:
+        what = "|x_perp|" if full else "|x_perp| + r"
+        val = rho[bad[0]] + (0.0 if full else r[bad[0]])
+        raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall ({what} = "
+                           f"{val:.6g} m > R = {R:.6g} m)")
+    if not cfg.tube.periodic:
+        bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
+        if bad.size:
+            raise DemDrumError(f"set_state: bead {int(bad[0])} lies beyond an end plug (z = {x[bad[0], 2]:.6g} m, L = {L:.6g} m)")
+    else:
+        # periodic axis: the same physical state, wrapped into [0, L)
+        out = (x[:, 2] < 0) | (x[:, 2] >= L)
+        if np.any(out):
+            z = np.mod(x[out, 2], L)
+            z[z >= L] = 0.0
+            x[out, 2] = z

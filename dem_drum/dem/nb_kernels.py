@@ -137,6 +137,34 @@ def normal_law(ov, vn, meff, rstar, gn, zeta, P, hertz):
 
 # ---------------------------------------------------------------------------- wall and plugs
 @nb.njit(inline="always", **_JIT)
+def _boundary_law(i, n0, n1, n2, vw0, vw1, ov, h0, h1, h2, v, w, vp, wp, r, m, dt, upd, P, FL):
+    """A bead on a moving rigid surface (tube wall or end plug): normal n into the bead, surface
+    velocity (vw0, vw1, 0), overlap ov > 0, spring h.  The wall parameters of the contact law
+    (m* = m, R* = r, γ_wall, μ_wall; no spring unless ``contact.wall_tangential_spring``):
+    returns (force, torque −r n × F_t, new spring), as engine.normal_and_tangential."""
+    vn, t0, t1, t2 = contact_velocity(n0, n1, n2, v[i, 0] - vw0, v[i, 1] - vw1, v[i, 2] - 0.0,
+                                      r * w[i, 0], r * w[i, 1], r * w[i, 2])
+    d0, d1, d2 = t0, t1, t2
+    if FL[F_PRED]:
+        vn, d0, d1, d2 = contact_velocity(n0, n1, n2, np.float64(vp[i, 0]) - vw0, np.float64(vp[i, 1]) - vw1,
+                                          np.float64(vp[i, 2]) - 0.0, r * np.float64(wp[i, 0]),
+                                          r * np.float64(wp[i, 1]), r * np.float64(wp[i, 2]))
+    fn, kt, ct = normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ])
+    if not FL[F_HERTZ]:
+        ct = m * P[P_GTW]
+    if not FL[F_WALLSPRING]:
+        kt = 0.0
+    f0, f1, f2, h0, h1, h2 = tangential_history(h0, h1, h2, t0, t1, t2, d0, d1, d2, n0, n1, n2, kt, ct,
+                                                P[P_MUW] * abs(fn), dt, upd)
+    if not FL[F_WALLSPRING]:
+        h0 = 0.0
+        h1 = 0.0
+        h2 = 0.0
+    return (fn * n0 + f0, fn * n1 + f1, fn * n2 + f2,
+            -r * (n1 * f2 - n2 * f1), -r * (n2 * f0 - n0 * f2), -r * (n0 * f1 - n1 * f0), h0, h1, h2)
+
+
+@nb.njit(inline="always", **_JIT)
 def wall_contact(i, x, v, w, vp, wp, r, m, omw, hwall, dt, upd, P, FL):
     """Cylinder wall (surface at R − δ, turning at ω_wall) on bead i: (f, t, overlap); the
     wall spring hwall[i] is advanced (engine.wall_contact)."""
@@ -144,84 +172,38 @@ def wall_contact(i, x, v, w, vp, wp, r, m, omw, hwall, dt, upd, P, FL):
     x0, x1 = x[i, 0], x[i, 1]
     rho = math.sqrt(x0 * x0 + x1 * x1)
     ov = r + rho - RC
+    f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+    h0 = h1 = h2 = 0.0
     if ov > 0.0 and rho > 0.0:
-        n0 = -x0 / rho
-        n1 = -x1 / rho
         s = RC / rho
-        vw0 = -omw * x1 * s
-        vw1 = omw * x0 * s
-        vn, t0, t1, t2 = contact_velocity(n0, n1, 0.0, v[i, 0] - vw0, v[i, 1] - vw1, v[i, 2],
-                                          r * w[i, 0], r * w[i, 1], r * w[i, 2])
-        d0, d1, d2 = t0, t1, t2
-        if FL[F_PRED]:
-            vn, d0, d1, d2 = contact_velocity(n0, n1, 0.0, np.float64(vp[i, 0]) - vw0, np.float64(vp[i, 1]) - vw1,
-                                              np.float64(vp[i, 2]), r * np.float64(wp[i, 0]),
-                                              r * np.float64(wp[i, 1]), r * np.float64(wp[i, 2]))
-        fn, kt, ct = normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ])
-        if not FL[F_HERTZ]:
-            ct = m * P[P_GTW]
-        if not FL[F_WALLSPRING]:
-            kt = 0.0
-        f0, f1, f2, h0, h1, h2 = tangential_history(hwall[i, 0], hwall[i, 1], hwall[i, 2], t0, t1, t2,
-                                                    d0, d1, d2, n0, n1, 0.0, kt, ct, P[P_MUW] * abs(fn), dt, upd)
-        if not FL[F_WALLSPRING]:
-            h0 = 0.0
-            h1 = 0.0
-            h2 = 0.0
-        if upd:
-            hwall[i, 0] = h0
-            hwall[i, 1] = h1
-            hwall[i, 2] = h2
-        # t = −r n × f_s
-        return (fn * n0 + f0, fn * n1 + f1, f2,
-                -r * (n1 * f2), -r * (-n0 * f2), -r * (n0 * f1 - n1 * f0), ov)
-    if upd:
-        hwall[i, 0] = 0.0
-        hwall[i, 1] = 0.0
-        hwall[i, 2] = 0.0
-    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ov
+        f0, f1, f2, t0, t1, t2, h0, h1, h2 = _boundary_law(
+            i, -x0 / rho, -x1 / rho, 0.0, -omw * x1 * s, omw * x0 * s, ov, hwall[i, 0], hwall[i, 1], hwall[i, 2],
+            v, w, vp, wp, r, m, dt, upd, P, FL)
+    if upd:              # (a bead off the wall forgets its spring)
+        hwall[i, 0] = h0
+        hwall[i, 1] = h1
+        hwall[i, 2] = h2
+    return f0, f1, f2, t0, t1, t2, ov
 
 
 @nb.njit(inline="always", **_JIT)
 def plug_contact(i, side, x, v, w, vp, wp, r, m, omw, hplug, dt, upd, P, FL):
     """End plug z = 0 (side 0, normal +z) or z = L (side 1, normal −z), turning with the tube."""
-    sgn = 1.0 - 2.0 * side
     x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
     ov = r - x2
     if side == 1:
         ov = x2 + r - P[P_L]
+    f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+    h0 = h1 = h2 = 0.0
     if ov > 0.0:
-        vw0 = -omw * x1
-        vw1 = omw * x0
-        vn, t0, t1, t2 = contact_velocity(0.0, 0.0, sgn, v[i, 0] - vw0, v[i, 1] - vw1, v[i, 2],
-                                          r * w[i, 0], r * w[i, 1], r * w[i, 2])
-        d0, d1, d2 = t0, t1, t2
-        if FL[F_PRED]:
-            vn, d0, d1, d2 = contact_velocity(0.0, 0.0, sgn, np.float64(vp[i, 0]) - vw0, np.float64(vp[i, 1]) - vw1,
-                                              np.float64(vp[i, 2]), r * np.float64(wp[i, 0]),
-                                              r * np.float64(wp[i, 1]), r * np.float64(wp[i, 2]))
-        fn, kt, ct = normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ])
-        if not FL[F_HERTZ]:
-            ct = m * P[P_GTW]
-        if not FL[F_WALLSPRING]:
-            kt = 0.0
-        f0, f1, f2, h0, h1, h2 = tangential_history(hplug[i, side, 0], hplug[i, side, 1], hplug[i, side, 2],
-                                                    t0, t1, t2, d0, d1, d2, 0.0, 0.0, sgn, kt, ct,
-                                                    P[P_MUW] * abs(fn), dt, upd)
-        if not FL[F_WALLSPRING]:
-            h0 = 0.0
-            h1 = 0.0
-            h2 = 0.0
-        if upd:
-            hplug[i, side, 0] = h0
-            hplug[i, side, 1] = h1
-            hplug[i, side, 2] = h2
-        return (f0, f1, fn * sgn + f2, -r * (-sgn * f1), -r * (sgn * f0), 0.0, ov)
+        f0, f1, f2, t0, t1, t2, h0, h1, h2 = _boundary_law(
+            i, 0.0, 0.0, 1.0 - 2.0 * side, -omw * x1, omw * x0, ov, hplug[i, side, 0], hplug[i, side, 1],
+            hplug[i, side, 2], v, w, vp, wp, r, m, dt, upd, P, FL)
     if upd:
-        hplug[i, side, 0] = 0.0
-        hplug[i, side, 1] = 0.0
-        hplug[i, side, 2] = 0.0
-    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ov
+        hplug[i, side, 0] = h0
+        hplug[i, side, 1] = h1
+        hplug[i, side, 2] = h2
+    return f0, f1, f2, t0, t1, t2, ov
 
 
 # ---------------------------------------------------------------------------- contacts

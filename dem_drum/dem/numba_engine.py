@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import DemDrumError
 from . import nb_kernels as K
-from .engine import checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
+from .engine import check_inside, checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
 from .timestep import choose_dt, contact_parameters
 
 __all__ = ["NumbaEngine", "LIST_LAYOUT"]
@@ -306,8 +306,6 @@ class NumbaEngine:
         (list built, forces evaluated without advancing the springs); a full state of this
         engine (``list_layout`` 3) continues bit-identically; a full state of the Taichi engine
         continues with its springs carried into a fresh list."""
-        from .engine import Engine
-
         n = self.n
         arrs, full, slot = checked_state(state, n)
         radius = arrs["radius"]
@@ -319,7 +317,7 @@ class NumbaEngine:
                 log.warning("time step changed from %.4g s to %.4g s by the radii of the new state", self.dt, dt_new)
             self.dt = dt_new
         pos = arrs["position"].copy()
-        Engine._check_inside(self, pos, radius, full)   # the same checks (and z wrapping) as the Taichi engine
+        check_inside(self.cfg, pos, radius, full)   # the same checks (and z wrapping) as the Taichi engine
         self.orig[:] = slot.astype(np.int32)
         self.x[:] = pos[slot]
         self.v[:] = arrs["velocity"][slot]
@@ -403,11 +401,6 @@ class NumbaEngine:
     def _ensure_kernels(self):
         """(Nothing to do: the kernels take the arrays as arguments; kept for the Taichi
         engine's interface.)"""
-
-    def _check_inside(self, x, r, full: bool = False):
-        from .engine import Engine
-
-        Engine._check_inside(self, x, r, full)
 
     @property
     def step(self) -> int:
