@@ -34,6 +34,11 @@ import numba as nb
 import numpy as np
 
 from ..brenner import brenner_factor_nb as brenner_factor
+from .ckernel import SYMBOL as _C_ROWS_SYMBOL, rows_signature
+
+#: the C contact rows (csrc/contact_rows.c, loaded by ckernel.load_rows before any kernel is
+#: compiled): bit-identical to :func:`_row`; returns −1 when not available
+c_rows = nb.types.ExternalFunction(_C_ROWS_SYMBOL, rows_signature())
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 SIX_PI = 6.0 * math.pi
@@ -45,8 +50,8 @@ HERTZ_DAMPING_FACTOR = 2.0 * math.sqrt(5.0 / 6.0)
 N_P = 24
 # indices into FL
 (F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING,
- F_PAIRS, F_DEBUG) = range(12)
-N_FL = 12
+ F_PAIRS, F_DEBUG, F_CROWS) = range(13)
+N_FL = 13
 
 # status codes of run_steps
 OK, NEED_GROW, LEFT_TUBE = 0, 1, 2
@@ -325,6 +330,21 @@ def _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, 
     torque[i, 2] += t2
 
 
+@nb.njit(inline="always", **_JIT)
+def _rows(b0, b1, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL):
+    """Rows b0 … b1 − 1: by the C rows when FL[F_CROWS] (and they accept the row length),
+    else by :func:`_row` — the same bits either way."""
+    st = -1
+    if FL[F_CROWS]:
+        st = c_rows(b0, b1, x.ctypes.data, v.ctypes.data, w.ctypes.data, vp.ctypes.data, wp.ctypes.data,
+                    rad.ctypes.data, force.ctypes.data, torque.ctypes.data, hwall.ctypes.data, hplug.ctypes.data,
+                    nbr.ctypes.data, ncnt.ctypes.data, hist.ctypes.data, nbr.shape[1], omw, dt, 1 if upd else 0,
+                    P.ctypes.data, FL.ctypes.data)
+    if st != 0:
+        for i in range(b0, b1):
+            _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL)
+
+
 @nb.njit(parallel=True, **_FAST)
 def forces_colour(colour, bounds, nchunk, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                   omw, dt, upd, P, FL):
@@ -333,8 +353,8 @@ def forces_colour(colour, bounds, nchunk, x, v, w, vp, wp, rad, force, torque, h
     nq = (nchunk - colour + 1) // 2
     for q in nb.prange(nq):
         c = colour + 2 * q
-        for i in range(bounds[c], bounds[c + 1]):
-            _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL)
+        _rows(bounds[c], bounds[c + 1], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
+              omw, dt, upd, P, FL)
 
 
 @nb.njit(**_FAST)
@@ -345,8 +365,7 @@ def forces_all(bounds, nchunk, x, v, w, vp, wp, rad, force, torque, hwall, hplug
         force[:, :] = 0.0
         torque[:, :] = 0.0
     if nchunk == 1:
-        for i in range(x.shape[0]):
-            _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL)
+        _rows(0, x.shape[0], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, omw, dt, upd, P, FL)
     else:
         forces_colour(0, bounds, nchunk, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                       omw, dt, upd, P, FL)

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import DemDrumError
 from . import nb_kernels as K
+from .ckernel import load_rows
 from .engine import check_inside, checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
 from .timestep import choose_dt, contact_parameters
 
@@ -193,6 +194,8 @@ class NumbaEngine:
         self._GI = np.zeros(4, np.int64)
         self._GF = np.zeros(3)
         self.cell_start = np.zeros(2, np.int32)
+        #: "c": the contact rows run in csrc/contact_rows.c (SIMD); "numba": in nb_kernels._row
+        self.rows_kind = load_rows()
         self._P, self._FL = self._parameters()
         self.vlist = _ListInfo(self) if self.pair_contacts else None
         if _compile:
@@ -260,6 +263,7 @@ class NumbaEngine:
         FL[K.F_WALLSPRING] = bool(getattr(cfg.contact, "wall_tangential_spring", True))
         FL[K.F_PAIRS] = self.pair_contacts
         FL[K.F_DEBUG] = self.debug
+        FL[K.F_CROWS] = self.rows_kind == "c"
         return P, FL
 
     def _setup_grid(self, radius):

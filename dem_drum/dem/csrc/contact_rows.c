@@ -1,0 +1,367 @@
+/* dem_drum: the contact rows of the numba CPU engine in C, for gcc -O3 -march=native.
+ *
+ * One call computes rows b0 .. b1-1 of the half neighbour list (pairs i < j) and the tube wall /
+ * end plugs on those beads: exactly nb_kernels._row, law for law and in the same order of
+ * floating-point operations (no FMA contraction, no reassociation: build with
+ * -ffp-contract=off and without -ffast-math), so the forces, torques and springs are
+ * bit-identical to the numba kernels (tests/test_ckernel.py).  The laws and their equations:
+ * dem_drum/dem/laws.py (contacts: Hooke/Hertz-Mindlin normal force, LAMMPS gran/hooke/history
+ * tangential spring with Coulomb cap) and nb_kernels.py (wall and plugs).  SI units.
+ *
+ * What is different is the shape of the loop, so that the compiler can use SIMD:
+ *   A. (scalar) for a block of whole rows: find the listed pairs that touch (no branch per
+ *      pair), zero the springs of the separated ones, and pack the touching pairs' inputs
+ *      (separation, radii, relative velocity, spring) into arrays, one lane per contact;
+ *   B. (SIMD)  the pair law on the packed contacts, branch-free (both sides of the Coulomb
+ *      test are computed and one is selected: the same values as the branch);
+ *   C. (scalar) in the order of the rows and of their entries, add each contact's force and
+ *      torque to bead i and to its partner j, store the springs, then the wall and plugs:
+ *      every bead's force is summed in the order of the scalar loop.
+ * The caller runs chunks of rows in parallel (two colours, nb_kernels.forces_colour); this
+ * function is serial and re-entrant (its buffers are on the stack).
+ *
+ * Arrays: x, v, w, force, torque, hwall (N, 3) float64; vp, wp (N, 3) float32; rad (N,);
+ * hplug (N, 2, 3) float64 (not read when periodic); nbr (N, cap) int32; ncnt (N,) int32;
+ * hist (N, cap, 3) float32; P, FL the parameter and flag vectors of nb_kernels.
+ * Returns 0, or -1 (nothing done) if cap > BLK: the caller then uses the numba rows. */
+#include <math.h>
+#include <stdint.h>
+#define FOUR_THIRDS_PI (4.0 / 3.0 * 3.141592653589793)
+enum {P_KN, P_KT, P_GN, P_GT, P_GNW, P_GTW, P_MU, P_MUW, P_ZETA, P_ZETAW, P_ES, P_GS,
+      P_R, P_DELTA, P_RC, P_L, P_RHOP, P_RHOF, P_ETA, P_G, P_CM, P_HALFSKIN2, P_TOL, P_SKIN};
+enum {F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING, F_PAIRS, F_DEBUG,
+      F_CROWS};
+
+static inline double vol(double r) { return FOUR_THIRDS_PI * r * r * r; }
+
+typedef struct { double vn, t0, t1, t2; } cvel;
+static inline cvel contact_velocity(double n0, double n1, double n2, double dv0, double dv1, double dv2,
+                                    double w0, double w1, double w2) {
+    cvel c;
+    double vn = n0 * dv0 + n1 * dv1 + n2 * dv2;
+    double vt0 = dv0 - vn * n0, vt1 = dv1 - vn * n1, vt2 = dv2 - vn * n2;
+    c.vn = vn;
+    c.t0 = vt0 - (w1 * n2 - w2 * n1);
+    c.t1 = vt1 - (w2 * n0 - w0 * n2);
+    c.t2 = vt2 - (w0 * n1 - w1 * n0);
+    return c;
+}
+
+static inline void tangential(double *x, double t0, double t1, double t2, double d0, double d1, double d2,
+                              double n0, double n1, double n2, double kt, double ct, double fn_max, double dt,
+                              int64_t update, double *f) {
+    double x0 = x[0], x1 = x[1], x2 = x[2];
+    if (update) { x0 = x0 + t0 * dt; x1 = x1 + t1 * dt; x2 = x2 + t2 * dt; }
+    double p2 = x0 * x0 + x1 * x1 + x2 * x2;
+    if (update) {
+        double xn = x0 * n0 + x1 * n1 + x2 * n2;
+        x0 = x0 - xn * n0; x1 = x1 - xn * n1; x2 = x2 - xn * n2;
+    }
+    double f0 = -(kt * x0 + ct * d0), f1 = -(kt * x1 + ct * d1), f2 = -(kt * x2 + ct * d2);
+    double fsm2 = f0 * f0 + f1 * f1 + f2 * f2;
+    if (fsm2 > fn_max * fn_max) {
+        double fsm = sqrt(fsm2);
+        if (p2 != 0.0) {
+            if (kt > 0.0) {
+                double a = ct / kt, s = fn_max / fsm;
+                x0 = s * (x0 + a * d0) - a * d0;
+                x1 = s * (x1 + a * d1) - a * d1;
+                x2 = s * (x2 + a * d2) - a * d2;
+            }
+            double s = fn_max / fsm;
+            f0 = f0 * s; f1 = f1 * s; f2 = f2 * s;
+        } else { f0 = 0.0; f1 = 0.0; f2 = 0.0; }
+    }
+    x[0] = x0; x[1] = x1; x[2] = x2;
+    f[0] = f0; f[1] = f1; f[2] = f2;
+}
+
+static inline void normal_law(double ov, double vn, double meff, double rstar, double gn, double zeta,
+                              const double *P, int64_t hertz, double *fn, double *kt, double *ct) {
+    if (hertz) {
+        const double HD = 2.0 * sqrt(5.0 / 6.0);
+        double sn = 2.0 * P[P_ES] * sqrt(rstar * ov);
+        *fn = (2.0 / 3.0) * sn * ov - HD * zeta * sqrt(sn * meff) * vn;
+        *kt = 8.0 * P[P_GS] * sqrt(rstar * ov);
+        *ct = HD * zeta * sqrt(*kt * meff);
+    } else {
+        *fn = P[P_KN] * ov - meff * gn * vn;
+        *kt = P[P_KT];
+        *ct = 0.0;
+    }
+}
+
+/* bead i on a moving surface; out: f[3], t[3]; h[3] in/out */
+static inline void boundary_law(int64_t i, double n0, double n1, double n2, double vw0, double vw1, double ov,
+                                double *h, const double *v, const double *w, const float *vp, const float *wp,
+                                double r, double m, double dt, int64_t upd, const double *P, const int64_t *FL,
+                                double *out) {
+    cvel c = contact_velocity(n0, n1, n2, v[3 * i] - vw0, v[3 * i + 1] - vw1, v[3 * i + 2] - 0.0,
+                              r * w[3 * i], r * w[3 * i + 1], r * w[3 * i + 2]);
+    double vn = c.vn, d0 = c.t0, d1 = c.t1, d2 = c.t2;
+    if (FL[F_PRED]) {
+        cvel e = contact_velocity(n0, n1, n2, (double)vp[3 * i] - vw0, (double)vp[3 * i + 1] - vw1,
+                                  (double)vp[3 * i + 2] - 0.0, r * (double)wp[3 * i], r * (double)wp[3 * i + 1],
+                                  r * (double)wp[3 * i + 2]);
+        vn = e.vn; d0 = e.t0; d1 = e.t1; d2 = e.t2;
+    }
+    double fn, kt, ct;
+    normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], &fn, &kt, &ct);
+    if (!FL[F_HERTZ]) ct = m * P[P_GTW];
+    if (!FL[F_WALLSPRING]) kt = 0.0;
+    double f[3];
+    tangential(h, c.t0, c.t1, c.t2, d0, d1, d2, n0, n1, n2, kt, ct, P[P_MUW] * fabs(fn), dt, upd, f);
+    if (!FL[F_WALLSPRING]) { h[0] = 0.0; h[1] = 0.0; h[2] = 0.0; }
+    out[0] = fn * n0 + f[0]; out[1] = fn * n1 + f[1]; out[2] = fn * n2 + f[2];
+    out[3] = -r * (n1 * f[2] - n2 * f[1]);
+    out[4] = -r * (n2 * f[0] - n0 * f[2]);
+    out[5] = -r * (n0 * f[1] - n1 * f[0]);
+}
+
+
+#define BLK 128
+#define BLKA (BLK + 1)
+
+/* phase B: the pair law on packed contacts, branch-free (selects), one lane per contact:
+ * nb_kernels.normal_law and tangential_history, the same operations */
+static inline void law_block(int64_t nc, const double *restrict D0, const double *restrict D1,
+        const double *restrict D2, const double *restrict RI, const double *restrict RJ,
+        const double *restrict DV0, const double *restrict DV1, const double *restrict DV2,
+        const double *restrict W0, const double *restrict W1, const double *restrict W2,
+        const double *restrict DP0, const double *restrict DP1, const double *restrict DP2,
+        const double *restrict WP0, const double *restrict WP1, const double *restrict WP2,
+        double *restrict H0, double *restrict H1, double *restrict H2,
+        double *restrict G0, double *restrict G1, double *restrict G2,
+        double *restrict C0, double *restrict C1, double *restrict C2,
+        const double *restrict P, const int hertz, const int pred, const int upd, const double dt) {
+    const double KN = P[P_KN], KT = P[P_KT], GN = P[P_GN], GT = P[P_GT], ZETA = P[P_ZETA], MU = P[P_MU];
+    const double ES = P[P_ES], GS = P[P_GS], RHOP = P[P_RHOP];
+    const double HD = 2.0 * sqrt(5.0 / 6.0);
+    for (int64_t q = 0; q < nc; q++) {
+        const double d0 = D0[q], d1 = D1[q], d2 = D2[q];
+        const double m = RHOP * (FOUR_THIRDS_PI * RI[q] * RI[q] * RI[q]);
+        const double mj = RHOP * (FOUR_THIRDS_PI * RJ[q] * RJ[q] * RJ[q]);
+        const double rsum = RI[q] + RJ[q];
+        const double dist = sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv = 1.0 / dist;
+        const double n0 = d0 * inv, n1 = d1 * inv, n2 = d2 * inv;
+        const double ov = rsum - dist;
+        const double r = RI[q], rj = RJ[q];
+        const double meff = m * mj / (m + mj);
+        const double dv0 = DV0[q], dv1 = DV1[q], dv2 = DV2[q], w0 = W0[q], w1 = W1[q], w2 = W2[q];
+        double vn = n0 * dv0 + n1 * dv1 + n2 * dv2;
+        const double u0 = (dv0 - vn * n0) - (w1 * n2 - w2 * n1);
+        const double u1 = (dv1 - vn * n1) - (w2 * n0 - w0 * n2);
+        const double u2 = (dv2 - vn * n2) - (w0 * n1 - w1 * n0);
+        double e0 = u0, e1 = u1, e2 = u2;
+        if (pred) {
+            const double p0 = DP0[q], p1 = DP1[q], p2_ = DP2[q], a0 = WP0[q], a1 = WP1[q], a2 = WP2[q];
+            vn = n0 * p0 + n1 * p1 + n2 * p2_;
+            e0 = (p0 - vn * n0) - (a1 * n2 - a2 * n1);
+            e1 = (p1 - vn * n1) - (a2 * n0 - a0 * n2);
+            e2 = (p2_ - vn * n2) - (a0 * n1 - a1 * n0);
+        }
+        double fn, kt, ct;
+        const double rstar = r * rj / rsum;
+        if (hertz) {
+            const double sn = 2.0 * ES * sqrt(rstar * ov);
+            fn = (2.0 / 3.0) * sn * ov - HD * ZETA * sqrt(sn * meff) * vn;
+            kt = 8.0 * GS * sqrt(rstar * ov);
+            ct = HD * ZETA * sqrt(kt * meff);
+        } else {
+            fn = KN * ov - meff * GN * vn;
+            kt = KT;
+            ct = meff * GT;
+        }
+        const double fn_max = MU * fabs(fn);
+        double x0 = H0[q], x1 = H1[q], x2 = H2[q];
+        if (upd) { x0 = x0 + u0 * dt; x1 = x1 + u1 * dt; x2 = x2 + u2 * dt; }
+        const double p2 = x0 * x0 + x1 * x1 + x2 * x2;
+        if (upd) {
+            const double xn = x0 * n0 + x1 * n1 + x2 * n2;
+            x0 = x0 - xn * n0; x1 = x1 - xn * n1; x2 = x2 - xn * n2;
+        }
+        double f0 = -(kt * x0 + ct * e0), f1 = -(kt * x1 + ct * e1), f2 = -(kt * x2 + ct * e2);
+        const double fsm2 = f0 * f0 + f1 * f1 + f2 * f2;
+        const int slide = fsm2 > fn_max * fn_max;
+        const double fsm = sqrt(fsm2);
+        const double s = fn_max / fsm;
+        const double a = ct / kt;
+        const int resc = slide & (p2 != 0.0) & (kt > 0.0);
+        const double y0 = s * (x0 + a * e0) - a * e0;
+        const double y1 = s * (x1 + a * e1) - a * e1;
+        const double y2 = s * (x2 + a * e2) - a * e2;
+        x0 = resc ? y0 : x0; x1 = resc ? y1 : x1; x2 = resc ? y2 : x2;
+        const int nz = p2 != 0.0;
+        f0 = slide ? (nz ? f0 * s : 0.0) : f0;
+        f1 = slide ? (nz ? f1 * s : 0.0) : f1;
+        f2 = slide ? (nz ? f2 * s : 0.0) : f2;
+        H0[q] = x0; H1[q] = x1; H2[q] = x2;
+        G0[q] = fn * n0 + f0; G1[q] = fn * n1 + f1; G2[q] = fn * n2 + f2;
+        C0[q] = n1 * f2 - n2 * f1; C1[q] = n2 * f0 - n0 * f2; C2[q] = n0 * f1 - n1 * f0;
+    }
+}
+/* the wall and the plugs on bead i (scalar), added to (f, t) */
+static inline void boundaries(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hwall,
+        double *restrict hplug, double omw, double dt, int64_t upd, const double *restrict P,
+        const int64_t *restrict FL, double *acc) {
+    const double xi0 = x[3 * i], xi1 = x[3 * i + 1], xi2 = x[3 * i + 2];
+    {
+        const double RC = P[P_RC];
+        const double rho = sqrt(xi0 * xi0 + xi1 * xi1);
+        const double ov = r + rho - RC;
+        double out[6] = {0, 0, 0, 0, 0, 0};
+        double h[3] = {0.0, 0.0, 0.0};
+        if (ov > 0.0 && rho > 0.0) {
+            const double irho = 1.0 / rho;
+            const double s = RC * irho;
+            h[0] = hwall[3 * i]; h[1] = hwall[3 * i + 1]; h[2] = hwall[3 * i + 2];
+            boundary_law(i, -xi0 * irho, -xi1 * irho, 0.0, -omw * xi1 * s, omw * xi0 * s, ov, h, v, w, vp, wp,
+                         r, m, dt, upd, P, FL, out);
+        }
+        if (upd) { hwall[3 * i] = h[0]; hwall[3 * i + 1] = h[1]; hwall[3 * i + 2] = h[2]; }
+        for (int c = 0; c < 6; c++) acc[c] += out[c];
+    }
+    if (!FL[F_PERIODIC]) {
+        for (int side = 0; side < 2; side++) {
+            double ov = side == 1 ? xi2 + r - P[P_L] : r - xi2;
+            double out[6] = {0, 0, 0, 0, 0, 0};
+            double h[3] = {0.0, 0.0, 0.0};
+            double *hp = hplug + 6 * i + 3 * side;
+            if (ov > 0.0) {
+                h[0] = hp[0]; h[1] = hp[1]; h[2] = hp[2];
+                boundary_law(i, 0.0, 0.0, 1.0 - 2.0 * side, -omw * xi1, omw * xi0, ov, h, v, w, vp, wp,
+                             r, m, dt, upd, P, FL, out);
+            }
+            if (upd) { hp[0] = h[0]; hp[1] = h[1]; hp[2] = h[2]; }
+            for (int c = 0; c < 6; c++) acc[c] += out[c];
+        }
+    }
+}
+
+typedef struct {
+    double D0[BLKA], D1[BLKA], D2[BLKA], RI[BLKA], RJ[BLKA];
+    double DV0[BLKA], DV1[BLKA], DV2[BLKA], W0[BLKA], W1[BLKA], W2[BLKA];
+    double DP0[BLKA], DP1[BLKA], DP2[BLKA], WP0[BLKA], WP1[BLKA], WP2[BLKA];
+    double H0[BLKA], H1[BLKA], H2[BLKA], G0[BLKA], G1[BLKA], G2[BLKA], C0[BLKA], C1[BLKA], C2[BLKA];
+    int32_t J[BLKA]; int64_t HK[BLKA];
+} block_t;
+
+static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t *restrict rowc,
+        const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, const double *restrict rad,
+        double *restrict force, double *restrict torque, double *restrict hwall, double *restrict hplug,
+        float *restrict hist, double omw, double dt, int64_t upd, const double *restrict P,
+        const int64_t *restrict FL) {
+    const int hertz = (int)FL[F_HERTZ], pred = (int)FL[F_PRED], up = (int)(upd != 0);
+#define LAW(HZ, PR, UP) law_block(nc, B->D0, B->D1, B->D2, B->RI, B->RJ, B->DV0, B->DV1, \
+        B->DV2, B->W0, B->W1, B->W2, B->DP0, B->DP1, B->DP2, B->WP0, B->WP1, B->WP2, B->H0, B->H1, B->H2, \
+        B->G0, B->G1, B->G2, B->C0, B->C1, B->C2, P, HZ, PR, UP, dt)
+    switch (hertz * 4 + pred * 2 + up) {
+        case 0: LAW(0, 0, 0); break;
+        case 1: LAW(0, 0, 1); break;
+        case 2: LAW(0, 1, 0); break;
+        case 3: LAW(0, 1, 1); break;
+        case 4: LAW(1, 0, 0); break;
+        case 5: LAW(1, 0, 1); break;
+        case 6: LAW(1, 1, 0); break;
+        default: LAW(1, 1, 1); break;
+    }
+#undef LAW
+    /* phase C: in the order of the rows, as the scalar loop */
+    const double RHOP = P[P_RHOP];
+    int64_t q = 0;
+    for (int64_t i = r0; i < r1; i++) {
+        const double r = rad[i];
+        double acc[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (int32_t e = 0; e < rowc[i - r0]; e++, q++) {
+            const int64_t j = B->J[q];
+            const double rj = B->RJ[q];
+            const double g0 = B->G0[q], g1 = B->G1[q], g2 = B->G2[q];
+            const double c0 = B->C0[q], c1 = B->C1[q], c2 = B->C2[q];
+            if (upd) {
+                float *hk = hist + B->HK[q];
+                hk[0] = (float)B->H0[q]; hk[1] = (float)B->H1[q]; hk[2] = (float)B->H2[q];
+            }
+            acc[0] += g0; acc[1] += g1; acc[2] += g2;
+            acc[3] += -r * c0; acc[4] += -r * c1; acc[5] += -r * c2;
+            force[3 * j] -= g0; force[3 * j + 1] -= g1; force[3 * j + 2] -= g2;
+            torque[3 * j] += -rj * c0; torque[3 * j + 1] += -rj * c1; torque[3 * j + 2] += -rj * c2;
+        }
+        boundaries(i, x, v, w, vp, wp, r, RHOP * vol(r), hwall, hplug, omw, dt, upd, P, FL, acc);
+        force[3 * i] += acc[0]; force[3 * i + 1] += acc[1]; force[3 * i + 2] += acc[2];
+        torque[3 * i] += acc[3]; torque[3 * i + 1] += acc[4]; torque[3 * i + 2] += acc[5];
+    }
+}
+
+int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const double *restrict v, const double *restrict w,
+              const float *restrict vp, const float *restrict wp, const double *restrict rad,
+              double *restrict force, double *restrict torque, double *restrict hwall, double *restrict hplug,
+              const int32_t *restrict nbr, const int32_t *restrict ncnt, float *restrict hist, int64_t cap,
+              double omw, double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) {
+    if (cap > BLK) return -1;
+    block_t B;
+    int32_t rowc[BLKA];
+    const double L = P[P_L], HL = 0.5 * L;
+    const int64_t periodic = FL[F_PERIODIC], pred = FL[F_PRED];
+    int64_t i = b0;
+    while (i < b1) {
+        int64_t nc = 0, r0 = i;
+        /* phase A: pack the contacts of whole rows while they fit */
+        while (i < b1 && i - r0 < BLK && nc + ncnt[i] <= BLK) {
+            const double xi0 = x[3 * i], xi1 = x[3 * i + 1], xi2 = x[3 * i + 2];
+            const double vi0 = v[3 * i], vi1 = v[3 * i + 1], vi2 = v[3 * i + 2];
+            const double r = rad[i];
+            const double wi0 = r * w[3 * i], wi1 = r * w[3 * i + 1], wi2 = r * w[3 * i + 2];
+            const int32_t *row = nbr + i * cap;
+            float *hrow = hist + 3 * i * cap;
+            const int64_t nk = ncnt[i];
+            const int64_t nc0 = nc;
+            int32_t kk[BLKA];
+            int64_t m2 = 0;
+            for (int64_t k = 0; k < nk; k++) {       /* pass 1: which entries touch (no branch) */
+                const int64_t j = row[k];
+                double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1], d2 = xi2 - x[3 * j + 2];
+                if (periodic) { d2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2); }
+                const double rsum = r + rad[j];
+                const double r2 = d0 * d0 + d1 * d1 + d2 * d2;
+                kk[m2] = (int32_t)k;
+                m2 += r2 < rsum * rsum;
+            }
+            if (upd && m2 < nk) {                    /* separated pairs forget their springs */
+                int64_t p = 0;
+                for (int64_t k = 0; k < nk; k++) {
+                    if (p < m2 && kk[p] == k) { p++; continue; }
+                    float *hk = hrow + 3 * k;
+                    hk[0] = 0.0f; hk[1] = 0.0f; hk[2] = 0.0f;
+                }
+            }
+            for (int64_t p = 0; p < m2; p++) {       /* pass 2: pack the touching ones */
+                const int64_t k = kk[p];
+                const int64_t j = row[k];
+                double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1], d2 = xi2 - x[3 * j + 2];
+                if (periodic) { d2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2); }
+                const double rj = rad[j];
+                float *hk = hrow + 3 * k;
+                B.D0[nc] = d0; B.D1[nc] = d1; B.D2[nc] = d2; B.RI[nc] = r; B.RJ[nc] = rj;
+                B.DV0[nc] = vi0 - v[3 * j]; B.DV1[nc] = vi1 - v[3 * j + 1]; B.DV2[nc] = vi2 - v[3 * j + 2];
+                B.W0[nc] = wi0 + rj * w[3 * j]; B.W1[nc] = wi1 + rj * w[3 * j + 1]; B.W2[nc] = wi2 + rj * w[3 * j + 2];
+                if (pred) {
+                    B.DP0[nc] = (double)vp[3 * i] - (double)vp[3 * j];
+                    B.DP1[nc] = (double)vp[3 * i + 1] - (double)vp[3 * j + 1];
+                    B.DP2[nc] = (double)vp[3 * i + 2] - (double)vp[3 * j + 2];
+                    B.WP0[nc] = r * (double)wp[3 * i] + rj * (double)wp[3 * j];
+                    B.WP1[nc] = r * (double)wp[3 * i + 1] + rj * (double)wp[3 * j + 1];
+                    B.WP2[nc] = r * (double)wp[3 * i + 2] + rj * (double)wp[3 * j + 2];
+                }
+                B.H0[nc] = (double)hk[0]; B.H1[nc] = (double)hk[1]; B.H2[nc] = (double)hk[2];
+                B.J[nc] = (int32_t)j; B.HK[nc] = (hk - hist);
+                nc++;
+            }
+            rowc[i - r0] = (int32_t)(nc - nc0);
+            i++;
+        }
+        flush(&B, nc, r0, i, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL);
+    }
+    return 0;
+}
