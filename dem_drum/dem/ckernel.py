@@ -1,21 +1,23 @@
-r"""The C contact rows of the numba engine (``csrc/contact_rows.c``): build, cache and load.
+r"""The C loops of the numba engine (``csrc/contact_rows.c``): build, cache and load.
 
-The numba kernels call the C function through the symbol :data:`SYMBOL` (a numba
-``ExternalFunction``); :func:`load_rows` registers that symbol once per process, before any
-kernel is compiled or loaded from numba's cache:
+Two functions: the contact rows (:data:`SYMBOL`, in place of ``nb_kernels._row``) and the
+kicks + drift (:data:`KICK_SYMBOL`, in place of ``nb_kernels.kick_drift_beads``).  The numba
+kernels call them through those symbols (numba ``ExternalFunction``s); :func:`load_rows`
+registers the symbols once per process, before any kernel is compiled or loaded from numba's
+cache:
 
-* with the C function, built by the machine's C compiler (``$CC``, else ``cc``/``gcc``) with
+* with the C functions, built by the machine's C compiler (``$CC``, else ``cc``/``gcc``) with
   ``-O3 -march=native -ffp-contract=off`` (SIMD for this CPU, but no FMA contraction and no
-  fast-math: the results are bit-identical to the numba rows, see the C file's header), and
+  fast-math: the results are bit-identical to the numba loops, see the C file's header), and
   cached as a shared library keyed by the source, the flags, the compiler and the CPU;
-* or, when there is no compiler, the build fails, or ``DEM_DRUM_CKERNEL=0`` is set, with a
-  numba ``cfunc`` of the same signature that returns −1: the kernels then run their own rows
-  (``nb_kernels._row``), the same physics, the same bits, ~1.4× slower on dense packs.
+* or, when there is no compiler, the build fails, or ``DEM_DRUM_CKERNEL=0`` is set, with numba
+  ``cfunc``s of the same signatures that return −1: the kernels then run their own loops, the
+  same physics and the same bits, ~1.3× slower on dense packs.
 
-Why C and not numba for this loop: the law vectorises (gcc, AVX-512/AVX2) only once the
-touching pairs are packed into arrays, and numba's packing loop costs more than the SIMD gains
-(``docs/performance.md`` §0).  No new Python dependency: ``ctypes`` loads the library and
-``llvmlite`` (numba's own) maps the symbol.
+Why C and not numba for these loops: the contact law vectorises (gcc, AVX-512/AVX2) only once
+the touching pairs are packed into arrays, and numba's packing loop costs more than the SIMD
+gains; numba's per-bead loop is not vectorised at all (``docs/performance.md`` §0).  No new
+Python dependency: ``ctypes`` loads the library and ``llvmlite`` (numba's own) maps the symbols.
 
 The cache lives in ``$DEM_DRUM_CACHE`` or ``~/.cache/dem_drum`` (else the temporary folder),
 written atomically under a file lock, so concurrent processes (pytest-xdist, dask workers)
@@ -36,12 +38,15 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["SYMBOL", "load_rows", "rows_signature", "source_path", "build"]
+__all__ = ["SYMBOL", "KICK_SYMBOL", "load_rows", "rows_signature", "kick_signature", "source_path", "build"]
 
 log = logging.getLogger(__name__)
 
 SYMBOL = "dem_drum_rows"
-CFLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
+KICK_SYMBOL = "dem_drum_kick_drift"
+#: no FMA contraction, no reassociation: the numba kernels' bits; -fno-math-errno and
+#: -fno-trapping-math change no result, they let gcc vectorise sqrt, floor and the selects
+CFLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math", "-fPIC", "-shared")
 
 
 def source_path() -> Path:
@@ -57,6 +62,16 @@ def rows_signature():
     a = types.intp
     return types.int64(types.int64, types.int64, a, a, a, a, a, a, a, a, a, a, a, a, a, types.int64,
                        types.float64, types.float64, types.int64, a, a)
+
+
+def kick_signature():
+    """numba signature of the C kick/drift: (b0, b1, two_kicks, 10 array addresses, n, h2, h, omf0,
+    alf0, omf, alf, cth, sth, P, FL, m12) → int64."""
+    from numba import types
+
+    a, f = types.intp, types.float64
+    return types.int64(types.int64, types.int64, types.int64, a, a, a, a, a, a, a, a, a, a, types.int64,
+                       f, f, f, f, f, f, f, f, a, a, a)
 
 
 def _cache_dir() -> Path:
@@ -122,11 +137,12 @@ def build(cc: str | None = None, out_dir: Path | None = None) -> Path:
         finally:
             if tmp.exists():
                 tmp.unlink()
-    log.info("built the C contact rows: %s", lib)
+    log.info("built the C loops: %s", lib)
     return lib
 
 
-def _numba_fallback_address() -> int:
+def _numba_fallback_addresses() -> tuple[int, int]:
+    """Functions of the C signatures that decline (−1): the numba loops then do the work."""
     from numba import cfunc
 
     @cfunc(rows_signature(), cache=True)
@@ -134,7 +150,12 @@ def _numba_fallback_address() -> int:
                   P, FL):
         return -1
 
-    return no_c_rows.address
+    @cfunc(kick_signature(), cache=True)
+    def no_c_kick(b0, b1, two, x, v, w, vp, wp, rad, force, torque, xref, DR, n, h2, h, omf0, alf0, omf, alf,
+                  cth, sth, P, FL, m12):
+        return -1
+
+    return no_c_rows.address, no_c_kick.address
 
 
 _HANDLES: list = []          # the loaded library stays referenced for the life of the process
@@ -142,24 +163,26 @@ _HANDLES: list = []          # the loaded library stays referenced for the life 
 
 @functools.lru_cache(maxsize=None)
 def load_rows() -> str:
-    """Register :data:`SYMBOL` for the numba kernels (once per process); returns ``"c"`` when
-    the C rows are in use, ``"numba"`` when the kernels will use their own rows."""
+    """Register :data:`SYMBOL` and :data:`KICK_SYMBOL` for the numba kernels (once per process);
+    returns ``"c"`` when the C functions are in use, ``"numba"`` when the kernels will use their
+    own loops."""
     import llvmlite.binding as llb
 
-    kind, addr = "numba", None
+    kind, addrs = "numba", None
     if os.environ.get("DEM_DRUM_CKERNEL", "1").strip().lower() in ("0", "off", "no", "false"):
-        log.info("C contact rows disabled by DEM_DRUM_CKERNEL; numba rows in use")
+        log.info("C loops disabled by DEM_DRUM_CKERNEL; the numba loops are in use")
     else:
         try:
             lib = ctypes.CDLL(str(build()))
-            fn = getattr(lib, SYMBOL)
+            fns = getattr(lib, SYMBOL), getattr(lib, KICK_SYMBOL)
             _HANDLES.append(lib)
-            addr, kind = ctypes.cast(fn, ctypes.c_void_p).value, "c"
+            addrs, kind = tuple(ctypes.cast(fn, ctypes.c_void_p).value for fn in fns), "c"
         except (OSError, subprocess.SubprocessError, AttributeError) as exc:
             detail = getattr(exc, "stderr", None) or str(exc)
-            log.warning("C contact rows unavailable (%s); using the numba rows (same results, slower)",
+            log.warning("C contact rows unavailable (%s); using the numba loops (same results, slower)",
                         detail.strip().splitlines()[-1] if detail.strip() else type(exc).__name__)
-    if addr is None:
-        addr = _numba_fallback_address()
-    llb.add_symbol(SYMBOL, addr)
+    if addrs is None:
+        addrs = _numba_fallback_addresses()
+    llb.add_symbol(SYMBOL, addrs[0])
+    llb.add_symbol(KICK_SYMBOL, addrs[1])
     return kind

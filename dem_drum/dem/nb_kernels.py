@@ -34,11 +34,15 @@ import numba as nb
 import numpy as np
 
 from ..brenner import brenner_factor_nb as brenner_factor
-from .ckernel import SYMBOL as _C_ROWS_SYMBOL, rows_signature
+from .ckernel import KICK_SYMBOL, SYMBOL as _C_ROWS_SYMBOL, kick_signature, rows_signature
 
-#: the C contact rows (csrc/contact_rows.c, loaded by ckernel.load_rows before any kernel is
-#: compiled): bit-identical to :func:`_row`; returns −1 when not available
+#: the C contact rows and kick/drift (csrc/contact_rows.c, registered by ckernel.load_rows
+#: before any kernel is compiled): bit-identical to :func:`_row` and :func:`kick_drift_beads`;
+#: they return −1 when not available
 c_rows = nb.types.ExternalFunction(_C_ROWS_SYMBOL, rows_signature())
+c_kick_drift = nb.types.ExternalFunction(KICK_SYMBOL, kick_signature())
+#: beads per block of the C kick/drift (one block per parallel task)
+KICK_BLOCK = 4096
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 SIX_PI = 6.0 * math.pi
@@ -429,9 +433,10 @@ def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL):
             re = 2.0 * r * RHOF * math.sqrt(u0 * u0 + u1 * u1 + v2 * v2) / P[P_ETA]
             c = c0 * (1.0 + 0.15 * re ** 0.687)
             ome = one_minus_exp(h2 * c / minert)
-        v[i, 0] = v0 + ((vf0 + fb0 / c) - v0) * ome
-        v[i, 1] = v1 + ((vf1 + fb1 / c) - v1) * ome
-        v[i, 2] = v2 + ((0.0 + fb2 / c) - v2) * ome
+        ic = 1.0 / c                     # one division for the three components
+        v[i, 0] = v0 + ((vf0 + fb0 * ic) - v0) * ome
+        v[i, 1] = v1 + ((vf1 + fb1 * ic) - v1) * ome
+        v[i, 2] = v2 + ((0.0 + fb2 * ic) - v2) * ome
     else:
         q = h2 / minert
         v[i, 0] = v0 + fb0 * q
@@ -495,12 +500,46 @@ def drag_all(x, rad, h2, P, FL, DR):
 
 
 @nb.njit(**_FAST)
-def kick_drift(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
+def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
                P, FL, DR):
-    """``drag_all`` (into the scratch DR, (2, N)), then ``kick_drift_beads``; returns its counts."""
-    drag_all(x, rad, h2, P, FL, DR)
+    """``drag_all`` (into the scratch DR, (2, N): when ``fresh``, and at every step with Brenner's
+    factor, the only term by which the drag factors depend on the position), then the kicks and
+    drift (C when FL[F_CROWS], else ``kick_drift_beads``); returns the skin-test counts."""
+    if fresh or FL[F_BRENNER]:
+        drag_all(x, rad, h2, P, FL, DR)
+    if FL[F_CROWS]:
+        m1, m2 = kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
+                              cth, sth, P, FL, DR)
+        if m1 >= 0:
+            return m1, m2
     return kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
                             cth, sth, P, FL, DR)
+
+
+@nb.njit(parallel=True, **_FAST)
+def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
+                 P, FL, DR):
+    """``kick_drift_beads`` by the C function, blocks of KICK_BLOCK beads in parallel; returns
+    (−1, −1) when the C function declines (Schiller–Naumann drag) and nothing was changed."""
+    n = x.shape[0]
+    nblk = (n + KICK_BLOCK - 1) // KICK_BLOCK
+    M = np.zeros((nblk, 2), np.int64)
+    st = np.zeros(nblk, np.int64)
+    for b in nb.prange(nblk):
+        b0 = b * KICK_BLOCK
+        b1 = min(n, b0 + KICK_BLOCK)
+        st[b] = c_kick_drift(b0, b1, 1 if two_kicks else 0, x.ctypes.data, v.ctypes.data, w.ctypes.data,
+                             vp.ctypes.data, wp.ctypes.data, rad.ctypes.data, force.ctypes.data, torque.ctypes.data,
+                             xref.ctypes.data, DR.ctypes.data, n, h2, h, omf0, alf0, omf, alf, cth, sth,
+                             P.ctypes.data, FL.ctypes.data, M[b:].ctypes.data)
+    m1 = 0
+    m2 = 0
+    for b in range(nblk):
+        if st[b] != 0:
+            return -1, -1
+        m1 += M[b, 0]
+        m2 += M[b, 1]
+    return m1, m2
 
 
 @nb.njit(parallel=True, **_FAST)
@@ -842,16 +881,18 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
     e1 = np.empty(1, np.int32)
     e2 = np.empty((1, 3), np.float32)
     DR = np.empty((2, x.shape[0]))
+    dr_ready = False                 # DR holds this call's drag factors
     for s in range(start, nsteps):
         if phase == 0 or s > start:
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
-                m1, m2 = kick_drift(False, x, v, w, vp, wp, rad, force, torque, xref, h2, dt, 0.0, 0.0,
-                                    of[0], al[0], cth, sth, P, FL, DR)
+                m1, m2 = kick_drift(False, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
+                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR)
             else:
-                m1, m2 = kick_drift(True, x, v, w, vp, wp, rad, force, torque, xref, h2, dt, of[s - 1], al[s - 1],
-                                    of[s], al[s], cth, sth, P, FL, DR)
+                m1, m2 = kick_drift(True, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
+                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR)
+            dr_ready = True
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
                 if b >= 0:

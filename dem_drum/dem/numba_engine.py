@@ -510,7 +510,7 @@ class NumbaEngine:
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             two = s > 0
-            m1, m2 = K.kick_drift(two, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
+            m1, m2 = K.kick_drift(two, s == 0, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
                                   of[s], al[s], cth, sth, self._P, self._FL, DR)
             t1 = clock()

@@ -365,3 +365,124 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
     }
     return 0;
 }
+
+/* ------------------------------------------------------------------------------------------
+ * Kicks and drift of beads b0 .. b1-1: exactly nb_kernels.kick_drift_beads (half kick of the
+ * previous step if two_kicks, half kick, predicted dashpot velocities, zeroed contact forces,
+ * drift with the periodic wrap, skin test), the same operations, written branch-free so that
+ * gcc vectorises the loop over beads.  Physics: seed eqs. 4-8 (dem_drum/dem/terms.py): gravity
+ * less buoyancy, centrifugal buoyancy, added mass, Stokes drag with the factors c, 1 - e^{-h2 c/m*}
+ * of DR (computed by nb_kernels.drag_all) integrated exactly; spin explicit.
+ * m12[0], m12[1]: the numbers of beads moved more than skin/2 (lab frame, turning frame).
+ * Returns 0, or -1 (nothing done) for Schiller-Naumann drag, which the numba loop handles. */
+static inline __attribute__((always_inline)) void kick1(double *v0, double *v1, double *v2, double *w0, double *w1, double *w2,
+        double x0, double x1, double f0, double f1, double f2, double t0, double t1, double t2,
+        double r, double c, double ome, double h2, double omf, double alf, const double *restrict P,
+        int grav, int cb, int am, int drag) {
+    const double RHOP = P[P_RHOP], RHOF = P[P_RHOF];
+    const double vol = FOUR_THIRDS_PI * r * r * r;
+    const double m = RHOP * vol;
+    const double minert = am ? m + P[P_CM] * RHOF * vol : m;
+    double fb0 = f0, fb1 = f1;
+    const double fb2 = f2;
+    const double g = -vol * (RHOP - RHOF) * P[P_G];
+    fb1 = grav ? fb1 + g : fb1;
+    const double a = -vol * RHOF * omf * omf;
+    fb0 = cb ? fb0 + a * x0 : fb0;
+    fb1 = cb ? fb1 + a * x1 : fb1;
+    const double cv = P[P_CM] * RHOF * vol;
+    const double aa = -cv * omf * omf;
+    const double bb = (cv + RHOF * vol) * alf;
+    fb0 = am ? fb0 + (aa * x0 - bb * x1) : fb0;
+    fb1 = am ? fb1 + (aa * x1 + bb * x0) : fb1;
+    const double vf0 = -omf * x1, vf1 = omf * x0;
+    const double ic = 1.0 / c;
+    const double q = h2 / minert;
+    const double u0 = *v0 + ((vf0 + fb0 * ic) - *v0) * ome;
+    const double u1 = *v1 + ((vf1 + fb1 * ic) - *v1) * ome;
+    const double u2 = *v2 + ((0.0 + fb2 * ic) - *v2) * ome;
+    const double e0 = *v0 + fb0 * q, e1 = *v1 + fb1 * q, e2 = *v2 + fb2 * q;
+    *v0 = drag ? u0 : e0;
+    *v1 = drag ? u1 : e1;
+    *v2 = drag ? u2 : e2;
+    const double qw = h2 / (0.4 * m * r * r);
+    *w0 += t0 * qw;
+    *w1 += t1 * qw;
+    *w2 += t2 * qw;
+}
+
+static inline __attribute__((always_inline)) void kick_drift_loop(int64_t b0, int64_t b1, const int two, double *restrict x, double *restrict v,
+        double *restrict w, float *restrict vp, float *restrict wp, const double *restrict rad,
+        double *restrict force, double *restrict torque, const float *restrict xref, const double *restrict DR,
+        int64_t n, double h2, double h, double omf0, double alf0, double omf, double alf, double cth,
+        double sth, const double *restrict P, const int grav, const int cb, const int am, const int drag,
+        const int periodic, const int pred, const int pairs, int64_t *restrict m12) {
+    const double L = P[P_L], HL = 0.5 * L, hs2 = P[P_HALFSKIN2];
+    int64_t c1 = 0, c2 = 0;
+    for (int64_t i = b0; i < b1; i++) {
+        const double r = rad[i], c = DR[i], ome = DR[n + i];
+        const double x0 = x[3 * i], x1 = x[3 * i + 1], x2 = x[3 * i + 2];
+        const double f0 = force[3 * i], f1 = force[3 * i + 1], f2 = force[3 * i + 2];
+        const double t0 = torque[3 * i], t1 = torque[3 * i + 1], t2 = torque[3 * i + 2];
+        double v0 = v[3 * i], v1 = v[3 * i + 1], v2 = v[3 * i + 2];
+        double w0 = w[3 * i], w1 = w[3 * i + 1], w2 = w[3 * i + 2];
+        double a0 = v0, a1 = v1, a2 = v2, s0 = w0, s1 = w1, s2 = w2;
+        kick1(&a0, &a1, &a2, &s0, &s1, &s2, x0, x1, f0, f1, f2, t0, t1, t2, r, c, ome, h2, omf0, alf0, P,
+              grav, cb, am, drag);
+        v0 = two ? a0 : v0; v1 = two ? a1 : v1; v2 = two ? a2 : v2;
+        w0 = two ? s0 : w0; w1 = two ? s1 : w1; w2 = two ? s2 : w2;
+        double n0 = v0, n1 = v1, n2 = v2, o0 = w0, o1 = w1, o2 = w2;
+        kick1(&n0, &n1, &n2, &o0, &o1, &o2, x0, x1, f0, f1, f2, t0, t1, t2, r, c, ome, h2, omf, alf, P,
+              grav, cb, am, drag);
+        if (pred) {
+            vp[3 * i] = (float)(2.0 * n0 - v0); vp[3 * i + 1] = (float)(2.0 * n1 - v1);
+            vp[3 * i + 2] = (float)(2.0 * n2 - v2);
+            wp[3 * i] = (float)(2.0 * o0 - w0); wp[3 * i + 1] = (float)(2.0 * o1 - w1);
+            wp[3 * i + 2] = (float)(2.0 * o2 - w2);
+        }
+        v[3 * i] = n0; v[3 * i + 1] = n1; v[3 * i + 2] = n2;
+        w[3 * i] = o0; w[3 * i + 1] = o1; w[3 * i + 2] = o2;
+        force[3 * i] = 0.0; force[3 * i + 1] = 0.0; force[3 * i + 2] = 0.0;
+        torque[3 * i] = 0.0; torque[3 * i + 1] = 0.0; torque[3 * i + 2] = 0.0;
+        /* drift (nb_kernels.drift) */
+        const double y0 = x0 + h * n0, y1 = x1 + h * n1;
+        double y2 = x2 + h * n2;
+        double z2 = y2 - L * floor(y2 / L);
+        z2 = z2 >= L ? z2 - L : z2;
+        y2 = periodic ? z2 : y2;
+        x[3 * i] = y0; x[3 * i + 1] = y1; x[3 * i + 2] = y2;
+        if (pairs) {
+            const double r0 = (double)xref[3 * i], r1 = (double)xref[3 * i + 1], r2 = (double)xref[3 * i + 2];
+            const double d0 = y0 - r0, d1 = y1 - r1;
+            double d2 = y2 - r2;
+            const double e2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2);
+            d2 = periodic ? e2 : d2;
+            c1 += d0 * d0 + d1 * d1 + d2 * d2 > hs2;
+            const double q0 = cth * r0 - sth * r1, q1 = sth * r0 + cth * r1;
+            const double e0 = y0 - q0, e1 = y1 - q1;
+            c2 += e0 * e0 + e1 * e1 + d2 * d2 > hs2;
+        }
+    }
+    m12[0] = c1;
+    m12[1] = c2;
+}
+
+int64_t dem_drum_kick_drift(int64_t b0, int64_t b1, int64_t two_kicks, double *restrict x, double *restrict v,
+        double *restrict w, float *restrict vp, float *restrict wp, const double *restrict rad,
+        double *restrict force, double *restrict torque, const float *restrict xref, const double *restrict DR,
+        int64_t n, double h2, double h, double omf0, double alf0, double omf, double alf, double cth,
+        double sth, const double *restrict P, const int64_t *restrict FL, int64_t *restrict m12) {
+    if (FL[F_SN] && FL[F_DRAG]) return -1;
+    const int grav = FL[F_GRAV] != 0, cb = FL[F_CB] != 0, am = FL[F_AM] != 0, drag = FL[F_DRAG] != 0;
+    const int periodic = FL[F_PERIODIC] != 0, two = two_kicks != 0;
+#define KD(PRED, PAIRS) kick_drift_loop(b0, b1, two, x, v, w, vp, wp, rad, force, torque, xref, DR, n, h2, h, \
+        omf0, alf0, omf, alf, cth, sth, P, grav, cb, am, drag, periodic, PRED, PAIRS, m12)
+    switch ((FL[F_PRED] != 0) * 2 + (FL[F_PAIRS] != 0)) {
+        case 0: KD(0, 0); break;
+        case 1: KD(0, 1); break;
+        case 2: KD(1, 0); break;
+        default: KD(1, 1); break;
+    }
+#undef KD
+    return 0;
+}
