@@ -134,7 +134,7 @@ def child(args: argparse.Namespace) -> int:
     obs = eng.observables(omega)
     res = {
         "n": n, "tube_length_m": cfg.tube.length, "steps": args.steps, "dt": eng.dt, "arch": args.arch,
-        "engine": kind,
+        "engine": kind, "loops": getattr(eng, "rows_kind", kind),
         "precision": cfg.precision, "seconds": sec, "cpu_seconds": cpu,
         "particle_steps_per_s": n * args.steps / sec,
         "engine_bytes_per_bead": float(eng.bytes_per_bead()),

@@ -277,7 +277,8 @@ def dem_child(args: argparse.Namespace) -> int:
     eng.positions()
     setup = time.perf_counter() - t0
     res = {"n": n, "dt": eng.dt, "precision": cfg.precision, "setup_and_compile_s": setup,
-           "engine": resolve_engine(cfg, "cpu"), "neighbor_skin_d": cfg.neighbor.skin,
+           "engine": resolve_engine(cfg, "cpu"), "loops": getattr(eng, "rows_kind", None),
+           "neighbor_skin_d": cfg.neighbor.skin,
            "threads": int(os.environ.get("TI_CPU_MAX_NUM_THREADS", "0")) or os.cpu_count(),
            "omega_wall_rad_s": omega, "omega_fluid_rad_s": 0.0}
     try:

@@ -177,6 +177,7 @@ def test_bench_json(capsys):
     assert res["steps"] == 20 and res["n"] > 1000
     assert res["particle_steps_per_s"] == pytest.approx(res["n"] * res["steps"] / res["seconds"])
     assert res["engine"] == "numba" and res["threads"] >= 1      # engine: auto on the CPU in f64
+    assert res["loops"] in ("c", "numba")                        # C loops where a compiler is
     rc = main(["bench", str(CONFIGS / "quickstart.yaml"), "--steps", "5", "--warmup", "1", "--json",
                "--set", "engine=taichi"])
     assert rc == 0

@@ -145,14 +145,14 @@ def _bench(args) -> int:
     sec = time.perf_counter() - t1
     eng.check_finite()
     res = dict(n=n, steps=args.steps, seconds=sec, particle_steps_per_s=n * args.steps / sec,
-               arch=args.arch, engine=kind, threads=_threads(args.arch, kind),
-               precision=cfg.precision, dt=dt,
+               arch=args.arch, engine=kind, loops=getattr(eng, "rows_kind", kind),
+               threads=_threads(args.arch, kind), precision=cfg.precision, dt=dt,
                warmup_steps=warm, setup_seconds=t_setup)
     if args.json:
         print(json.dumps(res))
     else:
         print(f"{n} beads, {args.steps} steps (dt = {dt:.3g} s) in {sec:.3f} s: "
               f"{res['particle_steps_per_s']:.4g} particle-steps/s "
-              f"[{args.arch}, {res['engine']} engine, {res['threads']} threads, {cfg.precision}; "
+              f"[{args.arch}, {res['engine']} engine ({res['loops']} loops), {res['threads']} threads, {cfg.precision}; "
               f"setup+warm-up {t_setup:.1f} s]")
     return 0

@@ -10,8 +10,10 @@
  *
  * What is different is the shape of the loop, so that the compiler can use SIMD:
  *   A. (scalar) for a block of whole rows: find the listed pairs that touch (no branch per
- *      pair), zero the springs of the separated ones, and pack the touching pairs' inputs
- *      (separation, radii, relative velocity, spring) into arrays, one lane per contact;
+ *      pair), pack the touching pairs' inputs (separation, radii, relative velocity, spring)
+ *      into arrays, one lane per contact, and zero the row's springs (a separated pair forgets
+ *      its spring; C stores the new springs of the touching ones) — no branch per pair: an
+ *      unpredictable branch per listed pair cost more than the whole SIMD law;
  *   B. (SIMD)  the pair law on the packed contacts, branch-free (both sides of the Coulomb
  *      test are computed and one is selected: the same values as the branch);
  *   C. (scalar) in the order of the rows and of their entries, add each contact's force and
@@ -25,6 +27,7 @@
  * hist (N, cap, 3) float32; P, FL the parameter and flag vectors of nb_kernels.
  * Returns 0, or -1 (nothing done) if cap > BLK: the caller then uses the numba rows. */
 #include <math.h>
+#include <string.h>
 #include <stdint.h>
 #define FOUR_THIRDS_PI (4.0 / 3.0 * 3.141592653589793)
 enum {P_KN, P_KT, P_GN, P_GT, P_GNW, P_GTW, P_MU, P_MUW, P_ZETA, P_ZETAW, P_ES, P_GS,
@@ -328,14 +331,6 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
                 kk[m2] = (int32_t)k;
                 m2 += r2 < rsum * rsum;
             }
-            if (upd && m2 < nk) {                    /* separated pairs forget their springs */
-                int64_t p = 0;
-                for (int64_t k = 0; k < nk; k++) {
-                    if (p < m2 && kk[p] == k) { p++; continue; }
-                    float *hk = hrow + 3 * k;
-                    hk[0] = 0.0f; hk[1] = 0.0f; hk[2] = 0.0f;
-                }
-            }
             for (int64_t p = 0; p < m2; p++) {       /* pass 2: pack the touching ones */
                 const int64_t k = kk[p];
                 const int64_t j = row[k];
@@ -358,6 +353,9 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
                 B.J[nc] = (int32_t)j; B.HK[nc] = (hk - hist);
                 nc++;
             }
+            /* the springs of the row are zeroed (a separated pair forgets its spring); phase C
+             * stores the new springs of the touching pairs */
+            if (upd) memset(hrow, 0, (size_t)nk * 3 * sizeof(float));
             rowc[i - r0] = (int32_t)(nc - nc0);
             i++;
         }
