@@ -56,6 +56,11 @@ DEFAULT_CONFIG = REPO / "configs" / "bench_drum20k.yaml"
 DEFAULT_VENV = Path(os.environ.get("DEM_DRUM_LAMMPS_VENV", Path.home() / ".cache" / "dem_drum" / "lammps-venv"))
 
 
+#: stated tolerance of the physics check (settled bed, step 4000, against LAMMPS): kinetic energy
+#: and largest pair overlap, relative (docs/performance.md §0.1 and §3)
+PHYSICS_TOL_KE = 0.10
+PHYSICS_TOL_OVERLAP = 0.05
+
 def log(msg: str) -> None:
     print(f"[bench_vs_lammps] {msg}", file=sys.stderr, flush=True)
 
@@ -402,10 +407,16 @@ def main(argv=None) -> int:
         result["cpu_time_ratio"] = cpu_ratio
         ref = result["lammps"][0]["settled"]
         dd = result["dem_drum"]["settled"]
+        ke_rel = dd["kinetic_energy_J"] / ref["kinetic_energy_J"] - 1.0
+        ov_rel = dd["max_overlap_over_d"] / ref["max_overlap_over_d"] - 1.0
         result["physics_settled"] = {
             "lammps_ke_J": ref["kinetic_energy_J"], "dem_drum_ke_J": dd["kinetic_energy_J"],
             "lammps_max_overlap_over_d": ref["max_overlap_over_d"],
             "dem_drum_max_overlap_over_d": dd["max_overlap_over_d"],
+            "ke_rel_diff": ke_rel, "max_overlap_rel_diff": ov_rel,
+            # the settled bed is chaotic: the KE of two correct codes differs by a few % at step 4000
+            "tolerance": {"ke_rel": PHYSICS_TOL_KE, "max_overlap_rel": PHYSICS_TOL_OVERLAP},
+            "agrees": abs(ke_rel) <= PHYSICS_TOL_KE and abs(ov_rel) <= PHYSICS_TOL_OVERLAP,
         }
     text = json.dumps(result, indent=2)
     print(text)

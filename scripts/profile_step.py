@@ -71,7 +71,8 @@ def child(args) -> int:
     eng.set_state(st)
     eng.advance(np.full(1, omega), np.zeros(1))
     eng.positions()
-    out = {"engine": args.engine, "n": n, "config": str(args.config), "sets": args.set}
+    out = {"engine": args.engine, "loops": getattr(eng, "rows_kind", args.engine), "n": n, "config": str(args.config),
+           "sets": args.set}
     for phase, steps in (("falling", args.steps - 1), ("settled", args.steps)):
         ow, of = np.full(steps, omega), np.zeros(steps)
         if args.engine == "numba":
