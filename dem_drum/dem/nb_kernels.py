@@ -22,8 +22,15 @@ What differs is the design of the loops, chosen for a CPU:
   loop (a Taichi CPU launch costs ~85 µs of thread-pool wake-up on this machine, numba/OpenMP
   ~3–6 µs).
 
-Parameter vector ``P`` (float64) and flag vector ``FL`` (int64): see :data:`P_NAMES` and
-:data:`FL_NAMES` in :mod:`dem_drum.dem.numba_engine`.
+* **C loops where a compiler is.**  The rows of a chunk (:func:`_rows`) and the kicks + drift
+  (:func:`kick_drift`) call C functions (``csrc/contact_rows.c``, through the symbols that
+  :func:`dem_drum.dem.ckernel.load_rows` registers — call it before any kernel here is compiled;
+  ``NumbaEngine`` does) when ``FL[F_CROWS]``; the C performs the same operations in the same order
+  (bit-identical results) in a loop shape that gcc vectorises.  The numba loops below remain the
+  reference and the fallback.
+
+Parameter vector ``P`` (float64) and flag vector ``FL`` (int64): the ``P_*`` and ``F_*`` indices
+below, filled by ``NumbaEngine._parameters`` (the C file repeats them as enums).
 """
 
 from __future__ import annotations
