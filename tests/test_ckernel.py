@@ -133,3 +133,19 @@ def test_the_c_rows_can_be_switched_off(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "ROWS numba True" in p.stdout
     assert not (tmp_path / "cache" / "ckernel").exists() or not list((tmp_path / "cache" / "ckernel").glob("*.so"))
+
+
+def test_the_c_file_indexes_P_and_FL_as_the_kernels_do():
+    """The C file repeats the P_* and F_* indices of nb_kernels as enums: same names, same order."""
+    import re
+
+    from dem_drum.dem.ckernel import source_path
+
+    src = source_path().read_text()
+    enums = [re.findall(r"\w+", body) for body in re.findall(r"enum\s*\{([^}]*)\}", src)]
+    by_prefix = {e[0].split("_")[0]: e for e in enums}
+    for prefix, count in (("P", K.N_P), ("F", K.N_FL)):
+        names = by_prefix[prefix]
+        assert len(names) == count
+        for i, name in enumerate(names):
+            assert getattr(K, name) == i, name
