@@ -125,7 +125,7 @@ def test_without_a_compiler_the_numba_rows_run(tmp_path):
     p = _run_child({"CC": str(tmp_path / "no-such-cc")}, tmp_path)
     assert p.returncode == 0, p.stderr
     assert "ROWS numba True" in p.stdout
-    assert "C contact rows unavailable" in p.stderr
+    assert "C loops unavailable" in p.stderr
 
 
 def test_the_c_rows_can_be_switched_off(tmp_path):

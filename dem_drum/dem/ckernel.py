@@ -12,7 +12,7 @@ cache:
   cached as a shared library keyed by the source, the flags, the compiler and the CPU;
 * or, when there is no compiler, the build fails, or ``DEM_DRUM_CKERNEL=0`` is set, with numba
   ``cfunc``s of the same signatures that return −1: the kernels then run their own loops, the
-  same physics and the same bits, ~1.3× slower on dense packs.
+  same physics and the same bits, ~1.8× slower on a packed bed (docs/performance.md §0.1).
 
 Why C and not numba for these loops: the contact law vectorises (gcc, AVX-512/AVX2) only once
 the touching pairs are packed into arrays, and numba's packing loop costs more than the SIMD
@@ -179,7 +179,7 @@ def load_rows() -> str:
             addrs, kind = tuple(ctypes.cast(fn, ctypes.c_void_p).value for fn in fns), "c"
         except (OSError, subprocess.SubprocessError, AttributeError) as exc:
             detail = getattr(exc, "stderr", None) or str(exc)
-            log.warning("C contact rows unavailable (%s); using the numba loops (same results, slower)",
+            log.warning("C loops unavailable (%s); using the numba loops (same results, slower)",
                         detail.strip().splitlines()[-1] if detail.strip() else type(exc).__name__)
     if addrs is None:
         addrs = _numba_fallback_addresses()
