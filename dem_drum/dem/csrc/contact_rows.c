@@ -1,6 +1,8 @@
-/* dem_drum: the contact rows of the numba CPU engine in C, for gcc -O3 -march=native.
+/* dem_drum: the two hot loops of the numba CPU engine in C, for gcc -O3 -march=native — the
+ * contact rows (dem_drum_rows, here) and the kicks + drift (dem_drum_kick_drift, at the end).
+ * Built and loaded by dem_drum/dem/ckernel.py.
  *
- * One call computes rows b0 .. b1-1 of the half neighbour list (pairs i < j) and the tube wall /
+ * dem_drum_rows: one call computes rows b0 .. b1-1 of the half neighbour list (pairs i < j) and the tube wall /
  * end plugs on those beads: exactly nb_kernels._row, law for law and in the same order of
  * floating-point operations (no FMA contraction, no reassociation: build with
  * -ffp-contract=off and without -ffast-math), so the forces, torques and springs are
