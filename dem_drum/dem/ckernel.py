@@ -38,7 +38,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["SYMBOL", "KICK_SYMBOL", "load_rows", "rows_signature", "kick_signature", "source_path", "build"]
+__all__ = ["SYMBOL", "KICK_SYMBOL", "file_lock", "load_rows", "rows_signature", "kick_signature", "source_path", "build"]
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +98,9 @@ def _cpu_key() -> str:
 
 
 @contextlib.contextmanager
-def _locked(path: Path):
+def file_lock(path):
+    """An exclusive ``flock`` on the file ``path`` (created if absent) for the ``with`` block; no
+    lock where ``fcntl`` does not exist."""
     try:
         import fcntl
     except ImportError:                        # pragma: no cover - not POSIX
@@ -126,7 +128,7 @@ def build(cc: str | None = None, out_dir: Path | None = None) -> Path:
     lib = out_dir / f"contact_rows-{key}.so"
     if lib.exists():
         return lib
-    with _locked(out_dir / "build.lock"):
+    with file_lock(out_dir / "build.lock"):
         if lib.exists():
             return lib
         tmp = out_dir / f".{lib.name}.{os.getpid()}.tmp"

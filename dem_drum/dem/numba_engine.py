@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import DemDrumError
 from . import nb_kernels as K
-from .ckernel import load_rows
+from .ckernel import file_lock, load_rows
 from .engine import check_inside, checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
 from .timestep import choose_dt, contact_parameters
 
@@ -50,32 +50,22 @@ MONOLAYER_SLOTS = 8
 
 @contextlib.contextmanager
 def _cache_lock():
-    """An exclusive lock (``flock``) on a file beside numba's cache of ``nb_kernels``: two
-    processes that compile the kernels at the same time would otherwise both write the cache,
-    and a mix of their files crashes a later process that loads it (seen with pytest-xdist)."""
-    try:
-        import fcntl
-    except ImportError:                       # pragma: no cover - not POSIX: no lock
-        yield
-        return
+    """An exclusive lock (:func:`ckernel.file_lock`) on a file beside numba's cache of
+    ``nb_kernels``: two processes that compile the kernels at the same time would otherwise both
+    write the cache, and a mix of their files crashes a later process that loads it (seen with
+    pytest-xdist)."""
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.dirname(K.__file__), "__pycache__")
-    fh = None
     for d in (base, tempfile.gettempdir()):
+        path = os.path.join(d, "dem_drum_nb_kernels.lock")
         try:
             os.makedirs(d, exist_ok=True)
-            fh = open(os.path.join(d, "dem_drum_nb_kernels.lock"), "a+")
-            break
+            open(path, "a").close()
         except OSError:
             continue
-    if fh is None:                            # pragma: no cover - nowhere writable: no lock
-        yield
+        with file_lock(path):
+            yield
         return
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        yield
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
+    yield                                     # pragma: no cover - nowhere writable: no lock
 
 
 @functools.lru_cache(maxsize=None)

@@ -39,6 +39,12 @@ enum {F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, 
 
 static inline double vol(double r) { return FOUR_THIRDS_PI * r * r * r; }
 
+/* the axial separation with the minimum image on a periodic axis (nb_kernels.separation) */
+static inline double min_image(double d2, int periodic, double L, double HL) {
+    const double e2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2);
+    return periodic ? e2 : d2;
+}
+
 typedef struct { double vn, t0, t1, t2; } cvel;
 static inline cvel contact_velocity(double n0, double n1, double n2, double dv0, double dv1, double dv2,
                                     double w0, double w1, double w2) {
@@ -326,8 +332,8 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
             int64_t m2 = 0;
             for (int64_t k = 0; k < nk; k++) {       /* pass 1: which entries touch (no branch) */
                 const int64_t j = row[k];
-                double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1], d2 = xi2 - x[3 * j + 2];
-                if (periodic) { d2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2); }
+                const double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1];
+                const double d2 = min_image(xi2 - x[3 * j + 2], periodic, L, HL);
                 const double rsum = r + rad[j];
                 const double r2 = d0 * d0 + d1 * d1 + d2 * d2;
                 kk[m2] = (int32_t)k;
@@ -336,8 +342,8 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
             for (int64_t p = 0; p < m2; p++) {       /* pass 2: pack the touching ones */
                 const int64_t k = kk[p];
                 const int64_t j = row[k];
-                double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1], d2 = xi2 - x[3 * j + 2];
-                if (periodic) { d2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2); }
+                const double d0 = xi0 - x[3 * j], d1 = xi1 - x[3 * j + 1];
+                const double d2 = min_image(xi2 - x[3 * j + 2], periodic, L, HL);
                 const double rj = rad[j];
                 float *hk = hrow + 3 * k;
                 B.D0[nc] = d0; B.D1[nc] = d1; B.D2[nc] = d2; B.RI[nc] = r; B.RJ[nc] = rj;
@@ -454,9 +460,7 @@ static inline __attribute__((always_inline)) void kick_drift_loop(int64_t b0, in
         if (pairs) {
             const double r0 = (double)xref[3 * i], r1 = (double)xref[3 * i + 1], r2 = (double)xref[3 * i + 2];
             const double d0 = y0 - r0, d1 = y1 - r1;
-            double d2 = y2 - r2;
-            const double e2 = d2 > HL ? d2 - L : (d2 < -HL ? d2 + L : d2);
-            d2 = periodic ? e2 : d2;
+            const double d2 = min_image(y2 - r2, periodic, L, HL);
             c1 += d0 * d0 + d1 * d1 + d2 * d2 > hs2;
             const double q0 = cth * r0 - sth * r1, q1 = sth * r0 + cth * r1;
             const double e0 = y0 - q0, e1 = y1 - q1;
