@@ -255,36 +255,27 @@ def brenner_factor(gap, radius):
     return float(out[0]) if scalar else out
 
 
+#: the coefficient tables in the order of the Horner loops (numba reads module arrays as constants)
+_NEAR_HORNER = np.array(NEAR_COEFFS[::-1])
+_FAR_HORNER = np.array(FAR_COEFFS[::-1])
+
+
 @numba.njit(cache=True)
 def brenner_factor_nb(gap, radius):
-    """Scalar numba version of :func:`brenner_factor` (same closed form) for jitted
-    integrators; gap > 0 must be floored by the caller."""
+    """Scalar numba version of :func:`brenner_factor`: the same closed form from the same
+    coefficient tables (:data:`NEAR_COEFFS`, :data:`FAR_COEFFS`), for jitted integrators and
+    the CPU engine; gap > 0 must be floored by the caller."""
     eps = gap / radius
-    if eps < 1.0:
+    if eps < EPS_SWITCH:
         L = math.log(eps)
         acc = 0.0
-        acc = (acc + (-0.0005189506785603395) * L + 0.0019917275426120356) * eps
-        acc = (acc + (-0.006158869294531152) * L + 0.00868910848886266) * eps
-        acc = (acc + (-0.011463270532008624) * L + (-0.0014125745455813865)) * eps
-        acc = (acc + (-0.00453977684582017) * L + (-0.007982482196202005)) * eps
-        acc = (acc + (-0.0023166573195638174) * L + 0.0009093353034905458) * eps
-        acc = (acc + 0.0070921331814745355 * L + (-0.014955861230537893)) * eps
-        acc = (acc + (-0.047619143192107125) * L + 0.16701638247029382) * eps
-        return 1.0 / eps - 0.2 * L + 0.9712799309271165 + acc
+        for i in range(_NEAR_HORNER.shape[0]):
+            acc = (acc + _NEAR_HORNER[i, 0] * L + _NEAR_HORNER[i, 1]) * eps
+        return 1.0 / eps - 0.2 * L + NEAR_C0 + acc
     u = 1.0 / (1.0 + eps)
     acc = 0.0
-    acc = (acc + 0.11374604536031763) * u
-    acc = (acc + -0.3334078430495501) * u
-    acc = (acc + 0.20998857671906823) * u
-    acc = (acc + 0.5112692594776536) * u
-    acc = (acc + -1.256119678044955) * u
-    acc = (acc + 1.2060051362084767) * u
-    acc = (acc + -0.2992743430306486) * u
-    acc = (acc + -0.6560329142139973) * u
-    acc = (acc + 0.7828906430071529) * u
-    acc = (acc + -0.12498022020724413) * u
-    acc = (acc + -0.5273444593306429) * u
-    acc = (acc + 0.500000010752976) * u
+    for i in range(_FAR_HORNER.shape[0]):
+        acc = (acc + _FAR_HORNER[i]) * u
     return 1.0 / (1.0 - 1.125 * u + u * u * acc)
 
 

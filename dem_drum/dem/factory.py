@@ -18,7 +18,7 @@ __all__ = ["resolve_engine", "make_engine"]
 
 def resolve_engine(cfg, arch: str = "cpu") -> str:
     """'numba' or 'taichi' for ``cfg.engine`` on ``arch``."""
-    choice = getattr(cfg, "engine", "auto")
+    choice = cfg.engine
     if choice != "auto":
         return choice
     return "numba" if arch == "cpu" and cfg.precision == "f64" else "taichi"

@@ -42,8 +42,7 @@ __all__ = [
     "ADDED_MASS_COEFFICIENT",
 ]
 
-#: C_m of a sphere in an unbounded inviscid fluid
-ADDED_MASS_COEFFICIENT = 0.5
+from .model import ADDED_MASS_COEFFICIENT  # C_m of a sphere (the one definition)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 SIX_PI = 6.0 * math.pi

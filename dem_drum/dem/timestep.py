@@ -93,7 +93,7 @@ def contact_parameters(cfg) -> ContactParameters:
     zeta = damping_ratio(c.restitution)
     kn = c.stiffness
     gn = 2.0 * zeta * math.sqrt(kn / (0.5 * m))
-    gnw = gn if getattr(c, "lammps_wall_damping", False) else 2.0 * zeta * math.sqrt(kn / m)
+    gnw = gn if c.lammps_wall_damping else 2.0 * zeta * math.sqrt(kn / m)
     E, nu = c.youngs_modulus, c.poisson_ratio
     G = E / (2.0 * (1.0 + nu))
     return ContactParameters(
@@ -113,7 +113,7 @@ def max_rotation_frequency(cfg) -> float:
 
 
 def _impact_velocity(cfg, r: float) -> float:
-    v = float(getattr(cfg.time, "impact_velocity", 0.0) or 0.0)
+    v = float(cfg.time.impact_velocity)
     if v > 0:
         return v
     g_eff = cfg.gravity * (1.0 - cfg.fluid.density / cfg.bead.density)
