@@ -24,7 +24,7 @@ class FakeEngine:
     counter and a 'history' array so that get_state/set_state round trips are non-trivial."""
 
     def __init__(self, cfg, n, arch="cpu", debug=False):
-        self.cfg, self.n = cfg, n
+        self.cfg, self.n, self.arch = cfg, n, arch
         self.dt = 1e-4
         self.R = cfg.tube.radius
         self.L = cfg.tube.length
@@ -40,8 +40,9 @@ class FakeEngine:
     def get_state(self):
         return {k: np.array(v, copy=True) for k, v in self.s.items()}
 
-    def advance(self, ww, wf):
+    def advance(self, ww, wf, fluid_velocity=None, drag_impulse=None):
         assert ww.dtype == np.float64 and wf.shape == ww.shape
+        assert fluid_velocity is None and drag_impulse is None     # the rigid fluid hands no arrays
         x, v, r = self.s["position"], self.s["velocity"], self.s["radius"]
         for w in wf:
             vf = w * np.stack([-x[:, 1], x[:, 0], np.zeros(self.n)], 1)
@@ -57,6 +58,16 @@ class FakeEngine:
             if self.poison_at is not None and int(self.s["step"]) >= self.poison_at:
                 x[0, 0] = np.nan
 
+    @property
+    def step(self):
+        return 0 if self.s is None else int(self.s["step"])
+
+    def bytes_per_bead(self):
+        return 8.0 * sum(np.asarray(v).size for v in self.s.values()) / self.n
+
+    def close(self):
+        pass
+
     def positions(self):
         return self.s["position"].copy()
 
@@ -69,6 +80,12 @@ class FakeEngine:
     def check_finite(self):
         if not np.all(np.isfinite(self.s["position"])):
             raise UnstableError("non-finite state")
+
+
+def test_the_fake_engine_has_the_engine_interface():
+    from dem_drum.dem.api import DemEngine
+
+    assert isinstance(FakeEngine(scene(), 3), DemEngine)
 
 
 def fake(cfg, n, arch, debug):

@@ -28,19 +28,16 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import DemDrumError, UnstableError
+from ..errors import DemDrumError
+from .api import (STATE_KEYS, check_inside, checked_exchange, checked_omegas, checked_state, left_tube_error,
+                  nonfinite_error, observables_of)
 from .backend import init_taichi, real_type
-from .timestep import choose_dt, contact_parameters
+from .model import force_model
+from .timestep import choose_dt
 
 __all__ = ["Engine", "STATE_KEYS"]
 
 log = logging.getLogger(__name__)
-
-#: keys of ``get_state()``; the first four are all ``set_state`` needs
-STATE_KEYS = ("position", "velocity", "angular_velocity", "radius",
-              "slot_bead", "force", "torque", "wall_history", "plug_history",
-              "nbr_count", "nbr_index", "nbr_history", "x_ref",
-              "rebuilds", "frame_angle", "rebuild_flag", "step", "last_omega_fluid", "dt")
 
 #: in debug mode a bead counts as having left the tube when |x_⊥| + r > R + DEBUG_TOL·r
 DEBUG_TOL = 0.2
@@ -70,11 +67,12 @@ class Engine:
         self.debug = bool(debug)
         init_taichi(arch, cfg.precision, debug=False)
         self.real = real_type(cfg.precision)
-        self.params = contact_parameters(cfg)
-        self.pair_contacts = bool(cfg.forces.contacts) and self.n >= 2
-        self.periodic = bool(cfg.tube.periodic)
+        self.model = force_model(cfg)
+        self.params = self.model.contact
+        self.pair_contacts = self.model.contacts and self.n >= 2
+        self.periodic = self.model.periodic
         # half neighbour list + atomic adds (not bit-reproducible); full list by default
-        self.half_list = self.pair_contacts and getattr(cfg.neighbor, "list", "full") == "half"
+        self.half_list = self.pair_contacts and cfg.neighbor.list == "half"
         self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
         self.step = 0
         self.last_omega_fluid = math.nan
@@ -118,6 +116,13 @@ class Engine:
         self.obs_overlap = ti.field(real)       # observables: largest overlap (atomic max) …
         self.obs_contacts = ti.field(ti.i32)    # … and contact count (integer atomic add)
         fb.place(self.rebuild_flag, self.bad_bead, self.nonfinite, self.bad_step, self.obs_overlap, self.obs_contacts)
+        #: the fluid seam (dem_drum/dem/api.py), compiled only for a fluid that is not rigid:
+        #: the fluid velocity beyond rigid rotation and the drag impulse, by original bead id
+        self.coupled = self.model.fluid_model != "rigid"
+        if self.coupled:
+            self.ufluid = ti.Vector.field(3, real)
+            self.jdrag = ti.Vector.field(3, ti.f64)
+            fb.dense(ti.i, n).place(self.ufluid, self.jdrag)
         self._tree = fb.finalize()
 
     def _setup_neighbors(self, radius: np.ndarray):
@@ -142,39 +147,41 @@ class Engine:
 
         from . import laws, terms
 
-        cfg, p = self.cfg, self.params
+        fm = self.model
+        p = fm.contact
         n, real = self.n, self.real
         pos, vel, angv, force, torque = self.pos, self.vel, self.angv, self.force, self.torque
         rad, hwall, hplug, orig = self.rad, self.hwall, self.hplug, self.orig
         obs_overlap, obs_contacts = self.obs_overlap, self.obs_contacts
         rebuild_flag, bad_bead, nonfinite = self.rebuild_flag, self.bad_bead, self.nonfinite
-        F = cfg.forces
         PAIRS = self.pair_contacts
         HALF = self.half_list
         CC_PER_PAIR = 2 if HALF else 1     # a listed contact counts for both beads
         PERIODIC = self.periodic
         HERTZ = p.model == "hertz"
-        DRAG, BRENNER = bool(F.drag), bool(F.drag and F.brenner)
-        GRAV, CB = bool(F.gravity), bool(F.centrifugal_buoyancy)
-        SN, AM = bool(F.drag and F.schiller_naumann), bool(F.added_mass)
+        DRAG, BRENNER = fm.drag, fm.brenner
+        GRAV, CB = fm.gravity, fm.centrifugal_buoyancy
+        SN, AM = fm.schiller_naumann, fm.added_mass
+        COUPLED = self.coupled
+        ufluid = self.ufluid if COUPLED else None
+        jdrag = self.jdrag if COUPLED else None
         DEBUG = self.debug
-        R = cfg.tube.radius
-        DELTA = cfg.tube.roughness
+        R = fm.tube_radius
+        DELTA = fm.roughness
         RC = R - DELTA                       # contact surface of the wall
-        L = cfg.tube.length
+        L = fm.tube_length
         HALF_L = 0.5 * L
-        RHO_P, RHO_F = cfg.bead.density, cfg.fluid.density
-        ETA, G = cfg.fluid.viscosity, cfg.gravity
-        CM = terms.ADDED_MASS_COEFFICIENT
+        RHO_P, RHO_F = fm.bead_density, fm.fluid_density
+        ETA, G = fm.viscosity, fm.gravity_acceleration
+        CM = fm.added_mass_coefficient
         KN, KT = p.kn, p.kt
         GN, GT, GNW, GTW = p.gamma_n, p.gamma_t, p.gamma_n_wall, p.gamma_t_wall
         MU, MUW = p.mu, p.mu_wall
         ES, GS, ZETA = p.e_star, p.g_star, p.zeta
-        # Hertz wall damping: ζ for the wall (same e) or √2·ζ as LAMMPS would give
-        ZETAW = ZETA * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
+        ZETAW = fm.zeta_wall                 # Hertz wall damping: ζ (same e) or √2·ζ as LAMMPS
         TOL = DEBUG_TOL
-        PRED = not getattr(cfg.contact, "half_step_damping", False)
-        WALL_SPRING = bool(getattr(cfg.contact, "wall_tangential_spring", True))
+        PRED = fm.predicted_damping
+        WALL_SPRING = fm.wall_tangential_spring
         vpred, wpred = self.vpred, self.wpred
         SER = n < SERIAL_BELOW
         MULTI = (not PAIRS) and n <= MULTISTEP_MAX
@@ -220,6 +227,18 @@ class Engine:
             return fn, fs, xn
 
         @ti.func
+        def boundary_law(n_, vw, ov, hist, v, w, vp, wp, r, m, h, upd):
+            """The contact of bead (v, ω, r, m) with a surface (normal n_ into the bead, moving at
+            vw, overlap ov, spring hist): the wall and the plugs share it (as nb_kernels'
+            ``_boundary_law``).  Returns the force, the torque and the new spring."""
+            vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
+            vtr_d = vtr
+            if ti.static(PRED):
+                vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
+            fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hist, m, r, GNW, GTW, MUW, ZETAW, h, upd, True)
+            return fn * n_ + fs, -r * n_.cross(fs), xn
+
+        @ti.func
         def wall_contact(i, x, v, w, vp, wp, r, m, omw, h, upd):
             """Cylinder wall (contact surface at R − δ, rotating with ω_wall) on bead i."""
             f = ti.Vector([0.0, 0.0, 0.0], dt=real)
@@ -230,16 +249,9 @@ class Engine:
                 n_ = ti.Vector([-x[0] / rho, -x[1] / rho, 0.0], dt=real)
                 s = RC / rho
                 vw = ti.Vector([-omw * x[1] * s, omw * x[0] * s, 0.0], dt=real)
-                vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
-                vtr_d = vtr
-                if ti.static(PRED):
-                    vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hwall[i], m, r, GNW, GTW, MUW, ZETAW, h, upd,
-                                                   True)
+                f, t, xn = boundary_law(n_, vw, ov, hwall[i], v, w, vp, wp, r, m, h, upd)
                 if upd:
                     hwall[i] = xn
-                f = fn * n_ + fs
-                t = -r * n_.cross(fs)
             elif upd:
                 hwall[i] = ti.Vector([0.0, 0.0, 0.0], dt=real)
             return f, t, ov
@@ -256,16 +268,9 @@ class Engine:
             if ov > 0.0:
                 n_ = ti.Vector([0.0, 0.0, sgn], dt=real)
                 vw = ti.Vector([-omw * x[1], omw * x[0], 0.0], dt=real)
-                vn, vtr = laws.contact_velocity(n_, v - vw, r * w)
-                vtr_d = vtr
-                if ti.static(PRED):
-                    vn, vtr_d = laws.contact_velocity(n_, vp - vw, r * wp)
-                fn, fs, xn = normal_and_tangential(ov, vn, vtr, vtr_d, n_, hplug[i, side], m, r, GNW, GTW, MUW, ZETAW,
-                                                   h, upd, True)
+                f, t, xn = boundary_law(n_, vw, ov, hplug[i, side], v, w, vp, wp, r, m, h, upd)
                 if upd:
                     hplug[i, side] = xn
-                f = fn * n_ + fs
-                t = -r * n_.cross(fs)
             elif upd:
                 hplug[i, side] = ti.Vector([0.0, 0.0, 0.0], dt=real)
             return f, t, ov
@@ -409,12 +414,18 @@ class Engine:
                 fb += terms.added_mass_force(x, vol, RHO_F, omf, alf, CM)
             if ti.static(DRAG):
                 vf = terms.fluid_velocity(x, omf)
+                if ti.static(COUPLED):
+                    vf += ufluid[orig[i]]
                 c, ome = c0, ome0
                 if ti.static(SN):
                     re = 2.0 * r * RHO_F * (v - vf).norm() / ETA
                     c = c0 * terms.schiller_naumann(re)
                     ome = terms.one_minus_exp(h2 * c / minert)
-                vel[i] = terms.exponential_kick_factor(v, vf, fb, c, ome)
+                vn = terms.exponential_kick_factor(v, vf, fb, c, ome)
+                vel[i] = vn
+                if ti.static(COUPLED):
+                    # the drag impulse of this half kick, m*(v(h2) − v(0)) − F h2 (api.py)
+                    jdrag[orig[i]] += ti.cast(minert * (vn - v) - fb * h2, ti.f64)
             else:
                 vel[i] = v + fb * (h2 / minert)
             angv[i] += torque[i] * (h2 / (0.4 * m * r * r))
@@ -692,7 +703,7 @@ class Engine:
             raise DemDrumError("the engine has no state yet: call set_state first")
 
     # ------------------------------------------------------------------ stepping
-    def advance(self, omega_wall, omega_fluid) -> None:
+    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> None:
         """Advance len(omega_wall) steps of ``self.dt``; ``omega_wall[s]``, ``omega_fluid[s]``
         [rad/s] are the tube's and the fluid's angular velocities during step s.
 
@@ -715,14 +726,28 @@ class Engine:
         forces); with drag, Strang splitting of the exactly integrated linear drag and the
         drift (second order).  The angular acceleration ω̇_f entering the added-mass term is
         (ω_f[s] − ω_f[s−1])/dt.  No host–device copies of bead data happen inside the loop;
-        per step the host reads one integer (the rebuild flag)."""
+        per step the host reads one integer (the rebuild flag).
+
+        The fluid seam (``fluid_velocity``, ``drag_impulse``: :mod:`dem_drum.dem.api`) is
+        compiled only when ``fluid.model`` is not ``rigid``; the two arrays are copied to and from
+        the device once per call."""
         import taichi as ti  # noqa: F401
 
         self._need_state()
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
+        u, j = checked_exchange(self.n, fluid_velocity, drag_impulse)
+        if not self.coupled and (u is not None or j is not None):
+            from ..config import ConfigError
+
+            raise ConfigError("fluid.model", "the Taichi engine compiles the fluid seam only for a fluid that is "
+                                             "not rigid: fluid_velocity/drag_impulse need fluid.model other than rigid")
         self._ensure_kernels()
+        if self.coupled:
+            ua = np.zeros((self.n, 3)) if u is None else u
+            self.ufluid.from_numpy(ua.astype(np.float32 if self.cfg.precision == "f32" else np.float64))
+            self.jdrag.fill(0.0)
         dt = self.dt
         h2 = 0.5 * dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
@@ -738,6 +763,8 @@ class Engine:
         else:
             self._advance_loop(ow, of, alpha)
         self.last_omega_fluid = float(of[-1])
+        if self.coupled and j is not None:
+            j += self.jdrag.to_numpy()
         self.check_finite()
 
     def _advance_loop(self, ow, of, alpha):
@@ -832,99 +859,3 @@ class Engine:
             self._tree.destroy()
         except Exception:  # pragma: no cover
             pass
-
-
-def checked_state(state: dict, n: int):
-    """The four public arrays of a state as float64 (``position``, ``velocity``,
-    ``angular_velocity`` (n,3), ``radius`` (n,)), whether it is a full state (has ``slot_bead``)
-    and its slot → bead map; a one-line DemDrumError for a missing key, a wrong shape, a
-    non-finite value, a non-positive radius or a slot map that is not a permutation.  (Both
-    engines' ``set_state``.)"""
-    arrs = {}
-    for key, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("angular_velocity", (n, 3)), ("radius", (n,))):
-        if key not in state:
-            raise DemDrumError(f"set_state: missing '{key}'")
-        a = np.asarray(state[key], dtype=np.float64)
-        if a.shape != shape:
-            raise DemDrumError(f"set_state: '{key}' has shape {a.shape}, expected {shape}")
-        if not np.all(np.isfinite(a)):
-            raise DemDrumError(f"set_state: '{key}' has non-finite values")
-        arrs[key] = a
-    if np.any(arrs["radius"] <= 0):
-        raise DemDrumError("set_state: radii must be positive")
-    full = "slot_bead" in state
-    slot = np.asarray(state["slot_bead"], dtype=np.int64) if full else np.arange(n)
-    if full and (slot.shape != (n,) or not np.array_equal(np.sort(slot), np.arange(n))):
-        raise DemDrumError("set_state: 'slot_bead' is not a permutation of the beads")
-    return arrs, full, slot
-
-
-def checked_omegas(omega_wall, omega_fluid):
-    """The per-step angular velocities of ``advance`` as contiguous float64 arrays; a one-line
-    DemDrumError when their lengths differ or a value is not finite.  (Both engines.)"""
-    ow = np.ascontiguousarray(omega_wall, dtype=np.float64).reshape(-1)
-    of = np.ascontiguousarray(omega_fluid, dtype=np.float64).reshape(-1)
-    if ow.shape != of.shape:
-        raise DemDrumError(f"advance: omega_wall and omega_fluid differ in length ({ow.size} vs {of.size})")
-    if not (np.all(np.isfinite(ow)) and np.all(np.isfinite(of))):
-        raise DemDrumError("advance: non-finite angular velocity")
-    return ow, of
-
-
-def left_tube_error(bead: int, step: int, x) -> UnstableError:
-    """Debug mode: bead ``bead`` is outside the tube after ``step``."""
-    return UnstableError(
-        f"bead {bead} left the tube at step {step} (x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): "
-        f"reduce time.dt or raise contact.stiffness")
-
-
-def nonfinite_error(bead: int, step: int) -> UnstableError:
-    return UnstableError(
-        f"non-finite state of bead {bead} at step {step}: the integration blew up; "
-        f"use time.dt: auto (or a smaller dt) and check contact.stiffness / the initial overlaps")
-
-
-def observables_of(cfg, x, v, w, r, max_overlap: float, contact_count: int) -> dict:
-    """``observables()`` from slot-order arrays [SI] and the engine's overlap/contact reduction:
-    kinetic_energy (translational + rotational, I = 2/5 m r²), translational_energy,
-    max_overlap, contact_count, wall_contact_count, mean_wall_gap ⟨R − |x_⊥| − r⟩."""
-    m = cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
-    et = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
-    er = 0.5 * float(np.sum(0.4 * m * r * r * np.sum(w * w, axis=1)))
-    rho = np.hypot(x[:, 0], x[:, 1])
-    gap = cfg.tube.radius - rho - r
-    wall_touch = int(np.count_nonzero(r + rho - (cfg.tube.radius - cfg.tube.roughness) > 0))
-    return {
-        "kinetic_energy": et + er,
-        "translational_energy": et,
-        "max_overlap": max_overlap,
-        "contact_count": contact_count,
-        "wall_contact_count": wall_touch,
-        "mean_wall_gap": float(gap.mean()),
-    }
-
-
-def check_inside(cfg, x, r, full: bool = False) -> None:
-    """Refuse beads outside the tube: a starting state must lie within the wall
-    (|x_⊥| + r ≤ R); a full state (a checkpoint) may hold the soft overlaps of a running
-    contact, so there only a bead whose overlap with the wall exceeds its radius (centre
-    beyond R) is refused.  Beyond an end plug: the centre outside [0, L]."""
-    R, L = cfg.tube.radius, cfg.tube.length
-    rho = np.hypot(x[:, 0], x[:, 1])
-    bad = np.nonzero((rho > R) if full else (rho + r > R + 1e-12))[0]
-    if bad.size:
-        what = "|x_perp|" if full else "|x_perp| + r"
-        val = rho[bad[0]] + (0.0 if full else r[bad[0]])
-        raise DemDrumError(f"set_state: bead {int(bad[0])} lies outside the tube wall ({what} = "
-                           f"{val:.6g} m > R = {R:.6g} m)")
-    if not cfg.tube.periodic:
-        bad = np.nonzero((x[:, 2] < 0) | (x[:, 2] > L))[0]
-        if bad.size:
-            raise DemDrumError(f"set_state: bead {int(bad[0])} lies beyond an end plug (z = {x[bad[0], 2]:.6g} m, L = {L:.6g} m)")
-    else:
-        # periodic axis: the same physical state, wrapped into [0, L)
-        out = (x[:, 2] < 0) | (x[:, 2] >= L)
-        if np.any(out):
-            z = np.mod(x[out, 2], L)
-            z[z >= L] = 0.0
-            x[out, 2] = z

@@ -31,6 +31,11 @@ What differs is the design of the loops, chosen for a CPU:
 
 Parameter vector ``P`` (float64) and flag vector ``FL`` (int64): the ``P_*`` and ``F_*`` indices
 below, filled by ``NumbaEngine._parameters`` (the C file repeats them as enums).
+
+The fluid seam (:mod:`dem_drum.dem.api`): ``UF`` (N, 3) is the fluid's velocity beyond the
+rigid rotation ω_f ẑ × x at each bead, read only when ``FL[F_UF]``; ``JD`` (N, 3) receives each
+bead's drag impulse, only when ``FL[F_JD]``; both are indexed by the bead's original id
+``orig[i]`` (so that a re-sort inside an ``advance`` call needs no permutation of them).
 """
 
 from __future__ import annotations
@@ -61,8 +66,8 @@ HERTZ_DAMPING_FACTOR = 2.0 * math.sqrt(5.0 / 6.0)
 N_P = 24
 # indices into FL
 (F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING,
- F_PAIRS, F_DEBUG, F_CROWS) = range(13)
-N_FL = 13
+ F_PAIRS, F_DEBUG, F_CROWS, F_UF, F_JD) = range(15)
+N_FL = 15
 
 # status codes of run_steps
 OK, NEED_GROW, LEFT_TUBE = 0, 1, 2
@@ -407,9 +412,12 @@ def drag_setup(i, x, r, h2, P, FL):
 
 
 @nb.njit(inline="always", **_JIT)
-def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL):
+def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL, UF, JD, o):
     """Half kick over h2 (engine.kick): drag integrated exactly (terms.exponential_kick),
-    gravity less buoyancy (eq. 4), centrifugal buoyancy (eq. 8), added mass; spin explicit."""
+    gravity less buoyancy (eq. 4), centrifugal buoyancy (eq. 8), added mass; spin explicit.
+    The fluid velocity is ω_f ẑ × x [+ UF[o] when FL[F_UF]]; with FL[F_JD] the drag impulse of
+    this half kick, m*(v(h2) − v(0)) − F h2 (the exact solution's ∫c(v_f − v)dt), is added to
+    JD[o] (o: the bead's original id)."""
     RHOP, RHOF = P[P_RHOP], P[P_RHOF]
     vol = bead_volume(r)
     m = RHOP * vol
@@ -434,16 +442,28 @@ def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL):
     if FL[F_DRAG]:
         vf0 = -omf * x1
         vf1 = omf * x0
+        vf2 = 0.0
+        if FL[F_UF]:
+            vf0 += UF[o, 0]
+            vf1 += UF[o, 1]
+            vf2 = UF[o, 2]
         c, ome = c0, ome0
         if FL[F_SN]:
-            u0, u1 = v0 - vf0, v1 - vf1
-            re = 2.0 * r * RHOF * math.sqrt(u0 * u0 + u1 * u1 + v2 * v2) / P[P_ETA]
+            u0, u1, u2 = v0 - vf0, v1 - vf1, v2 - vf2
+            re = 2.0 * r * RHOF * math.sqrt(u0 * u0 + u1 * u1 + u2 * u2) / P[P_ETA]
             c = c0 * (1.0 + 0.15 * re ** 0.687)
             ome = one_minus_exp(h2 * c / minert)
         ic = 1.0 / c                     # one division for the three components
-        v[i, 0] = v0 + ((vf0 + fb0 * ic) - v0) * ome
-        v[i, 1] = v1 + ((vf1 + fb1 * ic) - v1) * ome
-        v[i, 2] = v2 + ((0.0 + fb2 * ic) - v2) * ome
+        n0 = v0 + ((vf0 + fb0 * ic) - v0) * ome
+        n1 = v1 + ((vf1 + fb1 * ic) - v1) * ome
+        n2 = v2 + ((vf2 + fb2 * ic) - v2) * ome
+        v[i, 0] = n0
+        v[i, 1] = n1
+        v[i, 2] = n2
+        if FL[F_JD]:
+            JD[o, 0] += minert * (n0 - v0) - fb0 * h2
+            JD[o, 1] += minert * (n1 - v1) - fb1 * h2
+            JD[o, 2] += minert * (n2 - v2) - fb2 * h2
     else:
         q = h2 / minert
         v[i, 0] = v0 + fb0 * q
@@ -508,7 +528,7 @@ def drag_all(x, rad, h2, P, FL, DR):
 
 @nb.njit(**_FAST)
 def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-               P, FL, DR):
+               P, FL, DR, orig, UF, JD):
     """``drag_all`` (into the scratch DR, (2, N): when ``fresh``, and at every step with Brenner's
     factor, the only term by which the drag factors depend on the position), then the kicks and
     drift (C when FL[F_CROWS], else ``kick_drift_beads``); returns the skin-test counts."""
@@ -516,16 +536,16 @@ def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, 
         drag_all(x, rad, h2, P, FL, DR)
     if FL[F_CROWS]:
         m1, m2 = kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
-                              cth, sth, P, FL, DR)
+                              cth, sth, P, FL, DR, orig, UF, JD)
         if m1 >= 0:
             return m1, m2
     return kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
-                            cth, sth, P, FL, DR)
+                            cth, sth, P, FL, DR, orig, UF, JD)
 
 
 @nb.njit(parallel=True, **_FAST)
 def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-                 P, FL, DR):
+                 P, FL, DR, orig, UF, JD):
     """``kick_drift_beads`` by the C function, blocks of KICK_BLOCK beads in parallel; returns
     (−1, −1) when the C function declines (Schiller–Naumann drag) and nothing was changed."""
     n = x.shape[0]
@@ -538,7 +558,8 @@ def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, om
         st[b] = c_kick_drift(b0, b1, 1 if two_kicks else 0, x.ctypes.data, v.ctypes.data, w.ctypes.data,
                              vp.ctypes.data, wp.ctypes.data, rad.ctypes.data, force.ctypes.data, torque.ctypes.data,
                              xref.ctypes.data, DR.ctypes.data, n, h2, h, omf0, alf0, omf, alf, cth, sth,
-                             P.ctypes.data, FL.ctypes.data, M[b:].ctypes.data)
+                             P.ctypes.data, FL.ctypes.data, M[b:].ctypes.data, orig.ctypes.data, UF.ctypes.data,
+                             JD.ctypes.data)
     m1 = 0
     m2 = 0
     for b in range(nblk):
@@ -551,7 +572,7 @@ def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, om
 
 @nb.njit(parallel=True, **_FAST)
 def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-                     P, FL, DR):
+                     P, FL, DR, orig, UF, JD):
     """Per bead: [second half kick of the previous step (``two_kicks``)] + half kick + predicted
     dashpot velocities + zeroed contact forces + drift + skin test.  Returns (#beads moved > skin/2 in the lab frame,
     in the turning frame)."""
@@ -564,10 +585,10 @@ def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h
         w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
         c, ome = DR[0, i], DR[1, i]      # drag_setup at this x (both half kicks are at x_{n+1})
         if two_kicks:
-            kick(i, x, v, w, force, torque, r, h2, omf0, alf0, c, ome, P, FL)
+            kick(i, x, v, w, force, torque, r, h2, omf0, alf0, c, ome, P, FL, UF, JD, orig[i])
             v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
             w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
-        kick(i, x, v, w, force, torque, r, h2, omf, alf, c, ome, P, FL)
+        kick(i, x, v, w, force, torque, r, h2, omf, alf, c, ome, P, FL, UF, JD, orig[i])
         if FL[F_PRED]:
             vp[i, 0] = np.float32(2.0 * v[i, 0] - v0)
             vp[i, 1] = np.float32(2.0 * v[i, 1] - v1)
@@ -589,10 +610,10 @@ def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h
 
 
 @nb.njit(parallel=True, **_FAST)
-def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL):
+def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL, orig, UF, JD):
     for i in nb.prange(x.shape[0]):
         c, ome = drag_setup(i, x, rad[i], h2, P, FL)
-        kick(i, x, v, w, force, torque, rad[i], h2, omf, alf, c, ome, P, FL)
+        kick(i, x, v, w, force, torque, rad[i], h2, omf, alf, c, ome, P, FL, UF, JD, orig[i])
 
 
 @nb.njit(**_JIT)
@@ -872,7 +893,7 @@ def rebuild_fill(x, rad, orig, xref, nbr, ncnt, hist, cell_of, cell_start, cell_
 @nb.njit(**_JIT)
 def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
               x, v, w, vp, wp, rad, orig, force, torque, hwall, hplug, xref, nbr, ncnt, hist,
-              cell_of, cell_start, cell_beads, GI, GF, P, FL):
+              cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD):
     """Steps ``start`` … len(ow) − 1 of an ``advance`` call (engine.Engine.advance documents the
     order of one step), all in compiled code.  ``phase`` = 1: step ``start`` was already drifted
     and rebuilt (a resumed row growth), go on with its forces.  FA[0] is the wall angle since the
@@ -895,10 +916,10 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
                 m1, m2 = kick_drift(False, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR)
+                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, orig, UF, JD)
             else:
                 m1, m2 = kick_drift(True, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR)
+                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, orig, UF, JD)
             dr_ready = True
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
@@ -928,5 +949,5 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
         forces_all(bounds, IS[S_NCHUNK], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                    ow[s], dt, True, False, P, FL)
         IS[S_STEP] += 1
-    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL)
+    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, orig, UF, JD)
     return OK, nsteps, e0, e1, e2

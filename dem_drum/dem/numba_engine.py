@@ -35,8 +35,10 @@ import numpy as np
 from ..errors import DemDrumError
 from . import nb_kernels as K
 from .ckernel import file_lock, load_rows
-from .engine import check_inside, checked_omegas, checked_state, left_tube_error, nonfinite_error, observables_of
-from .timestep import choose_dt, contact_parameters
+from .api import (check_inside, checked_exchange, checked_omegas, checked_state, left_tube_error, nonfinite_error,
+                  observables_of)
+from .model import force_model
+from .timestep import choose_dt
 
 __all__ = ["NumbaEngine", "LIST_LAYOUT"]
 
@@ -151,9 +153,10 @@ class NumbaEngine:
         self.cfg = cfg
         self.n = int(n_beads)
         self.debug = bool(debug)
-        self.params = contact_parameters(cfg)
-        self.pair_contacts = bool(cfg.forces.contacts) and self.n >= 2
-        self.periodic = bool(cfg.tube.periodic)
+        self.model = force_model(cfg)
+        self.params = self.model.contact
+        self.pair_contacts = self.model.contacts and self.n >= 2
+        self.periodic = self.model.periodic
         self.dt = choose_dt(cfg, np.full(self.n, self._cfg_r_min()))
         self.skin = cfg.neighbor.skin * 2.0 * cfg.bead.radius
         self.last_omega_fluid = math.nan
@@ -187,6 +190,8 @@ class NumbaEngine:
         #: "c": the contact rows run in csrc/contact_rows.c (SIMD); "numba": in nb_kernels._row
         self.rows_kind = load_rows()
         self._P, self._FL = self._parameters()
+        self._UF0 = np.zeros((1, 3))    # the fluid seam's arrays when no coupled fluid is given
+        self._JD0 = np.zeros((1, 3))
         self.vlist = _ListInfo(self) if self.pair_contacts else None
         if _compile:
             compile_kernels()
@@ -223,34 +228,34 @@ class NumbaEngine:
         log.info("neighbour list resized from %d to %d slots per bead", old_n.shape[1], cap)
 
     def _parameters(self):
-        cfg, p = self.cfg, self.params
-        F = cfg.forces
+        """The kernels' parameter and flag vectors, from the scene's :class:`ForceModel`."""
+        fm = self.model
+        p = fm.contact
         P = np.zeros(K.N_P)
         P[K.P_KN], P[K.P_KT] = p.kn, p.kt
         P[K.P_GN], P[K.P_GT], P[K.P_GNW], P[K.P_GTW] = p.gamma_n, p.gamma_t, p.gamma_n_wall, p.gamma_t_wall
         P[K.P_MU], P[K.P_MUW], P[K.P_ZETA] = p.mu, p.mu_wall, p.zeta
-        P[K.P_ZETAW] = p.zeta * (math.sqrt(2.0) if getattr(cfg.contact, "lammps_wall_damping", False) else 1.0)
+        P[K.P_ZETAW] = fm.zeta_wall
         P[K.P_ES], P[K.P_GS] = p.e_star, p.g_star
-        P[K.P_R], P[K.P_DELTA] = cfg.tube.radius, cfg.tube.roughness
-        P[K.P_RC], P[K.P_L] = cfg.tube.radius - cfg.tube.roughness, cfg.tube.length
-        P[K.P_RHOP], P[K.P_RHOF] = cfg.bead.density, cfg.fluid.density
-        P[K.P_ETA], P[K.P_G] = cfg.fluid.viscosity, cfg.gravity
-        from .terms import ADDED_MASS_COEFFICIENT
-        P[K.P_CM] = ADDED_MASS_COEFFICIENT
+        P[K.P_R], P[K.P_DELTA] = fm.tube_radius, fm.roughness
+        P[K.P_RC], P[K.P_L] = fm.tube_radius - fm.roughness, fm.tube_length
+        P[K.P_RHOP], P[K.P_RHOF] = fm.bead_density, fm.fluid_density
+        P[K.P_ETA], P[K.P_G] = fm.viscosity, fm.gravity_acceleration
+        P[K.P_CM] = fm.added_mass_coefficient
         P[K.P_HALFSKIN2] = (0.5 * self.skin) ** 2
         P[K.P_TOL] = DEBUG_TOL
         P[K.P_SKIN] = self.skin
         FL = np.zeros(K.N_FL, np.int64)
-        FL[K.F_PERIODIC] = self.periodic
+        FL[K.F_PERIODIC] = fm.periodic
         FL[K.F_HERTZ] = p.model == "hertz"
-        FL[K.F_DRAG] = bool(F.drag)
-        FL[K.F_BRENNER] = bool(F.drag and F.brenner)
-        FL[K.F_GRAV] = bool(F.gravity)
-        FL[K.F_CB] = bool(F.centrifugal_buoyancy)
-        FL[K.F_SN] = bool(F.drag and F.schiller_naumann)
-        FL[K.F_AM] = bool(F.added_mass)
-        FL[K.F_PRED] = not getattr(cfg.contact, "half_step_damping", False)
-        FL[K.F_WALLSPRING] = bool(getattr(cfg.contact, "wall_tangential_spring", True))
+        FL[K.F_DRAG] = fm.drag
+        FL[K.F_BRENNER] = fm.brenner
+        FL[K.F_GRAV] = fm.gravity
+        FL[K.F_CB] = fm.centrifugal_buoyancy
+        FL[K.F_SN] = fm.schiller_naumann
+        FL[K.F_AM] = fm.added_mass
+        FL[K.F_PRED] = fm.predicted_damping
+        FL[K.F_WALLSPRING] = fm.wall_tangential_spring
         FL[K.F_PAIRS] = self.pair_contacts
         FL[K.F_DEBUG] = self.debug
         FL[K.F_CROWS] = self.rows_kind == "c"
@@ -449,13 +454,27 @@ class NumbaEngine:
             raise DemDrumError("the engine has no state yet: call set_state first")
 
     # ------------------------------------------------------------------ stepping
-    def advance(self, omega_wall, omega_fluid) -> None:
+    def _exchange(self, fluid_velocity, drag_impulse):
+        """The fluid seam's arrays for the kernels (:mod:`dem_drum.dem.api`), and its flags set."""
+        u, j = checked_exchange(self.n, fluid_velocity, drag_impulse)
+        self._FL[K.F_UF] = u is not None
+        self._FL[K.F_JD] = j is not None
+        return (self._UF0 if u is None else u), (self._JD0 if j is None else j)
+
+    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> None:
         """Advance len(omega_wall) steps of ``self.dt`` (the order of one step:
-        :meth:`dem_drum.dem.engine.Engine.advance`)."""
+        :meth:`dem_drum.dem.engine.Engine.advance`; the fluid seam: :mod:`dem_drum.dem.api`)."""
         self._need_state()
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
+        UF, JD = self._exchange(fluid_velocity, drag_impulse)
+        try:
+            self._advance(ow, of, UF, JD)
+        finally:
+            self._FL[K.F_UF] = self._FL[K.F_JD] = 0
+
+    def _advance(self, ow, of, UF, JD) -> None:
         dt = self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         alpha = np.diff(np.concatenate(([prev], of))) / dt
@@ -463,7 +482,7 @@ class NumbaEngine:
         while True:
             status, s, ostart, opart, oxi = K.run_steps(
                 start, phase, ow, of, alpha, dt, self._FA, self._IS, self._bounds, *self._arrays(),
-                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL)
+                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL, UF, JD)
             if status == K.OK:
                 break
             if status == K.NEED_GROW:
@@ -475,18 +494,25 @@ class NumbaEngine:
         self.last_omega_fluid = float(of[-1])
         self.check_finite()
 
-    def advance_profiled(self, omega_wall, omega_fluid) -> dict:
+    def advance_profiled(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> dict:
         """:meth:`advance` step by step from Python, timing each phase: the same kernels in
         the same order (bit-identical results, tested), plus a few µs of Python per call.
         Returns seconds per phase: ``kick_drift`` (kicks, drag, body forces, drift, skin test),
         ``neighbour_rebuild`` (springs, cells, re-sort, rows), ``contacts`` (pairs, wall,
         plugs: both colours), ``final_kick``, and ``steps``, ``rebuilds``."""
-        import time
-
         self._need_state()
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             raise DemDrumError("advance_profiled: no steps")
+        UF, JD = self._exchange(fluid_velocity, drag_impulse)
+        try:
+            return self._advance_profiled(ow, of, UF, JD)
+        finally:
+            self._FL[K.F_UF] = self._FL[K.F_JD] = 0
+
+    def _advance_profiled(self, ow, of, UF, JD) -> dict:
+        import time
+
         dt, h2 = self.dt, 0.5 * self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         al = np.diff(np.concatenate(([prev], of))) / dt
@@ -502,7 +528,7 @@ class NumbaEngine:
             two = s > 0
             m1, m2 = K.kick_drift(two, s == 0, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
-                                  of[s], al[s], cth, sth, self._P, self._FL, DR)
+                                  of[s], al[s], cth, sth, self._P, self._FL, DR, self.orig, UF, JD)
             t1 = clock()
             t["kick_drift"] += t1 - t0
             if self.debug:
@@ -524,7 +550,8 @@ class NumbaEngine:
             t["contacts"] += clock() - t2
             IS[K.S_STEP] += 1
         t3 = clock()
-        K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL)
+        K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL,
+                     self.orig, UF, JD)
         t["final_kick"] = clock() - t3
         self.last_omega_fluid = float(of[-1])
         self.check_finite()
