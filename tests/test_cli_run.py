@@ -113,7 +113,7 @@ def test_shipped_configs_load_and_fit():
     counts = {}
     for name in ("quickstart", "breu2003_full", "periodic_section", "limit_single_bead"):
         cfg = load_config(CONFIGS / f"{name}.yaml")
-        RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+        RotationSchedule.from_config(cfg.rotation)
         counts[name] = bead_count(cfg)
     assert counts["limit_single_bead"] == 1
     assert 1000 <= counts["quickstart"] <= 10000

@@ -13,9 +13,15 @@ from dem_drum.dem.schedule import (RotationSchedule, ekman_spinup_time, ramp_tim
 TWO_PI = 2 * math.pi
 
 
-def sched(rotation, spinup=0.0):
-    cfg = config_from_dict({"rotation": rotation, "fluid": {"spinup_time": spinup}})
-    return RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+def sched(rotation):
+    return RotationSchedule.from_config(config_from_dict({"rotation": rotation}).rotation)
+
+
+def rigid(rotation, spinup=0.0):
+    """The rigid-rotation fluid (dem_drum.fluid.rigid) on that schedule, spin-up time τ."""
+    from dem_drum.fluid.rigid import RigidRotation
+
+    return RigidRotation.from_config(config_from_dict({"rotation": rotation, "fluid": {"spinup_time": spinup}}))
 
 
 def test_constant():
@@ -96,15 +102,17 @@ def test_vectorised_shapes():
 
 
 def test_rigid_fluid_follows_wall():
-    s = sched({"kind": "quench", "frequency": 4.0, "final_frequency": 3.5, "quench_time": 0.5})
+    fl = rigid({"kind": "quench", "frequency": 4.0, "final_frequency": 3.5, "quench_time": 0.5})
+    s = fl.schedule
     t = np.linspace(0, 1, 1001)
-    assert np.array_equal(s.omega_fluid(t), s.omega(t))
+    assert np.array_equal(fl.omega(t), s.omega(t))
 
 
 def test_spinup_relaxation_exact_against_ode():
     tau = 0.2
-    s = sched({"kind": "steps", "steps": [[4.0, 0.3], [3.0, 0.5], [3.6, 0.4]],
-               "max_angular_acceleration": 50.0}, spinup=tau)
+    fl = rigid({"kind": "steps", "steps": [[4.0, 0.3], [3.0, 0.5], [3.6, 0.4]],
+                "max_angular_acceleration": 50.0}, spinup=tau)
+    s = fl.schedule
     # reference: RK4 of dω_f/dt = (ω_w − ω_f)/τ with a fine step
     h = 5e-5
     t = 0.0
@@ -116,23 +124,26 @@ def test_spinup_relaxation_exact_against_ode():
         wf += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         t += h
         ts.append(t); ref.append(wf)
-    got = s.omega_fluid(np.array(ts))
+    got = fl.omega(np.array(ts))
     assert np.max(np.abs(got - np.array(ref))) < 1e-6 * TWO_PI * 4.0
     # lags the wall after a down-step (fluid faster than wall), relaxes over several tau
-    assert s.omega_fluid(0.35) > s.omega(0.35)
-    assert s.omega_fluid(0.79) - s.omega(0.79) == pytest.approx(
-        (s.omega_fluid(0.3 + TWO_PI / 50.0) - s.omega(0.3 + TWO_PI / 50.0)) *
+    assert fl.omega(0.35) > s.omega(0.35)
+    assert fl.omega(0.79) - s.omega(0.79) == pytest.approx(
+        (fl.omega(0.3 + TWO_PI / 50.0) - s.omega(0.3 + TWO_PI / 50.0)) *
         math.exp(-(0.79 - 0.3 - TWO_PI / 50.0) / tau), rel=1e-9)
 
 
 def test_step_arrays_midpoint_and_chunk_independent():
-    s = sched({"kind": "quench", "frequency": 4.0, "final_frequency": 3.5, "quench_time": 0.001}, spinup=0.05)
+    fl = rigid({"kind": "quench", "frequency": 4.0, "final_frequency": 3.5, "quench_time": 0.001}, spinup=0.05)
+    s = fl.schedule
     dt = 1e-5
-    ww, wf = s.step_arrays(0, 1000, dt)
+    ww, wf = fl.step_arrays(0, 1000, dt)
     assert ww.dtype == np.float64 and ww.shape == (1000,) and wf.shape == (1000,)
     assert ww[7] == s.omega(7.5 * dt)
-    a1, b1 = s.step_arrays(0, 400, dt)
-    a2, b2 = s.step_arrays(400, 600, dt)
+    a1, b1 = fl.step_arrays(0, 400, dt)
+    a2, b2 = fl.step_arrays(400, 600, dt)
+    assert np.array_equal(ww, s.step_omegas(0, 1000, dt))
+    assert wf[7] == fl.omega(7.5 * dt) and wf[-1] != ww[-1]
     assert np.array_equal(np.concatenate([a1, a2]), ww)
     assert np.array_equal(np.concatenate([b1, b2]), wf)
 
@@ -141,3 +152,12 @@ def test_spinup_time_figures():
     nu = 1.0016e-3 / 998.2
     assert viscous_spinup_time(0.011865, nu) == pytest.approx(9.56, abs=0.01)
     assert ekman_spinup_time(0.4, nu, TWO_PI * 3.6) == pytest.approx(42.0, abs=0.1)
+
+
+def test_wall_angle_is_the_integral_of_omega():
+    s = sched({"kind": "steps", "steps": [[4.0, 0.3], [3.0, 0.5], [3.6, 0.4]], "max_angular_acceleration": 50.0})
+    t = np.linspace(0.0, 1.6, 16001)
+    w = s.omega(t)
+    trap = np.concatenate(([0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))))
+    assert np.max(np.abs(s.angle(t) - trap)) < 1e-6      # trapezoid: exact but at the 4 kinks (h² Δα/8 each)
+    assert s.angle(0.0) == 0.0 and s.angle(0.2) == pytest.approx(TWO_PI * 4.0 * 0.2, rel=1e-14)

@@ -112,7 +112,7 @@ def _bench(args) -> int:
     from ..cli import load_from_args
     from ..config import ConfigError
     from ..dem.initial import initial_state
-    from ..dem.schedule import RotationSchedule
+    from ..fluid.rigid import RigidRotation
 
     if args.steps < 1:
         raise ConfigError("--steps", f"must be at least 1, got {args.steps}")
@@ -121,8 +121,8 @@ def _bench(args) -> int:
         raise ConfigError("--warmup", f"must be >= 0, got {warm}")
     cfg = load_from_args(args)
     try:
-        sched = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
-        state = initial_state(cfg, sched)
+        sched = RigidRotation.from_config(cfg)
+        state = initial_state(cfg, sched.schedule)
     except ConfigError as e:
         raise (e.with_source(args.config) if not e.source else e) from None
     n = len(state["radius"])

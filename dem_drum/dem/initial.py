@@ -511,7 +511,7 @@ def initial_state(cfg: Config, schedule=None) -> dict:
     if schedule is None:
         from .schedule import RotationSchedule
 
-        schedule = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+        schedule = RotationSchedule.from_config(cfg.rotation)
     w0 = 2.0 * math.pi * schedule.initial_frequency if ini.co_rotating else 0.0
     vel = np.zeros((n, 3))
     omg = np.zeros((n, 3))

@@ -44,6 +44,7 @@ from ..config import Config, config_from_dict, dump_config
 from ..errors import InputError
 from .initial import initial_state
 from .io import OutputWriter, axial_profile, checkpoint_path, config_path, read_checkpoint, write_checkpoint
+from ..fluid.rigid import RigidRotation
 from .schedule import RotationSchedule
 
 __all__ = ["run", "RESUME_MUTABLE", "chunk_length", "config_differences"]
@@ -132,7 +133,8 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
     ckpt = checkpoint_path(out)
     yml = config_path(out)
     factory = engine_factory or _default_engine
-    schedule = RotationSchedule.from_config(cfg.rotation, cfg.fluid.spinup_time)
+    schedule = RotationSchedule.from_config(cfg.rotation)
+    fluid = RigidRotation(schedule, cfg.fluid.spinup_time)
 
     if resume:
         if not out.exists():
@@ -197,7 +199,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         eng.check_finite()
         obs = eng.observables(omega_wall=float(schedule.omega(t)))
         prof = axial_profile(eng.positions()[:, 2], L, bins, periodic)
-        writer.append_row(t, k, schedule.frequency(t), prof, obs, schedule.omega_fluid(t) / (2 * math.pi))
+        writer.append_row(t, k, schedule.frequency(t), prof, obs, fluid.omega(t) / (2 * math.pi))
 
     def snapshot(k: int) -> None:
         st = eng.get_state()
@@ -227,8 +229,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
             log.info("stepping from step %d (Ctrl-C writes a checkpoint and stops)", k)
             while k < n_total:
                 k1 = min(nxt(k, n_out), nxt(k, n_snap), nxt(k, n_ckpt), nxt(k, chunk), n_total)
-                ww, wf = schedule.step_arrays(k, k1 - k, dt)
-                eng.advance(ww, wf)
+                fluid.advance(eng, k, k1 - k)
                 k = k1
                 wrote = False
                 if k % n_out == 0 or k == n_total:

@@ -1,4 +1,4 @@
-"""Rotation schedules f(t) of the tube and the fluid's angular velocity ω_f(t).
+"""Rotation schedules f(t) of the tube wall.
 
 The wall's angular velocity ω_w(t) = 2π f(t) is piecewise linear: plateaus joined by ramps
 whose slope is the motor's largest angular acceleration α_max (``rotation.max_angular_acceleration``;
@@ -16,29 +16,9 @@ Kinds (``rotation.kind``):
 * ``quench`` — f = ``rotation.frequency`` until ``rotation.quench_time``, then a ramp at α_max
   to ``rotation.final_frequency``, held from then on.
 
-The fluid (``fluid.spinup_time`` τ):
-
-* τ = 0 — rigid rotation with the tube at every instant, ω_f(t) = ω_w(t) (the seed's
-  assumption, exact only for steady rotation);
-* τ > 0 — the fluid's solid-body angular velocity relaxes towards the wall's,
-
-      dω_f/dt = (ω_w(t) − ω_f) / τ,     ω_f(0) = ω_w(0),
-
-  solved exactly on each linear piece ω_w = a + b (t − t₀):
-
-      ω_f(t) = ω_w(t) − bτ + (ω_f(t₀) − a + bτ) e^{−(t − t₀)/τ}.
-
-  This is a stated modelling assumption (a single relaxation time, the fluid staying in
-  solid-body rotation while it spins up).  For guidance: the viscous (diffusive) spin-up of an
-  infinitely long tube is governed by its slowest Bessel mode, τ_ν = R²/(j₁² ν) ≈ 9.6 s for the
-  seed's tube in water (j₁ = 3.8317, first zero of J₁).  In a closed container the end walls add
-  Ekman pumping, spin-up time τ_E ≈ (L/2)/√(νΩ) (Greenspan & Howard, J. Fluid Mech. 17, 385
-  (1963)); that is faster than viscous diffusion for a squat container, but for the seed's long
-  thin tube it is ≈ 42 s at 3.6 Hz (L/2 = 0.2 m), *slower* than the side wall's 9.6 s, so the
-  side wall dominates and τ ≈ 8–10 s is the relevant figure (both rates together:
-  1/(1/9.6 + 1/42) ≈ 7.8 s).  Either way it is many rotation periods: after a quench the bulk
-  fluid lags the wall for seconds.  (The fluid within a bead radius of the wall follows it much
-  sooner, in ~r²/ν ≈ 20 ms; a single τ cannot represent that boundary layer.)
+The fluid's motion is not part of the schedule: :class:`dem_drum.fluid.rigid.RigidRotation`
+(solid-body rotation following the wall or relaxing towards it) and the Navier–Stokes fluid take
+the wall's ω_w(t) from here.
 
 All functions of t are vectorised over numpy arrays; times are simulated seconds (SI).
 The per-step arrays for :meth:`Engine.advance` are sampled at the midpoint of each step,
@@ -91,19 +71,17 @@ class _Piece:
 
 
 class RotationSchedule:
-    """The wall's angular velocity ω_w(t) (piecewise linear) and the fluid's ω_f(t).
+    """The wall's angular velocity ω_w(t) (piecewise linear).
 
     Build it with :meth:`from_config`.  ``duration`` is the schedule's own length (the sum of
     the step durations for ``steps``; for ``quench`` the end of the ramp; ``None`` for
     ``constant``).  Beyond its last piece the last value is held.
     """
 
-    def __init__(self, pieces: list[_Piece], spinup_time: float = 0.0, duration: Optional[float] = None,
-                 kind: str = "custom"):
+    def __init__(self, pieces: list[_Piece], duration: Optional[float] = None, kind: str = "custom"):
         if not pieces:
             raise ValueError("a schedule needs at least one piece")
         self.kind = kind
-        self.spinup_time = float(spinup_time)
         self.duration = duration
         # a final open-ended plateau
         last = pieces[-1]
@@ -114,29 +92,22 @@ class RotationSchedule:
         self._t0 = np.array([p.t0 for p in self._pieces])
         self._w0 = np.array([p.w0 for p in self._pieces])
         self._slope = np.array([p.slope for p in self._pieces])
-        # fluid state at the start of each piece (exact solution of the relaxation ODE)
-        wf = [self._w0[0]]
-        tau = self.spinup_time
-        for i in range(len(self._pieces) - 1):
-            p = self._pieces[i]
-            h = p.t1 - p.t0
-            if tau > 0:
-                a, b = p.w0, p.slope
-                wf.append(a + b * h - b * tau + (wf[-1] - a + b * tau) * math.exp(-h / tau))
-            else:
-                wf.append(p.w0 + p.slope * h)
-        self._wf0 = np.array(wf)
+
+    @property
+    def pieces(self) -> tuple:
+        """The linear pieces ω = w0 + slope (t − t0) on [t0, t1) (the last one open-ended)."""
+        return self._pieces
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_config(cls, rotation, spinup_time: float = 0.0) -> "RotationSchedule":
-        """From a ``Rotation`` config section (and ``fluid.spinup_time``).  Raises ConfigError
-        for a step shorter than its ramp."""
+    def from_config(cls, rotation) -> "RotationSchedule":
+        """From a ``Rotation`` config section.  Raises ConfigError for a step shorter than its
+        ramp."""
         alpha = rotation.max_angular_acceleration
         kind = rotation.kind
         if kind == "constant":
             w = TWO_PI * rotation.frequency
-            return cls([_Piece(0.0, math.inf, w, 0.0)], spinup_time, None, kind)
+            return cls([_Piece(0.0, math.inf, w, 0.0)], None, kind)
         if kind == "quench":
             w0 = TWO_PI * rotation.frequency
             w1 = TWO_PI * rotation.final_frequency
@@ -148,7 +119,7 @@ class RotationSchedule:
             if tr > 0:
                 pieces.append(_Piece(tq, tq + tr, w0, math.copysign(alpha, w1 - w0)))
             pieces.append(_Piece(tq + tr, math.inf, w1, 0.0))
-            return cls(pieces, spinup_time, tq + tr, kind)
+            return cls(pieces, tq + tr, kind)
         if kind == "steps":
             pieces = []
             t = 0.0
@@ -166,7 +137,7 @@ class RotationSchedule:
                     pieces.append(_Piece(t + tr, t + d, w, 0.0))
                 t += d
                 w_prev = w
-            return cls(pieces, spinup_time, t, kind)
+            return cls(pieces, t, kind)
         raise ConfigError("rotation.kind", f"unknown rotation kind {kind!r}")  # pragma: no cover
 
     # ------------------------------------------------------------------ evaluation
@@ -180,6 +151,20 @@ class RotationSchedule:
         out = self._w0[i] + self._slope[i] * (ta - self._t0[i])
         return out if out.ndim else float(out)
 
+    def angle(self, t):
+        """The wall's angle φ(t) = ∫₀ᵗ ω_w dt' [rad] (exact for the linear pieces); vectorised."""
+        if not hasattr(self, "_phi0"):
+            phi = [0.0]
+            for p in self._pieces[:-1]:
+                h = p.t1 - p.t0
+                phi.append(phi[-1] + p.w0 * h + 0.5 * p.slope * h * h)
+            self._phi0 = np.array(phi)
+        ta = np.asarray(t, dtype=np.float64)
+        i = self._index(ta)
+        s = ta - self._t0[i]
+        out = self._phi0[i] + self._w0[i] * s + 0.5 * self._slope[i] * s * s
+        return out if out.ndim else float(out)
+
     def frequency(self, t):
         """Tube rotation frequency f(t) [Hz]; vectorised."""
         w = self.omega(t)
@@ -191,34 +176,16 @@ class RotationSchedule:
         out = self._slope[self._index(ta)]
         return out if out.ndim else float(out)
 
-    def omega_fluid(self, t):
-        """Fluid angular velocity ω_f(t) [rad/s]: ω_w(t) for rigid rotation (τ = 0), else the
-        exact solution of dω_f/dt = (ω_w − ω_f)/τ with ω_f(0) = ω_w(0); vectorised."""
-        tau = self.spinup_time
-        if tau <= 0:
-            return self.omega(t)
-        ta = np.asarray(t, dtype=np.float64)
-        i = self._index(ta)
-        s = ta - self._t0[i]
-        a, b = self._w0[i], self._slope[i]
-        out = a + b * s - b * tau + (self._wf0[i] - a + b * tau) * np.exp(-s / tau)
-        return out if out.ndim else float(out)
-
     def step_times(self, step0: int, nsteps: int, dt: float) -> np.ndarray:
         """Midpoints t = (k + ½) dt of steps k = step0 … step0 + nsteps − 1 [s]."""
         k = np.arange(step0, step0 + nsteps, dtype=np.float64)
         return (k + 0.5) * dt
 
-    def step_arrays(self, step0: int, nsteps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per-step (ω_wall, ω_fluid) float64 arrays for ``Engine.advance`` over steps
-        step0 … step0 + nsteps − 1, sampled at each step's midpoint.  Times are computed from
-        the step number (t = (k + ½) dt), never accumulated, so a chunked or resumed run gets
-        exactly the same values as an uninterrupted one."""
-        t = self.step_times(step0, nsteps, dt)
-        wf = self.omega_fluid(t)
-        ww = self.omega(t)
-        return (np.ascontiguousarray(ww, dtype=np.float64),
-                np.ascontiguousarray(wf if self.spinup_time > 0 else ww.copy(), dtype=np.float64))
+    def step_omegas(self, step0: int, nsteps: int, dt: float) -> np.ndarray:
+        """ω_w of steps step0 … step0 + nsteps − 1 as a float64 array, sampled at each step's
+        midpoint t = (k + ½) dt (computed from the step number, never accumulated, so a chunked or
+        resumed run gets exactly the same values as an uninterrupted one)."""
+        return np.ascontiguousarray(self.omega(self.step_times(step0, nsteps, dt)), dtype=np.float64)
 
     @property
     def initial_frequency(self) -> float:
@@ -230,5 +197,4 @@ class RotationSchedule:
         return self._t0.copy()
 
     def __repr__(self) -> str:  # pragma: no cover
-        return (f"RotationSchedule(kind={self.kind!r}, pieces={len(self._pieces)}, "
-                f"duration={self.duration}, spinup_time={self.spinup_time})")
+        return f"RotationSchedule(kind={self.kind!r}, pieces={len(self._pieces)}, duration={self.duration})"
