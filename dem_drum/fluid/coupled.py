@@ -1,0 +1,141 @@
+r"""Water that answers the beads: a Navier–Stokes fluid two-way coupled to the DEM.
+
+The fluid is solved in the frame turning with the tube (angle φ(t) = ∫ω_w dt, the wall's;
+:class:`dem_drum.dem.schedule.RotationSchedule.angle`), as the velocity u beyond the rigid
+rotation with the wall; the beads stay in the lab frame.  The one transformation between the
+two, for a point or a vector:  x_tube = Q(−φ) x_lab,  v_lab = ω_w ẑ × x_lab + Q(φ) u_tube
+(Q(φ) the rotation by φ about z) — :func:`to_tube` and :func:`to_lab`.
+
+Unresolved (volume-averaged) coupling with sub-cycling (Capecelatro & Desjardins, J. Comput.
+Phys. 238, 1 (2013) for the structure; the kernel: :mod:`dem_drum.fluid.kernel`).  One fluid
+step of Δt_f = N·dt covers N DEM steps (N = ``substeps``), in this order:
+
+1. at its start t_k: the fluid velocity at each bead, u_p = Q(φ_k) I[u](Q(−φ_k) x_p) (I the
+   kernel interpolation), is handed to the engine (``fluid_velocity``; the engine's rigid part
+   is ω_f = ω_w);
+2. the N DEM steps, each bead's drag impulse accumulated (``drag_impulse``: exactly what the
+   exponential kicks applied, Brenner's factor included);
+3. the fluid step t_k → t_k + Δt_f with the body force per unit mass
+   f = −S[Q(−φ_m) J_p]/(ρ_f Δt_f) (S the kernel spreading at the beads' positions in the tube's
+   frame, φ_m the angle at mid-step), the tube's Ω and α = dΩ/dt at mid-step (Coriolis, Euler
+   force).  Σ_p J_p and the momentum the fluid receives cancel to round-off (the kernel's
+   spreading is exact).
+
+The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
+and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
+inside a fluid step: the impulses so far and the velocities at the beads are part of the state
+(:meth:`get_state`), so a checkpointed run resumes exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from .kernel import TransferGrid, interpolate, spread
+
+__all__ = ["CoupledFluid", "to_tube", "to_lab"]
+
+
+def _rotate(v, phi):
+    c, s = math.cos(phi), math.sin(phi)
+    out = np.array(v, dtype=np.float64, copy=True)
+    out[:, 0] = c * v[:, 0] - s * v[:, 1]
+    out[:, 1] = s * v[:, 0] + c * v[:, 1]
+    return out
+
+
+def to_tube(x_lab, phi):
+    """Points or vectors (N, 3) from the lab frame into the tube's frame: Q(−φ) x."""
+    return _rotate(np.asarray(x_lab, dtype=np.float64), -phi)
+
+
+def to_lab(v_tube, phi):
+    """Vectors (N, 3) from the tube's frame into the lab frame: Q(φ) v (add ω_w ẑ × x for a
+    velocity relative to the rigid rotation)."""
+    return _rotate(np.asarray(v_tube, dtype=np.float64), phi)
+
+
+class CoupledFluid:
+    """The coupled fluid of one run: ``flow`` (a tube-frame Navier–Stokes solver with
+    ``step(omega, alpha, force)``, ``velocity()``, ``dt``, ``get_state``/``set_state``), the wall's
+    ``schedule``, the transfer ``grid`` and ``substeps`` N (flow.dt = N·dt_DEM)."""
+
+    model = "navier_stokes"
+
+    def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float):
+        self.flow = flow
+        self.schedule = schedule
+        self.grid = grid
+        self.substeps = int(substeps)
+        self.rho = float(fluid_density)
+        if self.substeps < 1:
+            raise ValueError("substeps must be >= 1")
+        self._u: Optional[np.ndarray] = None   # fluid velocity at the beads (lab frame), this fluid step
+        self._J: Optional[np.ndarray] = None   # drag impulses so far in this fluid step [N s]
+        self.fluid_seconds = 0.0               # wall time spent in the fluid (solver + transfer)
+
+    # the rigid part the engines see: the water turns with the wall, u is the rest
+    def omega(self, t):
+        return self.schedule.omega(t)
+
+    def step_arrays(self, step0: int, nsteps: int, dt: float):
+        ww = self.schedule.step_omegas(step0, nsteps, dt)
+        return ww, ww.copy()
+
+    def bead_velocity(self, x_lab, t: float) -> np.ndarray:
+        """u at the beads (N, 3), lab frame, at time t (the wall's angle φ(t))."""
+        phi = float(self.schedule.angle(t))
+        u = interpolate(self.grid, to_tube(x_lab, phi), self.flow.velocity())
+        return to_lab(u, phi)
+
+    def forcing(self, x_lab, impulse_lab, t_mid: float, dt_fluid: float) -> np.ndarray:
+        """The body force per unit mass (3, nr, ntheta, nz) [m/s², cylindrical, tube frame] that
+        the beads' drag impulses J (N, 3) over a fluid step exert on the water."""
+        phi = float(self.schedule.angle(t_mid))
+        f = spread(self.grid, to_tube(x_lab, phi), -to_tube(impulse_lab, phi))
+        f *= 1.0 / (self.rho * dt_fluid)
+        return f
+
+    def advance(self, eng, step0: int, nsteps: int) -> None:
+        """DEM steps step0 … step0 + nsteps − 1 with the fluid steps they complete (module
+        docstring)."""
+        import time
+
+        dt, N = eng.dt, self.substeps
+        k, end = int(step0), int(step0) + int(nsteps)
+        n = eng.n
+        while k < end:
+            if k % N == 0 or self._u is None:
+                t0 = time.perf_counter()
+                self._u = self.bead_velocity(eng.positions(), k * dt)
+                if k % N == 0 or self._J is None:
+                    self._J = np.zeros((n, 3))
+                self.fluid_seconds += time.perf_counter() - t0
+            m = min(end, (k // N + 1) * N) - k
+            ww, wf = self.step_arrays(k, m, dt)
+            eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J)
+            k += m
+            if k % N == 0:
+                t0 = time.perf_counter()
+                dtf = N * dt
+                tm = (k - 0.5 * N) * dt
+                f = self.forcing(eng.positions(), self._J, tm, dtf)
+                self.flow.step(float(self.schedule.omega(tm)), float(self.schedule.angular_acceleration(tm)), force=f)
+                self._u = None
+                self.fluid_seconds += time.perf_counter() - t0
+
+    def get_state(self) -> dict:
+        st = {f"flow/{k}": v for k, v in self.flow.get_state().items()}
+        if self._u is not None:
+            st["bead_velocity"] = self._u.copy()
+        if self._J is not None:
+            st["drag_impulse"] = self._J.copy()
+        return st
+
+    def set_state(self, st: dict) -> None:
+        self.flow.set_state({k[5:]: v for k, v in st.items() if k.startswith("flow/")})
+        self._u = np.asarray(st["bead_velocity"], dtype=np.float64).copy() if "bead_velocity" in st else None
+        self._J = np.asarray(st["drag_impulse"], dtype=np.float64).copy() if "drag_impulse" in st else None

@@ -1,0 +1,136 @@
+"""The coupling driver (dem_drum/fluid/coupled.py) on the real DEM engine with a stand-in flow
+whose velocity field is given: the beads feel the field (in the lab frame, turned by the wall's
+angle), the fluid receives exactly the negated drag impulses, the sub-cycling is independent of
+how the DEM steps are chunked, and the driver's state resumes exactly."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dem_drum.config import load_config
+from dem_drum.dem.numba_engine import NumbaEngine
+from dem_drum.dem.schedule import RotationSchedule
+from dem_drum.fluid.coupled import CoupledFluid, to_lab, to_tube
+from dem_drum.fluid.kernel import TransferGrid
+
+
+class GivenFlow:
+    """A tube-frame flow with a fixed velocity field; records the forcing it receives."""
+
+    def __init__(self, grid, u_cart, dt):
+        nr, nt, nz = grid.shape
+        th = np.arange(nt) * grid.dtheta
+        self.u = np.empty((3, nr, nt, nz))
+        self.u[0] = (u_cart[0] * np.cos(th) + u_cart[1] * np.sin(th))[None, :, None]
+        self.u[1] = (-u_cart[0] * np.sin(th) + u_cart[1] * np.cos(th))[None, :, None]
+        self.u[2] = u_cart[2]
+        self.dt = dt
+        self.forces = []
+        self.steps = 0
+
+    def velocity(self):
+        return self.u
+
+    def step(self, omega, alpha, force=None):
+        self.forces.append(force.copy())
+        self.steps += 1
+
+    def get_state(self):
+        return {"u": self.u.copy(), "steps": np.int64(self.steps)}
+
+    def set_state(self, st):
+        self.u = st["u"].copy()
+        self.steps = int(st["steps"])
+
+
+def _grid(cfg, nr=20, nt=24, nz=16, sigma=1.0e-3):
+    R, L = cfg.tube.radius, cfg.tube.length
+    k = np.arange(nr) + 0.5
+    r = R * np.sin(0.5 * math.pi * k / nr)
+    edges = np.concatenate(([0.0], 0.5 * (r[1:] + r[:-1]), [R]))
+    return TransferGrid(r, nt, (np.arange(nz) + 0.5) * L / nz, L, True, 0.5 * (edges[1:] ** 2 - edges[:-1] ** 2),
+                        sigma)
+
+
+def _scene(freq=2.0):
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "rotation.frequency": freq,
+                             "forces.gravity": False, "forces.brenner": False})
+    g = np.random.default_rng(2)
+    n = 12                                            # 0.3 mm apart along z: no contacts
+    rr = 0.006 * np.sqrt(g.uniform(0, 1, n))
+    th = g.uniform(0, 2 * math.pi, n)
+    x = np.column_stack([rr * np.cos(th), rr * np.sin(th), 0.0002 + 0.0003 * np.arange(n)])
+    w = 2 * math.pi * freq
+    v = np.column_stack([-w * x[:, 1], w * x[:, 0], np.zeros(n)])
+    eng = NumbaEngine(cfg, n)
+    eng.set_state(dict(position=x, velocity=v, angular_velocity=np.zeros((n, 3)), radius=np.full(n, cfg.bead.radius)))
+    return cfg, eng
+
+
+def test_to_tube_and_back():
+    x = np.random.default_rng(0).normal(size=(5, 3))
+    assert np.allclose(to_lab(to_tube(x, 0.7), 0.7), x, atol=1e-15)
+    assert np.allclose(to_tube(np.array([[1.0, 0.0, 0.3]]), 0.5 * math.pi), [[0.0, -1.0, 0.3]], atol=1e-15)
+
+
+def test_fluid_receives_exactly_the_negated_drag_impulses():
+    cfg, eng = _scene()
+    sched = RotationSchedule.from_config(cfg.rotation)
+    grid = _grid(cfg)
+    N = 25
+    U = np.array([0.0, 0.0, 0.01])                    # an axial stream in the tube's frame
+    flow = GivenFlow(grid, U, N * eng.dt)
+    fl = CoupledFluid(flow, sched, grid, N, cfg.fluid.density)
+    v0 = eng.get_state()["velocity"]
+    fl.advance(eng, 0, 4 * N)
+    assert flow.steps == 4
+    # the beads were dragged along z towards U as the exact solution says (they start at rest
+    # axially; drag is the only axial force): v_z = U (1 − e^{−6πηr T/m})
+    vz = eng.get_state()["velocity"][:, 2]
+    m = cfg.bead.density * 4.0 / 3.0 * math.pi * cfg.bead.radius ** 3
+    T = 4 * N * eng.dt
+    assert np.allclose(vz, U[2] * -math.expm1(-6 * math.pi * cfg.fluid.viscosity * cfg.bead.radius * T / m),
+                       rtol=1e-9, atol=0)
+    # momentum: the fluid received, over the 4 fluid steps, what the beads gained
+    V = grid.volumes()
+    pz_fluid = sum(float((f[2] * V).sum()) for f in flow.forces) * cfg.fluid.density * N * eng.dt
+    pz_beads = m * float((eng.get_state()["velocity"][:, 2] - v0[:, 2]).sum())
+    assert pz_fluid == pytest.approx(-pz_beads, rel=1e-10)
+
+
+def test_chunking_of_the_dem_steps_does_not_change_the_result():
+    results = []
+    for chunks in ([100], [7, 18, 40, 35], [25, 25, 50]):
+        cfg, eng = _scene()
+        sched = RotationSchedule.from_config(cfg.rotation)
+        grid = _grid(cfg)
+        flow = GivenFlow(grid, np.array([0.002, -0.001, 0.01]), 25 * eng.dt)
+        fl = CoupledFluid(flow, sched, grid, 25, cfg.fluid.density)
+        k = 0
+        for c in chunks:
+            fl.advance(eng, k, c)
+            k += c
+        results.append((eng.get_state()["velocity"], np.array(flow.forces)))
+    for v, f in results[1:]:
+        assert np.array_equal(v, results[0][0]) and np.array_equal(f, results[0][1])
+
+
+def test_state_round_trip_mid_fluid_step():
+    cfg, eng = _scene()
+    sched = RotationSchedule.from_config(cfg.rotation)
+    grid = _grid(cfg)
+    flow = GivenFlow(grid, np.array([0.0, 0.0, 0.01]), 25 * eng.dt)
+    fl = CoupledFluid(flow, sched, grid, 25, cfg.fluid.density)
+    fl.advance(eng, 0, 40)                            # stops 15 steps into the second fluid step
+    st, est = fl.get_state(), eng.get_state()
+    fl.advance(eng, 40, 60)
+    ref_v, ref_f = eng.get_state()["velocity"], flow.forces[-1]
+    cfg2, eng2 = _scene()
+    eng2.set_state(est)
+    flow2 = GivenFlow(grid, np.zeros(3), 25 * eng.dt)
+    fl2 = CoupledFluid(flow2, sched, grid, 25, cfg.fluid.density)
+    fl2.set_state(st)
+    fl2.advance(eng2, 40, 60)
+    assert np.array_equal(eng2.get_state()["velocity"], ref_v)
+    assert np.array_equal(flow2.forces[-1], ref_f)

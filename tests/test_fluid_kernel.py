@@ -1,0 +1,99 @@
+"""The coupling's transfer kernel (dem_drum/fluid/kernel.py): spreading moves exactly the beads'
+force onto the grid (also beside the wall and across the periodic seam), interpolation returns a
+constant or a rigid-body field exactly, the two are adjoint, and the transfer is local."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dem_drum.fluid.kernel import TransferGrid, interpolate, spread
+
+
+def _grid(nr=24, nt=32, nz=40, R=0.01, L=0.02, sigma=1.0e-3, periodic=True, sigma_r=None):
+    # a wall-clustered radial grid (Chebyshev-like) with trapezoid weights of ∫ f r dr
+    k = np.arange(nr) + 0.5
+    r = R * np.sin(0.5 * math.pi * k / nr)
+    edges = np.concatenate(([0.0], 0.5 * (r[1:] + r[:-1]), [R]))
+    w = 0.5 * (edges[1:] ** 2 - edges[:-1] ** 2)
+    z = (np.arange(nz) + 0.5) * L / nz
+    return TransferGrid(r, nt, z, L, periodic, w, sigma, sigma_r)
+
+
+def _points(n, R, L, seed=0, rmax=None):
+    g = np.random.default_rng(seed)
+    rr = (rmax or R) * np.sqrt(g.uniform(0, 1, n))
+    th = g.uniform(0, 2 * math.pi, n)
+    return np.column_stack([rr * np.cos(th), rr * np.sin(th), g.uniform(0, L, n)])
+
+
+def _cartesian_total(grid, f):
+    V = grid.volumes()
+    th = np.arange(grid.ntheta) * grid.dtheta
+    c, s = np.cos(th)[None, :, None], np.sin(th)[None, :, None]
+    fx = f[0] * c - f[1] * s
+    fy = f[0] * s + f[1] * c
+    return np.array([(fx * V).sum(), (fy * V).sum(), (f[2] * V).sum()])
+
+
+@pytest.mark.parametrize("sigma, sigma_r", [(0.6e-3, None), (1.5e-3, None), (1.2e-3, 0.3e-3)])
+def test_spreading_moves_exactly_the_total_force(sigma, sigma_r):
+    grid = _grid(sigma=sigma, sigma_r=sigma_r, nr=48)
+    x = _points(300, 0.01, 0.02, rmax=0.00995)      # some within a kernel width of the wall
+    x[:5, 2] = [0.0, 1e-5, 0.01999, 0.02 - 1e-9, 0.0105]   # across the periodic seam
+    F = np.random.default_rng(1).normal(size=x.shape)
+    f = spread(grid, x, F)
+    tot = _cartesian_total(grid, f)
+    assert np.allclose(tot, F.sum(axis=0), rtol=0, atol=1e-12 * np.abs(F).sum())
+    # each bead alone: its own force, also the one at the wall and the one on the axis
+    for p in (0, 7, 42):
+        assert np.allclose(_cartesian_total(grid, spread(grid, x[p:p + 1], F[p:p + 1])), F[p], atol=1e-13)
+    on_axis = np.array([[1e-7, 0.0, 0.01]])
+    assert np.allclose(_cartesian_total(grid, spread(grid, on_axis, F[:1])), F[0], atol=1e-13)
+
+
+def test_closed_tube_kernel_stays_inside():
+    grid = _grid(periodic=False)
+    x = np.array([[0.0, 0.0, 1e-4], [0.005, 0.0, 0.0199]])
+    F = np.array([[0.0, 0.0, 1.0], [0.3, -0.2, 0.5]])
+    assert np.allclose(_cartesian_total(grid, spread(grid, x, F)), F.sum(axis=0), atol=1e-13)
+
+
+def test_interpolation_of_constant_and_rigid_fields():
+    grid = _grid()
+    nr, nt, nz = grid.shape
+    th = np.arange(nt) * grid.dtheta
+    U = np.array([0.3, -0.1, 0.2])
+    u = np.empty((3, nr, nt, nz))
+    u[0] = (U[0] * np.cos(th) + U[1] * np.sin(th))[None, :, None]
+    u[1] = (-U[0] * np.sin(th) + U[1] * np.cos(th))[None, :, None]
+    u[2] = U[2]
+    x = _points(200, 0.01, 0.02, seed=4)
+    assert np.allclose(interpolate(grid, x, u), U, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("sigma_r", [None, 0.4e-3])
+def test_interpolation_and_spreading_are_adjoint(sigma_r):
+    grid = _grid(sigma_r=sigma_r, nr=48)
+    g = np.random.default_rng(7)
+    u = g.normal(size=(3,) + grid.shape)
+    x = _points(100, 0.01, 0.02, seed=5)
+    F = g.normal(size=x.shape)
+    lhs = np.sum(interpolate(grid, x, u) * F)
+    f = spread(grid, x, F)
+    rhs = np.sum(u * f * grid.volumes()[None])
+    assert lhs == pytest.approx(rhs, rel=1e-12)
+
+
+def test_the_kernel_is_local():
+    grid = _grid(sigma=1e-3)
+    x = np.array([[0.005, 0.0, 0.01]])
+    f = spread(grid, x, np.array([[1.0, 0.0, 0.0]]))
+    mag = np.abs(f).sum(axis=0)
+    th = np.arange(grid.ntheta) * grid.dtheta
+    X = grid.r[:, None, None] * np.cos(th)[None, :, None]
+    Y = grid.r[:, None, None] * np.sin(th)[None, :, None]
+    Z = np.broadcast_to(grid.z[None, None, :], grid.shape)
+    d = np.sqrt((X - 0.005) ** 2 + Y ** 2 + (Z - 0.01) ** 2)
+    assert mag[d > 7e-3].max(initial=0.0) == 0.0
+    assert mag[d < 1e-3].sum() > 0
