@@ -1,6 +1,7 @@
 """Physics of the DEM on small scenes (1–200 beads), CPU, f64 — every test runs on both
-engines (Taichi and numba, the ``engine`` fixture), except those marked ``taichi_only``
-(Taichi's own options: the atomic half list, f32, CUDA)."""
+engines (the ``Engine`` fixture: the Taichi engine, then the numba engine), except those
+marked ``taichi_only`` (Taichi's own options: the atomic half list, f32, CUDA).  Without
+Taichi installed the numba runs still run."""
 
 import math
 
@@ -10,23 +11,24 @@ import pytest
 from dem_drum.config import load_config
 from dem_drum.errors import UnstableError
 
-ti = pytest.importorskip("taichi")
-
-from dem_drum.dem.engine import Engine as TaichiEngine  # noqa: E402
-from dem_drum.dem.numba_engine import NumbaEngine  # noqa: E402
-
-Engine = TaichiEngine   # rebound per test by the ``engine`` fixture
-
 taichi_only = pytest.mark.taichi_only
 
 
-@pytest.fixture(params=["taichi", "numba"], autouse=True)
-def engine(request, monkeypatch):
-    """Runs the test with ``Engine`` = the Taichi engine, then with the numba engine."""
-    if request.param == "numba" and request.node.get_closest_marker("taichi_only"):
-        pytest.skip("an option of the Taichi engine")
-    monkeypatch.setitem(globals(), "Engine", TaichiEngine if request.param == "taichi" else NumbaEngine)
-    return request.param
+@pytest.fixture(params=["taichi", "numba"])
+def Engine(request):
+    """The engine class under test (``dem_drum.dem.engine.Engine`` or
+    ``dem_drum.dem.numba_engine.NumbaEngine``): a test taking it runs once with each."""
+    if request.param == "numba":
+        if request.node.get_closest_marker("taichi_only"):
+            pytest.skip("an option of the Taichi engine")
+        from dem_drum.dem.numba_engine import NumbaEngine
+
+        return NumbaEngine
+    pytest.importorskip("taichi")
+    from dem_drum.dem.engine import Engine as TaichiEngine
+
+    return TaichiEngine
+
 
 R0 = 145e-6
 M0 = 2450.0 * 4.0 / 3.0 * math.pi * R0 ** 3
@@ -37,7 +39,7 @@ FREE = {  # no body forces, no drag: contacts only
 }
 
 
-def make(over, pos, vel=None, angv=None, radius=None, debug=False):
+def make(Engine, over, pos, vel=None, angv=None, radius=None, debug=False):
     cfg = load_config(None, over)
     pos = np.atleast_2d(np.asarray(pos, dtype=float))
     n = len(pos)
@@ -62,9 +64,9 @@ def vel(eng):
 
 # -------------------------------------------------------------------- collisions
 @pytest.mark.parametrize("e", [0.1, pytest.param(0.5, marks=pytest.mark.slow), pytest.param(0.9, marks=pytest.mark.slow)])
-def test_head_on_collision_restitution(e):
+def test_head_on_collision_restitution(Engine, e):
     v0 = 0.05
-    eng = make({**FREE, "contact.restitution": e},
+    eng = make(Engine, {**FREE, "contact.restitution": e},
                [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]], vel=[[v0, 0, 0], [-v0, 0, 0]])
     run(eng, 400)
     v = vel(eng)
@@ -76,19 +78,19 @@ def test_head_on_collision_restitution(e):
     assert np.abs(eng.get_state()["angular_velocity"]).max() < 1e-12
 
 
-def test_wall_impact_restitution_default_damping():
+def test_wall_impact_restitution_default_damping(Engine):
     v0 = 0.05
     y0 = -(0.011865 - 1e-6 - R0) + 1e-6
-    eng = make({**FREE, "contact.restitution": 0.5}, [[0, y0, 0.002]], vel=[[0, -v0, 0]])
+    eng = make(Engine, {**FREE, "contact.restitution": 0.5}, [[0, y0, 0.002]], vel=[[0, -v0, 0]])
     run(eng, 400)
     assert vel(eng)[0, 1] / v0 == pytest.approx(0.5, rel=0.02)
 
 
 @pytest.mark.slow
-def test_hertz_collision_restitution():
+def test_hertz_collision_restitution(Engine):
     v0 = 0.05
     over = {**FREE, "contact.model": "hertz", "contact.restitution": 0.5, "time.impact_velocity": 2 * v0}
-    eng = make(over, [[-R0 - 1e-8, 0, 0.002], [R0 + 1e-8, 0, 0.002]], vel=[[v0, 0, 0], [-v0, 0, 0]])
+    eng = make(Engine, over, [[-R0 - 1e-8, 0, 0.002], [R0 + 1e-8, 0, 0.002]], vel=[[v0, 0, 0], [-v0, 0, 0]])
     tc = 2.87 * ((M0 / 2) ** 2 / (R0 / 2 * (6.3e10 / (2 * (1 - 0.22 ** 2))) ** 2 * 2 * v0)) ** 0.2
     run(eng, int(3 * tc / eng.dt))
     v = vel(eng)
@@ -97,11 +99,11 @@ def test_hertz_collision_restitution():
 
 
 @pytest.mark.slow
-def test_newton_third_law_momentum_conserved():
+def test_newton_third_law_momentum_conserved(Engine):
     rng = np.random.default_rng(5)
     pos = np.array([[0.0, 0.0, 0.002], [2 * R0 - 2e-6, 0.0, 0.002], [R0, 1.7 * R0, 0.002], [-R0, 1.8 * R0, 0.0021]])
     v = rng.normal(size=(4, 3)) * 0.02
-    eng = make({**FREE, "contact.restitution": 0.3}, pos, vel=v, angv=rng.normal(size=(4, 3)) * 50)
+    eng = make(Engine, {**FREE, "contact.restitution": 0.3}, pos, vel=v, angv=rng.normal(size=(4, 3)) * 50)
     p0 = M0 * v.sum(axis=0)
     run(eng, 300)
     p1 = M0 * vel(eng).sum(axis=0)
@@ -113,11 +115,11 @@ HALF = {"neighbor.list": "half"}
 
 @taichi_only
 @pytest.mark.parametrize("prec", ["f64", "f32"])
-def test_half_list_restitution_and_momentum(prec):
+def test_half_list_restitution_and_momentum(Engine, prec):
     """``neighbor.list: half`` (each pair once, atomic adds to the partner): the head-on
     restitution and the total momentum of a colliding cluster as with the full list."""
     v0, e = 0.05, 0.5
-    eng = make({**FREE, **HALF, "precision": prec, "contact.restitution": e},
+    eng = make(Engine, {**FREE, **HALF, "precision": prec, "contact.restitution": e},
                [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]], vel=[[v0, 0, 0], [-v0, 0, 0]])
     assert eng.half_list and eng.vlist.ncnt.to_numpy().sum() == 1    # the pair is listed once
     run(eng, 400)
@@ -128,7 +130,7 @@ def test_half_list_restitution_and_momentum(prec):
     rng = np.random.default_rng(5)
     pos = np.array([[0.0, 0.0, 0.002], [2 * R0 - 2e-6, 0.0, 0.002], [R0, 1.7 * R0, 0.002], [-R0, 1.8 * R0, 0.0021]])
     v = rng.normal(size=(4, 3)) * 0.02
-    eng = make({**FREE, **HALF, "precision": prec, "contact.restitution": 0.3}, pos, vel=v,
+    eng = make(Engine, {**FREE, **HALF, "precision": prec, "contact.restitution": 0.3}, pos, vel=v,
                angv=rng.normal(size=(4, 3)) * 50)
     p0 = M0 * v.sum(axis=0)
     run(eng, 300)
@@ -139,7 +141,7 @@ def test_half_list_restitution_and_momentum(prec):
 
 
 @taichi_only
-def test_half_list_bed_matches_full_list():
+def test_half_list_bed_matches_full_list(Engine):
     """A colliding packed cluster (re-sorts, rebuilds, springs carried over): the half list
     gives the full list's trajectories to round-off (the summation order differs)."""
     a = 2.02 * R0 * math.sqrt(2.0)
@@ -150,8 +152,8 @@ def test_half_list_bed_matches_full_list():
     pos = pts + np.array([0.0, -0.006, 0.0015])
     over = {"tube.periodic": True, "tube.length": 0.003, "neighbor.sort_every": 1}
     v = np.random.default_rng(2).normal(size=pos.shape) * 0.02
-    full = make(over, pos, vel=v)
-    half = make({**over, **HALF}, pos, vel=v)
+    full = make(Engine, over, pos, vel=v)
+    half = make(Engine, {**over, **HALF}, pos, vel=v)
     assert half.vlist.ncnt.to_numpy().sum() * 2 == full.vlist.ncnt.to_numpy().sum()
     run(full, 300)
     run(half, 300)
@@ -162,7 +164,7 @@ def test_half_list_bed_matches_full_list():
 
 
 # -------------------------------------------------------------------- friction
-def test_sliding_bead_starts_rolling_at_five_sevenths():
+def test_sliding_bead_starts_rolling_at_five_sevenths(Engine):
     """A bead launched without spin sliding on a flat wall (the bottom generator of a 5 m tube,
     moving along z) rolls after t = 2v0/(7 μ g) at 5/7 v0."""
     Rt, v0, mu, g = 5.0, 0.05, 0.5, 9.81
@@ -170,7 +172,7 @@ def test_sliding_bead_starts_rolling_at_five_sevenths():
             "forces.drag": False, "forces.centrifugal_buoyancy": False, "contact.wall_friction": mu,
             "gravity": g}
     ov_eq = M0 * g / 3.0  # static overlap m g / k_n
-    eng = make(over, [[0, -(Rt - 1e-6 - R0 + ov_eq), 0.5]], vel=[[0, 0, v0]])
+    eng = make(Engine, over, [[0, -(Rt - 1e-6 - R0 + ov_eq), 0.5]], vel=[[0, 0, v0]])
     t_roll = 2 * v0 / (7 * mu * g)
     ts, slips, vz = [], [], []
     nstep = int(2.5 * t_roll / eng.dt)
@@ -219,7 +221,7 @@ def _elastic_energy(eng, kn, Rc, L):
     return e + 0.5 * kn * np.sum(wov ** 2)
 
 
-def test_energy_conserved_without_damping_and_drag():
+def test_energy_conserved_without_damping_and_drag(Engine):
     """e = 1, no friction, no drag or body forces: kinetic + spring energy is conserved to the
     O(dt²) accuracy of velocity Verlet (halving dt cuts the error by > 3)."""
     rng = np.random.default_rng(11)
@@ -230,7 +232,7 @@ def test_energy_conserved_without_damping_and_drag():
     for safety in (0.05, 0.025):
         over = {**FREE, "tube.radius": Rt, "tube.length": L, "contact.restitution": 1.0,
                 "contact.friction": 0.0, "contact.wall_friction": 0.0, "time.safety": safety}
-        eng = make(over, pos, vel=v)
+        eng = make(Engine, over, pos, vel=v)
         e0 = _elastic_energy(eng, 3.0, Rt - 1e-6, L)
         err = 0.0
         for k in range(4):
@@ -250,7 +252,7 @@ def _bed_cfg(n=150, **kw):
     return load_config(None, over)
 
 
-def _engine_from_initial(cfg, debug=False):
+def _engine_from_initial(Engine, cfg, debug=False):
     from dem_drum.dem.initial import initial_state
 
     st = initial_state(cfg)
@@ -275,9 +277,9 @@ def _strip_bed(rows=5, per_row=10):
     return np.array(pos), L
 
 
-def test_bed_at_zero_hz_stays_at_rest():
+def test_bed_at_zero_hz_stays_at_rest(Engine):
     pos, L = _strip_bed()
-    eng = make({"tube.periodic": True, "tube.length": L}, pos)
+    eng = make(Engine, {"tube.periodic": True, "tube.length": L}, pos)
     run(eng, int(0.02 / eng.dt))
     x1 = eng.positions()
     ke1 = eng.observables()["kinetic_energy"]
@@ -296,9 +298,9 @@ def test_bed_at_zero_hz_stays_at_rest():
 
 
 @pytest.mark.slow
-def test_stiffness_times_1000_with_auto_dt_stays_stable():
+def test_stiffness_times_1000_with_auto_dt_stays_stable(Engine):
     cfg = _bed_cfg(80, **{"contact.stiffness": 3000.0, "rotation.frequency": 3.5})
-    eng = _engine_from_initial(cfg, debug=True)
+    eng = _engine_from_initial(Engine, cfg, debug=True)
     assert eng.dt == pytest.approx(_engine_dt(_bed_cfg(80)) / math.sqrt(1000), rel=1e-9)
     run(eng, 4000, f_hz=3.5)
     obs = eng.observables()
@@ -313,13 +315,13 @@ def _engine_dt(cfg):
 
 
 @pytest.mark.slow
-def test_tiny_roughness_with_brenner_stays_stable():
+def test_tiny_roughness_with_brenner_stays_stable(Engine):
     """δ = 1e-9 m: Brenner's λ ≈ r/δ ≈ 1.5e5, drag relaxation ≈ 0.1 µs ≪ dt, integrated exactly."""
     over = {"tube.roughness": 1e-9, "tube.periodic": True, "tube.length": 0.003}
     Rt = 0.011865
     y = -(Rt - 1e-9 - R0)
     w = 2 * math.pi * 3.5
-    eng = make(over, [[0, y, 0.001]], vel=[[-w * y, 0, 0]], debug=True)
+    eng = make(Engine, over, [[0, y, 0.001]], vel=[[-w * y, 0, 0]], debug=True)
     run(eng, int(0.3 / eng.dt), f_hz=3.5)
     st = eng.get_state()
     gap = Rt - np.hypot(*st["position"][0, :2]) - R0
@@ -334,9 +336,9 @@ def _monolayer_cfg(f, n=120):
 
 
 @pytest.mark.slow
-def test_50_hz_monolayer_stays_on_the_wall_and_corotates():
+def test_50_hz_monolayer_stays_on_the_wall_and_corotates(Engine):
     cfg = _monolayer_cfg(50.0)
-    eng = _engine_from_initial(cfg, debug=True)
+    eng = _engine_from_initial(Engine, cfg, debug=True)
     run(eng, int(0.02 / eng.dt), f_hz=50.0)
     st = eng.get_state()
     x, v = st["position"], st["velocity"]
@@ -348,9 +350,9 @@ def test_50_hz_monolayer_stays_on_the_wall_and_corotates():
 
 
 @pytest.mark.slow
-def test_0_hz_monolayer_falls_to_the_bottom():
+def test_0_hz_monolayer_falls_to_the_bottom(Engine):
     cfg = _monolayer_cfg(0.0, n=60)
-    eng = _engine_from_initial(cfg, debug=True)
+    eng = _engine_from_initial(Engine, cfg, debug=True)
     x0 = eng.positions()
     top = x0[:, 1] > 0.7 * cfg.tube.radius
     assert top.sum() >= 3
@@ -362,30 +364,30 @@ def test_0_hz_monolayer_falls_to_the_bottom():
     assert x[:, 1].mean() < x0[:, 1].mean() - 1e-3
 
 
-def test_debug_mode_catches_a_bead_leaving_the_tube():
+def test_debug_mode_catches_a_bead_leaving_the_tube(Engine):
     over = {**FREE}
     y = -(0.011865 - 1e-6 - R0) + 1e-6
-    eng = make(over, [[0, y, 0.001]], vel=[[0, -20.0, 0]], debug=True)
+    eng = make(Engine, over, [[0, y, 0.001]], vel=[[0, -20.0, 0]], debug=True)
     with pytest.raises(UnstableError) as ei:
         run(eng, 200)
     assert "bead 0 left the tube at step" in str(ei.value)
 
 
 @pytest.mark.slow
-def test_no_bead_leaves_the_tube_in_debug_mode():
+def test_no_bead_leaves_the_tube_in_debug_mode(Engine):
     cfg = _bed_cfg(100, **{"rotation.frequency": 3.5, "initial.co_rotating": True})
-    eng = _engine_from_initial(cfg, debug=True)
+    eng = _engine_from_initial(Engine, cfg, debug=True)
     run(eng, 3000, f_hz=3.5)    # raises UnstableError on the first bead outside
     x = eng.positions()
     assert np.all(np.hypot(x[:, 0], x[:, 1]) + R0 <= cfg.tube.radius + 0.2 * R0)
 
 
 # -------------------------------------------------------------------- periodic axis and end plugs
-def test_periodic_wrap_and_contact_across_the_boundary():
+def test_periodic_wrap_and_contact_across_the_boundary(Engine):
     L = 0.004
     # beads 0, 1 overlap through z = 0 ≡ L; bead 2 (elsewhere) crosses z = L
     pos = [[0, 0, 0.2 * R0], [0, 0, L - 1.7 * R0], [3e-3, 0, L - 0.5 * R0]]
-    eng = make({**FREE, "tube.length": L}, pos, vel=[[0, 0, 0], [0, 0, 0], [0, 0, 0.1]])
+    eng = make(Engine, {**FREE, "tube.length": L}, pos, vel=[[0, 0, 0], [0, 0, 0], [0, 0, 0.1]])
     run(eng, 100)
     z = eng.positions()[2, 2]
     assert 0 <= z < L
@@ -395,12 +397,12 @@ def test_periodic_wrap_and_contact_across_the_boundary():
     assert v[0, 2] == pytest.approx(-v[1, 2], rel=1e-12)
 
 
-def test_end_plugs_reflect_beads():
+def test_end_plugs_reflect_beads(Engine):
     L = 0.004
     over = {**FREE, "tube.periodic": False, "tube.length": L, "contact.restitution": 0.5}
     # beads 0, 1 on the axis fly into the plugs; bead 2 off-axis is pressed onto the z = 0 plug
     pos = [[0, 0, R0 + 1e-6], [0, 0, L - R0 - 1e-6], [5e-3, 0, R0 - 1e-6]]
-    eng = make(over, pos, vel=[[0, 0, -0.05], [0, 0, 0.05], [0, 0, -0.01]], debug=True)
+    eng = make(Engine, over, pos, vel=[[0, 0, -0.05], [0, 0, 0.05], [0, 0, -0.01]], debug=True)
     run(eng, 400, f_hz=2.0)
     v = vel(eng)
     # the dashpot switches on within a step: an O(dt/t_c) error, ≈ 4 % at this dt (t_c/28)
@@ -413,7 +415,7 @@ def test_end_plugs_reflect_beads():
 
 
 # -------------------------------------------------------------------- exact resume
-def test_exact_resume_via_get_set_state():
+def test_exact_resume_via_get_set_state(Engine):
     cfg = _bed_cfg(30, **{"rotation.frequency": 3.5, "initial.co_rotating": True, "neighbor.skin": 0.02})
     n1, n2 = 300, 300
 
@@ -421,10 +423,10 @@ def test_exact_resume_via_get_set_state():
         t = (np.arange(n) + s0) * 1.0
         return 2 * math.pi * (3.5 + 0.1 * np.sin(t / 50.0))
 
-    a = _engine_from_initial(cfg)           # uninterrupted, in chunks of 150 steps
+    a = _engine_from_initial(Engine, cfg)           # uninterrupted, in chunks of 150 steps
     for s0 in range(0, n1 + n2, 150):
         a.advance(sched(150, s0), sched(150, s0))
-    b = _engine_from_initial(cfg)           # n1 steps in one call, then stopped
+    b = _engine_from_initial(Engine, cfg)           # n1 steps in one call, then stopped
     b.advance(sched(n1, 0), sched(n1, 0))
     st = b.get_state()
     r0 = b.vlist.rebuilds
@@ -439,7 +441,7 @@ def test_exact_resume_via_get_set_state():
         assert np.array_equal(np.asarray(sa[k]), np.asarray(sc[k])), k
 
 
-def test_dt_beyond_limit_raises_at_construction():
+def test_dt_beyond_limit_raises_at_construction(Engine):
     from dem_drum.dem.timestep import stable_limit
 
     cfg = load_config(None, FREE)
@@ -449,7 +451,7 @@ def test_dt_beyond_limit_raises_at_construction():
 
 
 # -------------------------------------------------------------------- list growth and precision
-def test_neighbour_slots_grow_instead_of_dropping_neighbours():
+def test_neighbour_slots_grow_instead_of_dropping_neighbours(Engine):
     """4 initial slots for a packed bed: the list grows, and the run is bit-identical to one
     that had enough slots from the start (no neighbour, no spring lost)."""
     a = 2.02 * R0 * math.sqrt(2.0)      # fcc, nearest neighbours 1.01 d apart: 12 within the cutoff
@@ -460,8 +462,8 @@ def test_neighbour_slots_grow_instead_of_dropping_neighbours():
     pos = pts + np.array([0.0, -0.006, 0.0015])
     over = {"tube.periodic": True, "tube.length": 0.003}
     v = np.random.default_rng(2).normal(size=pos.shape) * 0.02
-    small = make({**over, "neighbor.max_neighbors": 4}, pos, vel=v)
-    big = make({**over, "neighbor.max_neighbors": 32}, pos, vel=v)
+    small = make(Engine, {**over, "neighbor.max_neighbors": 4}, pos, vel=v)
+    big = make(Engine, {**over, "neighbor.max_neighbors": 32}, pos, vel=v)
     assert small.vlist.cap > 6 and small.vlist.grows >= 1
     assert np.array_equal(small.get_state()["nbr_count"], big.get_state()["nbr_count"])
     run(small, 30)
@@ -474,10 +476,10 @@ def test_neighbour_slots_grow_instead_of_dropping_neighbours():
 
 
 @taichi_only
-def test_single_precision_collision():
+def test_single_precision_collision(Engine):
     v0 = 0.05
     pos = [[-R0 - 1e-6, 0, 0.002], [R0 + 1e-6, 0, 0.002]]
-    eng = make({**FREE, "precision": "f32"}, pos, vel=[[v0, 0, 0], [-v0, 0, 0]])
+    eng = make(Engine, {**FREE, "precision": "f32"}, pos, vel=[[v0, 0, 0], [-v0, 0, 0]])
     assert eng.get_state()["force"].dtype == np.float32
     run(eng, 400)
     v = vel(eng)
@@ -485,11 +487,11 @@ def test_single_precision_collision():
 
 
 # -------------------------------------------------------------------- drag laws in the engine
-def _free_fall(over, steps):
+def _free_fall(Engine, over, steps):
     """One bead released from rest on the axis of a wide tube (walls far), fluid at rest."""
     base = {"tube.radius": 0.05, "tube.periodic": True, "tube.length": 0.01, "forces.brenner": False,
             "forces.centrifugal_buoyancy": False, "rotation.frequency": 0.0}
-    eng = make({**base, **over}, [[0, 0.03, 0.005]])
+    eng = make(Engine, {**base, **over}, [[0, 0.03, 0.005]])
     ts, vs = [], []
     for k in range(steps):
         run(eng, 10)
@@ -498,7 +500,7 @@ def _free_fall(over, steps):
     return np.array(ts), np.array(vs)
 
 
-def test_stokes_settling_exact_and_added_mass_inertia():
+def test_stokes_settling_exact_and_added_mass_inertia(Engine):
     """Linear drag, gravity less buoyancy: v(t) = −v_s(1 − e^{−t/τ}) with v_s = V Δρ g/(6πηr) and
     τ = m/(6πηr) — or (m + ½ρ_f V)/(6πηr) with added mass.  The exponential integrator is exact
     here (forces frozen over a step are exact for this linear ODE)."""
@@ -506,16 +508,16 @@ def test_stokes_settling_exact_and_added_mass_inertia():
     c = 6 * math.pi * 1.0016e-3 * R0
     vs_ = V * (2450 - 998.2) * 9.81 / c
     for am, m_in in ((False, M0), (True, M0 + 0.5 * 998.2 * V)):
-        ts, v = _free_fall({"forces.added_mass": am}, 150)
+        ts, v = _free_fall(Engine, {"forces.added_mass": am}, 150)
         tau = m_in / c
         np.testing.assert_allclose(v, -vs_ * (1 - np.exp(-ts / tau)), rtol=1e-9)
 
 
-def test_schiller_naumann_terminal_velocity():
+def test_schiller_naumann_terminal_velocity(Engine):
     """Re_p ≈ 10 for these beads: the terminal speed solves V Δρ g = 6πηr v (1 + 0.15 Re^0.687)."""
     from scipy.optimize import brentq
 
-    ts, v = _free_fall({"forces.schiller_naumann": True}, 300)
+    ts, v = _free_fall(Engine, {"forces.schiller_naumann": True}, 300)
     V = 4 / 3 * math.pi * R0 ** 3
     eta, rho_f = 1.0016e-3, 998.2
 
@@ -538,7 +540,7 @@ LAMMPS_ONE_BEAD = [(400, 0.00874965768, -0.0001101429955, 191.952887),
 
 
 @pytest.mark.parametrize("spring, tol", [(True, 0.03), (False, 1e-3)])
-def test_single_bead_on_rotating_wall_matches_lammps(spring, tol):
+def test_single_bead_on_rotating_wall_matches_lammps(Engine, spring, tol):
     """With the wall's tangential spring (our law) within 3 %; without it
     (``contact.wall_tangential_spring: false``, how LAMMPS' granular walls act) within 0.1 %."""
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.003, "tube.roughness": 1e-9,
@@ -562,7 +564,7 @@ def test_single_bead_on_rotating_wall_matches_lammps(spring, tol):
 @taichi_only
 # -------------------------------------------------------------------- GPU (skipped without --rungpu)
 @pytest.mark.gpu
-def test_gpu_engine_matches_cpu():
+def test_gpu_engine_matches_cpu(Engine):
     """The same small bed on CUDA and on the CPU: equal to rounding (no bitwise equality across
     devices: fused multiply-adds and math libraries differ)."""
     cfg = _bed_cfg(80, **{"rotation.frequency": 3.5, "initial.co_rotating": True})
@@ -586,12 +588,12 @@ def test_gpu_engine_matches_cpu():
     assert np.array_equal(gpu.positions(), resumed.positions())   # exact resume on the device
 
 
-def test_resume_into_an_engine_with_other_slot_count():
+def test_resume_into_an_engine_with_other_slot_count(Engine):
     """A checkpoint written with 16 neighbour slots resumes bit-identically in an engine
     configured with 24 (rows padded) — and one with 24 in an engine with 16 (rows grown)."""
     cfg = _bed_cfg(30, **{"rotation.frequency": 3.5, "initial.co_rotating": True})
     w = np.full(200, 2 * math.pi * 3.5)
-    a = _engine_from_initial(cfg)
+    a = _engine_from_initial(Engine, cfg)
     a.advance(w, w)
     st = a.get_state()
     a.advance(w, w)
@@ -604,13 +606,13 @@ def test_resume_into_an_engine_with_other_slot_count():
     assert c.vlist.cap == 24
 
 
-def test_monolayer_gets_fewer_slots_same_result_and_under_500_bytes():
+def test_monolayer_gets_fewer_slots_same_result_and_under_500_bytes(Engine):
     """A wall monolayer starts with 8 neighbour slots instead of 16 (< 500 B per bead in f64),
     runs bit-identically to the same engine with 16 slots, and a resume keeps the 8."""
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.001, "initial.kind": "monolayer",
                              "initial.packing_fraction": 0.7, "rotation.frequency": 2.0})
-    a = _engine_from_initial(cfg)
-    b = _engine_from_initial(cfg)
+    a = _engine_from_initial(Engine, cfg)
+    b = _engine_from_initial(Engine, cfg)
     assert a.vlist.cap == 8 and cfg.neighbor.max_neighbors == 16
     assert a.bytes_per_bead() < 500
     b.vlist.resize(16)
@@ -632,13 +634,13 @@ def test_monolayer_gets_fewer_slots_same_result_and_under_500_bytes():
         assert np.array_equal(np.asarray(sa[k]), np.asarray(sc[k])), k
 
 
-def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
+def test_corotating_monolayer_keeps_its_list_and_misses_no_contact(Engine):
     """Beads riding the wall at 4 Hz barely move relative to the wall: the skin test in the
     rotating frame spares the rebuilds that the lab frame would need every few steps, and the
     list still holds every pair that touches."""
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.002, "initial.kind": "monolayer",
                              "initial.packing_fraction": 0.85, "rotation.frequency": 4.0})
-    eng = _engine_from_initial(cfg)
+    eng = _engine_from_initial(Engine, cfg)
     assert eng.n > 1000
     w = np.full(1500, 2 * math.pi * 4.0)
     r0 = eng.vlist.rebuilds
@@ -659,7 +661,7 @@ def test_corotating_monolayer_keeps_its_list_and_misses_no_contact():
         assert j in st["nbr_index"][i, : st["nbr_count"][i]] or i in st["nbr_index"][j, : st["nbr_count"][j]]
 
 
-def test_set_state_refuses_beads_outside_and_wraps_periodic_z():
+def test_set_state_refuses_beads_outside_and_wraps_periodic_z(Engine):
     from dem_drum.errors import DemDrumError
 
     cfg = load_config(None, {**FREE, "tube.periodic": False})
@@ -677,7 +679,7 @@ def test_set_state_refuses_beads_outside_and_wraps_periodic_z():
     assert per.positions()[0, 2] == pytest.approx(1e-4, rel=1e-9)
 
 
-def test_resume_accepts_a_bead_pressed_into_the_wall():
+def test_resume_accepts_a_bead_pressed_into_the_wall(Engine):
     """A checkpoint may hold a bead whose soft contact overlaps the wall beyond R (found resuming
     a 36k-bead run at 3.5 Hz): a full state loads, a starting state with it is refused."""
     from dem_drum.errors import DemDrumError

@@ -419,8 +419,8 @@ def _small(name):
 
 
 def test_sweep_through_real_dem(tmp_path):
-    """configs/sweep_small.yaml, three 20 ms steps: the machinery end to end on the engine."""
-    pytest.importorskip("taichi")
+    """configs/sweep_small.yaml, three 20 ms steps: the machinery end to end on the default
+    engine (``engine: auto``: numba on the CPU)."""
     cfg = _small("sweep_small.yaml")
     s = pr.run_sweep(cfg, 3.6, 4.0, 0.4, 0.02, tmp_path, average=0.01, plots=True)
     assert [st["frequency"] for st in s["steps"]] == [3.6, 4.0, 3.6]
@@ -436,14 +436,33 @@ def test_sweep_through_real_dem(tmp_path):
 
 @pytest.mark.slow
 def test_quench_through_real_dem_dask(tmp_path):
-    """configs/quench_small.yaml, two final frequencies in two Dask worker processes."""
+    """configs/quench_small.yaml, two final frequencies in two Dask worker processes: every run
+    writes its rows at the output cadence, holds 4 Hz until the quench and F after it, keeps
+    its beads (periodic tube), and the analysis tracks the nearest allowed mode to q_low."""
     pytest.importorskip("distributed")
     cfg = _small("quench_small.yaml")
-    s = pr.run_quench(cfg, 4.0, [3.4, 3.6], tmp_path, duration=0.05, quench_time=0.01, n_workers=2,
-                      bootstrap=0)
+    Fs, tq, dur = [3.4, 3.6], 0.01, 0.05
+    s = pr.run_quench(cfg, 4.0, Fs, tmp_path, duration=dur, quench_time=tq, n_workers=2, bootstrap=0)
     assert [j["status"] for j in s["jobs"]] == ["done", "done"]
+    q = an.nearest_allowed_q(an.SEED_Q_LOW, cfg.tube.length, cfg.tube.periodic)
+    assert sorted(r["f_final"] for r in s["runs"]) == Fs
+    cad = cfg.output.cadence
     for r in s["runs"]:
-        assert len(r["t"]) >= 5 if "t" in r else True
-    s2 = pr.run_quench(cfg, 4.0, [3.4, 3.6], tmp_path, duration=0.05, quench_time=0.01, n_workers=2,
-                       bootstrap=0)
+        F = r["f_final"]
+        assert r["q"] == pytest.approx(q, rel=1e-12) and r["quench_time"] == pytest.approx(tq)
+        assert math.isfinite(r["final_summary"]["a_rms_relative"])
+        data = an.read_output(r["path"], snapshots=False)
+        ts = data["timeseries"]
+        t = np.asarray(ts["t"])
+        n_rows = int(round((tq + dur) / cad)) + 1
+        # output instants are whole time steps: within one step of the nominal cadence
+        assert t.size == n_rows
+        np.testing.assert_allclose(t, np.arange(n_rows) * cad, atol=2e-4 * cad + 1e-5)
+        f = np.asarray(ts["frequency"])
+        np.testing.assert_allclose(f[t < tq - 1e-6], 4.0)
+        np.testing.assert_allclose(f[t > tq + 1e-6], F)
+        assert np.all(np.asarray(ts["profile"]).sum(axis=1) == cfg.initial.n_beads)
+    js = json.loads((tmp_path / "quench_summary.json").read_text())
+    assert sorted(x["f_final"] for x in js["sigma"]["runs"]) == Fs
+    s2 = pr.run_quench(cfg, 4.0, Fs, tmp_path, duration=dur, quench_time=tq, n_workers=2, bootstrap=0)
     assert [j["status"] for j in s2["jobs"]] == ["skipped", "skipped"]

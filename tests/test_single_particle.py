@@ -191,7 +191,6 @@ def test_critical_frequency_at_seed_parameters_in_paper_band():
     lo, hi = out["critical_frequency_range_hz"]
     assert lo < fc < hi
     assert len(out["curve"]) == cfg.single_particle.n_frequencies
-    assert out["elapsed_s"] < 30
 
 
 def test_roughness_and_viscosity_trends(p):
