@@ -3,7 +3,7 @@
 
 Two measures, each against the automatic step dt = safety·t_c for several ``time.safety``:
 
-1. the N = 1 limit case (scripts/limit_case.py): relative error of d_max at 3.5 Hz against
+1. the N = 1 limit case (dem_drum.limit_case): relative error of d_max at 3.5 Hz against
    the single-particle model (an independent, tightly converged reference);
 2. a many-bead statistic: the mean surface-to-wall gap ⟨R − |x_⊥| − r⟩ of a 150-bead wall
    monolayer (seed parameters, periodic 4 mm section) 30 ms after the drum drops from 4 Hz to
@@ -19,7 +19,6 @@ Writes a markdown table to stdout and ``docs/figures/dem_work_precision.png``;
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import os
@@ -29,13 +28,6 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _limit_case():
-    spec = importlib.util.spec_from_file_location("limit_case", os.path.join(ROOT, "scripts", "limit_case.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.limit_case
 
 
 def many_bead(safety: float, t_end: float = 0.03, n: int = 150) -> dict:
@@ -66,7 +58,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--png", default=os.path.join(ROOT, "docs", "figures", "dem_work_precision.png"))
     args = ap.parse_args(argv)
-    limit_case = _limit_case()
+    from dem_drum.limit_case import limit_case
+
     rows = []
     for s in sorted(args.safety, reverse=True):
         lc = limit_case(3.5, safety=s)

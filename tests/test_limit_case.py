@@ -1,7 +1,6 @@
 """N = 1 limit: one DEM bead released at the detachment point reproduces the seed's
-single-particle model (scripts/limit_case.py)."""
+single-particle model (dem_drum.limit_case; its command line scripts/limit_case.py)."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -9,17 +8,11 @@ import sys
 
 import pytest
 
-pytest.importorskip("taichi")
+from dem_drum.errors import DemDrumError
+from dem_drum.limit_case import limit_case
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPT = os.path.join(ROOT, "scripts", "limit_case.py")
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("limit_case", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_limit_case_script_json_below_one_percent():
@@ -43,9 +36,9 @@ def test_limit_case_is_the_same_on_both_engines():
     and the two compilers round a few operations differently; measured 4e-9 relative in d_max."""
     from dem_drum.config import Config
 
-    mod = _module()
-    a = mod.limit_case(3.5, cfg=Config().replace(engine="taichi"))
-    b = mod.limit_case(3.5, cfg=Config().replace(engine="numba"))
+    pytest.importorskip("taichi")
+    a = limit_case(3.5, cfg=Config().replace(engine="taichi"))
+    b = limit_case(3.5, cfg=Config().replace(engine="numba"))
     assert (a["engine"], b["engine"]) == ("taichi", "numba")
     assert b["rel_error"] < 0.01
     assert b["dmax_dem_m"] == pytest.approx(a["dmax_dem_m"], rel=1e-7)
@@ -54,13 +47,23 @@ def test_limit_case_is_the_same_on_both_engines():
 
 @pytest.mark.slow
 def test_limit_case_converges_at_second_order():
-    mod = _module()
-    e1 = mod.limit_case(3.5)["rel_error"]
-    e2 = mod.limit_case(3.5, safety=0.025)["rel_error"]
+    e1 = limit_case(3.5)["rel_error"]
+    e2 = limit_case(3.5, safety=0.025)["rel_error"]
     assert e2 < e1 / 3.0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("f", [3.0, 3.64])
 def test_limit_case_other_frequencies(f):
-    assert _module().limit_case(f)["rel_error"] < 0.01
+    assert limit_case(f)["rel_error"] < 0.01
+
+
+def test_no_detachment_is_an_error_not_a_result():
+    """Above f = √(g/R̃)/2π (4.60 Hz at the seed's R̃ = 11.72 mm: sin φ_d = ω²R̃/g > 1) the bead
+    rides the wall all the way round and there is no flight to compare: a one-line
+    DemDrumError, exit status 1."""
+    with pytest.raises(DemDrumError, match="does not detach at f = 5.0 Hz"):
+        limit_case(5.0)
+    out = subprocess.run([sys.executable, SCRIPT, "--f", "5.0"], capture_output=True, text=True, timeout=120,
+                         cwd=ROOT)
+    assert out.returncode == 1 and out.stderr.count("\n") == 1 and "does not detach" in out.stderr
