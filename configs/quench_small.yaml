@@ -1,9 +1,9 @@
-# Small scene for the seed's quench experiment (scripts/quench.py): a 6 mm periodic section of
+# Small scene for the seed's quench experiment (dem-drum quench): a 6 mm periodic section of
 # the seed's tube with 300 beads on the wall, rotating at 4.0 Hz (homogeneous in the seed) and
 # quenched at quench_time to each final frequency.  Seed physics otherwise.  Checks the
 # machinery (Dask runs, growth fits, f_c) in about a minute of CPU per run; no rings can form
 # in a tube 7x shorter than the seed's ring spacing.
-#   python scripts/quench.py configs/quench_small.yaml --from 4.0 --to 3.4 3.5 3.6 \
+#   dem-drum quench configs/quench_small.yaml --from 4.0 --to 3.4 3.5 3.6 \
 #       --duration 0.5 --workers 2 -o out/quench_small
 tube:
   radius: 0.011865
@@ -19,7 +19,7 @@ fluid:
 rotation:
   kind: quench
   frequency: 4.0
-  final_frequency: 3.5     # replaced per run by scripts/quench.py --to
+  final_frequency: 3.5     # replaced per run by dem-drum quench --to
   quench_time: 0.05
 initial:
   kind: monolayer

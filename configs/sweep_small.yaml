@@ -1,9 +1,9 @@
-# Small scene for the seed's quasi-static sweep (scripts/sweep.py): a 6 mm periodic section of
+# Small scene for the seed's quasi-static sweep (dem-drum sweep): a 6 mm periodic section of
 # the seed's tube with 300 beads on the wall (a sparse monolayer: ~5 % of the 85 %-packing count),
 # seed physics otherwise (Stokes drag with Brenner's factor against the rigidly rotating water,
 # centrifugal buoyancy, wet contacts).  It checks the machinery in seconds-to-a-minute of CPU;
 # it is far too small and too short for rings (the seed's ring spacing is 4.2 cm, 7x this tube).
-#   python scripts/sweep.py configs/sweep_small.yaml --from 2.4 --to 4.0 --step 0.4 --wait 0.3 \
+#   dem-drum sweep configs/sweep_small.yaml --from 2.4 --to 4.0 --step 0.4 --wait 0.3 \
 #       --average 0.1 -o out/sweep_small
 tube:
   radius: 0.011865
@@ -17,7 +17,7 @@ fluid:
   density: 998.2
   viscosity: 1.0016e-3
 rotation:
-  kind: steps              # replaced by scripts/sweep.py with the sweep's [f, wait] list
+  kind: steps              # replaced by dem-drum sweep with the sweep's [f, wait] list
   steps: [[4.0, 0.3]]
 initial:
   kind: monolayer

@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "dem_drum.commands.single_particle",
     "dem_drum.commands.run",
     "dem_drum.commands.analyze",
+    "dem_drum.commands.sweep",
+    "dem_drum.commands.quench",
 )
 
 
@@ -48,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="dem-drum",
         description=("Discrete-element simulation of glass beads in a horizontal, water-filled rotating "
                      "tube (Breu, Kruelle & Rehberg): the single-particle model, the many-bead DEM and "
-                     "the seed's pattern analysis."),
+                     "the seed's pattern analysis and protocols (sweep, quench)."),
     )
     parser.add_argument("--version", action="version", version=f"dem-drum {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")

@@ -376,37 +376,94 @@ def test_quench_summary_too_few_runs():
     assert math.isnan(s["f_c"]) and "at least 3" in s["note"]
 
 
-# ------------------------------------------------------------------ the scripts
+# ------------------------------------------------------------------ the commands (dem-drum sweep, quench)
 
 
-def _script(name, *args, cwd=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "tests") + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / name), *args], capture_output=True, text=True,
+def _cli(*args, cwd=None):
+    """``python -m dem_drum.cli ARGS`` in a subprocess that can import this module (the fake)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "tests") + os.pathsep + str(ROOT) + os.pathsep
+               + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "dem_drum.cli", *args], capture_output=True, text=True,
                           env=env, cwd=cwd, timeout=120)
 
 
-def test_scripts_end_to_end_with_fake_engine(tmp_path):
+def _small_cfg(tmp_path):
     cfgp = tmp_path / "c.yaml"
     cfgp.write_text("tube: {length: 0.08, periodic: true}\noutput: {cadence: 0.5, bins: 64}\n")
-    r = _script("sweep.py", str(cfgp), "--from", "3.4", "--to", "3.8", "--step", "0.2", "--wait", "2",
-                "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "sw"), "--no-plots")
+    return cfgp
+
+
+def test_sweep_and_quench_commands_end_to_end_with_fake_engine(tmp_path):
+    cfgp = _small_cfg(tmp_path)
+    r = _cli("sweep", str(cfgp), "--from", "3.4", "--to", "3.8", "--step", "0.2", "--wait", "2",
+             "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "sw"), "--no-plots")
     assert r.returncode == 0, r.stderr
-    assert "wrote" in r.stdout and (tmp_path / "sw" / "sweep_summary.json").exists()
-    r = _script("quench.py", str(cfgp), "--to", "3.5", str(BAD_F), "--duration", "10", "--quench-time", "1",
-                "--serial", "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "q"), "--no-plots")
+    assert "wrote" in r.stdout
+    js = json.loads((tmp_path / "sw" / "sweep_summary.json").read_text())
+    assert [st["frequency"] for st in js["steps"]] == [3.4, 3.6, 3.8, 3.6, 3.4]
+    assert not (tmp_path / "sw" / "fig2_patterns.png").exists()  # --no-plots
+    r = _cli("quench", str(cfgp), "--to", "3.5", str(BAD_F), "--duration", "10", "--quench-time", "1",
+             "--serial", "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "q"), "--no-plots")
     assert r.returncode == 1  # one run failed, the other finished
     assert "quench_F3.3: failed (UnstableError" in r.stdout and "quench_F3.5: done" in r.stdout
+    assert "f_c not determined" in r.stdout  # one growing run is not enough for the parabola
+    js = json.loads((tmp_path / "q" / "quench_summary.json").read_text())
+    assert {j["name"]: j["status"] for j in js["jobs"]} == {"quench_F3.5": "done", "quench_F3.3": "failed"}
 
 
-def test_scripts_bad_input_one_line(tmp_path):
-    r = _script("sweep.py", str(tmp_path / "missing.yaml"), "--wait", "1")
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "file not found" in r.stderr
+def test_quench_command_recovers_fc_in_process(tmp_path, capsys):
+    """The command prints the library's f_c (:func:`run_quench` on the same inputs), which
+    recovers the fake's σ(F) root 3.641 Hz within its stated uncertainty."""
+    from dem_drum.cli import main
+
+    Fs = ["3.42", "3.46", "3.5", "3.54", "3.58", "3.62", "3.8"]
+    rc = main(["quench", str(_small_cfg(tmp_path)), "--to", *Fs, "--duration", "60", "--quench-time", "2",
+               "--serial", "--engine", "test_protocols:fake_run", "-o", str(tmp_path / "q"), "--no-plots"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "f_c = " in out, out
+    fc, _, err = out.split("f_c = ")[1].split()[:3]
+    lib = pr.run_quench(qcfg(), 4.0, [float(F) for F in Fs], tmp_path / "lib", duration=60.0, quench_time=2.0,
+                        run_fn=fake_run, serial=True, plots=False)["sigma"]
+    assert float(fc) == pytest.approx(lib["f_c"], rel=1e-3) and float(err) == pytest.approx(lib["f_c_err"], rel=1e-1)
+    assert abs(float(fc) - FAKE_FC) < max(3 * float(err), 0.01)
+
+
+@pytest.mark.parametrize("cmd, args, key", [
+    ("sweep", ["--set", "tube.length=-1"], "tube.length"),
+    ("sweep", ["--step", "0.3"], "--step"),
+    ("sweep", ["--wait", "0"], "--wait"),
+    ("sweep", ["--average", "5", "--wait", "1"], "--average"),
+    ("sweep", ["--set", "output.bins=0"], "output.bins"),
+    ("quench", ["--to", "3.5", "--workers", "0"], "--workers"),
+    ("quench", ["--to", "3.5", "--serial", "--set", "rotation.quench_time=-1"], "rotation.quench_time"),
+    ("quench", ["--to", "3.5", "3.5", "--serial"], "--to"),
+    ("quench", ["--to", "3.5", "--serial", "--duration", "-2"], "--duration"),
+    ("quench", ["--to", "3.5", "--serial", "--engine", "nonexistent_mod:run"], "--engine"),
+    ("quench", ["--to", "3.5", "--serial", "--set", "nonsense.key=1"], "nonsense"),
+    ("quench", [], "--to"),
+])
+def test_protocol_commands_bad_input_one_line_exit_2(tmp_path, capsys, cmd, args, key):
+    from dem_drum.cli import main
+
     cfgp = tmp_path / "c.yaml"
     cfgp.write_text("tube: {length: 0.08}\n")
-    r = _script("sweep.py", str(cfgp), "--step", "0.3", "--engine", "test_protocols:fake_run", "-o", str(tmp_path))
-    assert r.returncode == 2 and "not an integer" in r.stderr
-    r = _script("quench.py", str(cfgp), "--to", "3.5", "--engine", "nonexistent_mod:run", "--serial")
-    assert r.returncode == 2 and "cannot load" in r.stderr
+    argv = [cmd, str(cfgp), "-o", str(tmp_path / "o"), *args]
+    if "--engine" not in args:
+        argv += ["--engine", "test_protocols:fake_run"]
+    try:
+        rc = main(argv)
+    except SystemExit as e:  # argparse's own errors (a missing required option)
+        rc = e.code
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and key in err and err.startswith(f"dem-drum {cmd}: error:"), err
+    assert not (tmp_path / "o" / "sweep.h5").exists()
+
+
+def test_protocol_commands_missing_config_file(tmp_path):
+    r = _cli("sweep", str(tmp_path / "missing.yaml"), "--wait", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "file not found" in r.stderr
 
 
 # ------------------------------------------------------------------ through the real DEM (small N)
