@@ -1,4 +1,4 @@
-# Peer benchmark scene (issue 5): 20,000 beads settling in a rotating, axially periodic tube
+# Peer benchmark scene: 20,000 beads settling in a rotating, axially periodic tube
 # section, the scene of ../shared/bench/in.drum_bench (LAMMPS GRANULAR) from drum20k.npz.
 # Mapping to LAMMPS and the remaining differences: docs/performance.md, "The peer scene".
 tube:

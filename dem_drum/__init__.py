@@ -1,7 +1,7 @@
 """dem_drum: DEM of glass beads in a horizontal, completely water-filled rotating tube.
 
 Reproduces and extends Breu, Kruelle & Rehberg, "Pattern formation in a rotating aqueous
-suspension" (the seed).  SI units throughout.  Nothing here calls ``ti.init`` at import.
+suspension", Europhys. Lett. 62, 491 (2003) (the seed).  SI units throughout.  Nothing here calls ``ti.init`` at import.
 """
 
 __version__ = "0.1.0"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One short GPU benchmark for a session that has a CUDA device (issue 5): the full 400 mm tube
+# One short GPU benchmark for a machine with a CUDA device: the full 400 mm tube
 # (~3.4e5 beads, wall monolayer at 3.6 Hz, Brenner drag) with --arch gpu, plus a 10x smaller
 # tube, 2000 timed steps each, kernel-profiler breakdown.  Prints and writes
 # docs/figures/scaling_gpu.json (+ .png) and docs/figures/gpu_device.txt.  Needs ~1-3 minutes.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Error against time step and wall time for the DEM (issue 3, "Error against run time").
+"""Error against time step and wall time for the DEM.
 
 Two measures, each against the automatic step dt = safety·t_c for several ``time.safety``:
 

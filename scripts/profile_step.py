@@ -34,6 +34,16 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = REPO / "configs" / "bench_drum20k.yaml"
 
+
+def _shown(path) -> str:
+    """A config path as written into the JSON: relative to the repository when inside it."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(REPO.resolve()))
+    except ValueError:
+        return str(path)
+
+
 TAICHI_CATEGORIES = (
     ("contacts", ("k_forces", "k_zero_forces")),
     ("kick_drift", ("k_kick", "k_kick_kick_drift", "k_kick_drift", "k_steps")),
@@ -71,7 +81,7 @@ def child(args) -> int:
     eng.set_state(st)
     eng.advance(np.full(1, omega), np.zeros(1))
     eng.positions()
-    out = {"engine": args.engine, "loops": getattr(eng, "rows_kind", args.engine), "n": n, "config": str(args.config),
+    out = {"engine": args.engine, "loops": getattr(eng, "rows_kind", args.engine), "n": n, "config": _shown(args.config),
            "sets": args.set}
     for phase, steps in (("falling", args.steps - 1), ("settled", args.steps)):
         ow, of = np.full(steps, omega), np.zeros(steps)

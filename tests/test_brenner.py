@@ -58,7 +58,7 @@ def test_closed_form_against_series_over_full_range():
         warnings.simplefilter("error")
         lam = brenner_factor(eps * r, r)
     rel = np.abs(lam / ref - 1)
-    assert rel.max() < 1e-6  # the requirement
+    assert rel.max() < 1e-6  # the required accuracy
     assert rel.max() < 1e-12  # what the fit actually achieves
     nb = np.array([brenner_factor_nb(e * r, r) for e in eps[::10]])
     assert np.abs(nb / ref[::10] - 1).max() < 1e-12

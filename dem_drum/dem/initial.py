@@ -27,7 +27,7 @@ Kinds (``initial.kind``):
   (nearest-neighbour distance 1.01·2r_max) filling the tube, with a small jitter; it looks
   like a settled bed and settles within a few contact times.
 * ``file`` — positions from an ``.npz`` with ``positions`` (N,3) and ``radius`` or
-  ``diameter`` (scalar or (N,)), like ``/work/shared/bench/drum20k.npz``; beads outside the
+  ``diameter`` (scalar or (N,)), like the peer benchmark's ``drum20k.npz``; beads outside the
   tube are refused with a message naming the file.
 
 N for ``suspension`` and ``bed``: ``initial.n_beads`` or, when 0, round(``volume_fraction``·πR²L
