@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 __all__ = [
     "SEED_Q_LOW",
     "SEED_Q_HIGH",
+    "bin_edges",
+    "axial_bin_index",
     "axial_profile",
     "rebin_profile",
     "transmitted_intensity",
@@ -68,12 +70,40 @@ ArrayLike = Union[np.ndarray, Sequence[float]]
 # --------------------------------------------------------------------------------------------
 
 
+def bin_edges(length: float, bins: int = 512) -> np.ndarray:
+    """The edges [m] of ``bins`` equal axial pixels over [0, L]: ``linspace(0, L, bins + 1)``,
+    the ``bin_edges`` attribute stored with every output profile (docs/hdf5_schema.md)."""
+    _check_length(length)
+    if int(bins) != bins or bins < 2:
+        raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+    return np.linspace(0.0, float(length), int(bins) + 1)
+
+
+def axial_bin_index(z: ArrayLike, length: float, bins: int = 512, *, periodic: bool = False) -> np.ndarray:
+    """The pixel of each axial coordinate ``z`` [m] on a strip of ``bins`` equal pixels over
+    [0, L] (the seed's camera strip: 512 pixels of 0.78 mm): pixel k holds
+    edges[k] ≤ z < edges[k+1] with edges = :func:`bin_edges` — decided against the stored
+    edges themselves, so a bead on an edge lands in the pixel the file's ``bin_edges`` say
+    (``floor(z/L·bins)`` and ``z·(bins/L)`` round differently at some edges).  The last pixel
+    also holds z = L.  With ``periodic`` z is wrapped into [0, L) first; otherwise z outside
+    [0, L] goes to the end pixels.  The one binning rule of the package: the DEM's output
+    profiles (:func:`dem_drum.dem.io.axial_profile`), :func:`axial_profile` and the pixels of
+    :func:`transmitted_intensity` all use it.  Returns int64 indices in [0, bins)."""
+    edges = bin_edges(length, bins)
+    z = np.asarray(z, dtype=np.float64)
+    if periodic:
+        z = np.mod(z, float(length))
+    idx = np.searchsorted(edges, z, side="right") - 1
+    return np.clip(idx, 0, int(bins) - 1).astype(np.int64, copy=False)
+
+
 def axial_profile(z: ArrayLike, length: float, bins: int = 512, *, periodic: bool = False) -> np.ndarray:
     """Bead counts in ``bins`` equal axial bins over [0, L] (the seed's camera strip: 512 px).
 
-    ``z`` are the bead centres' axial coordinates [m].  With ``periodic`` they are wrapped
-    into [0, L) first; otherwise beads outside [0, L] (there should be none) are counted in
-    the end bins, so that the total is always ``len(z)``.  Returns int64 counts.
+    ``z`` are the bead centres' axial coordinates [m], binned by :func:`axial_bin_index`.
+    With ``periodic`` they are wrapped into [0, L) first; otherwise beads outside [0, L]
+    (there should be none) are counted in the end bins, so that the total is always
+    ``len(z)``.  Returns int64 counts.
     """
     _check_length(length)
     if int(bins) != bins or bins < 2:
@@ -81,10 +111,7 @@ def axial_profile(z: ArrayLike, length: float, bins: int = 512, *, periodic: boo
     z = np.asarray(z, dtype=np.float64).ravel()
     if not np.all(np.isfinite(z)):
         raise ValueError("axial_profile: non-finite bead positions")
-    if periodic:
-        z = np.mod(z, length)
-    idx = np.floor(z / length * bins).astype(np.int64)
-    np.clip(idx, 0, bins - 1, out=idx)
+    idx = axial_bin_index(z, length, bins, periodic=periodic)
     return np.bincount(idx, minlength=int(bins)).astype(np.int64)
 
 
@@ -193,12 +220,10 @@ def transmitted_intensity(
     pz = zs[:, None] + rs[:, None] * v[None, :]
     inside = np.abs(px) < 0.5 * w
     if periodic:
-        pz = np.mod(pz, length)
         ok = inside
     else:
         ok = inside & (pz >= 0) & (pz < length)
-    idx = np.floor(pz[ok] / dz).astype(np.int64)
-    np.clip(idx, 0, bins - 1, out=idx)
+    idx = axial_bin_index(pz[ok], length, bins, periodic=periodic)  # the pixels of axial_profile
     a_w = np.broadcast_to(a_pt[:, None], pz.shape)
     area = np.bincount(idx, weights=a_w[ok], minlength=bins)
     coverage = area / (dz * w)

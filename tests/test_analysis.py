@@ -40,6 +40,44 @@ def test_axial_profile_counts_and_edges():
         an.axial_profile([0.1], -1.0)
 
 
+@pytest.mark.parametrize("length, bins", [(0.4, 512), (0.0422, 512), (0.08, 64), (0.006, 24), (1.0, 7)])
+def test_one_binning_rule_is_the_stored_camera_strip(length, bins):
+    """The seed's strip (512 pixels over 400 mm) and other strips: a bead on pixel edge k is in
+    pixel k, one ulp below it in pixel k − 1 — as the ``bin_edges`` stored with every profile
+    say — and the DEM's output profile (dem_drum.dem.io.axial_profile), the analysis profile and
+    the pixels of the synthetic intensity agree bead for bead, periodic or not."""
+    from dem_drum.dem import io as dio
+
+    edges = an.bin_edges(length, bins)
+    assert edges[0] == 0.0 and edges[-1] == length and edges.size == bins + 1
+    k = np.arange(bins)
+    on_edge = edges[:-1]
+    below = np.nextafter(edges[1:], 0.0)
+    assert np.array_equal(an.axial_bin_index(on_edge, length, bins), k)
+    assert np.array_equal(an.axial_bin_index(below, length, bins), k)
+    assert an.axial_bin_index([length], length, bins)[0] == bins - 1  # the last pixel holds z = L
+    rng = np.random.default_rng(bins)
+    z = np.concatenate([on_edge, below, rng.uniform(0, length, 5000), [length, -1e-12, length + 1e-12]])
+    for periodic in (False, True):
+        ref = np.searchsorted(edges, np.mod(z, length) if periodic else z, side="right") - 1
+        ref = np.clip(ref, 0, bins - 1)
+        counts = np.bincount(ref, minlength=bins)
+        assert np.array_equal(an.axial_profile(z, length, bins, periodic=periodic), counts)
+        assert np.array_equal(dio.axial_profile(z, length, bins, periodic), counts)
+    # tiny beads on the axis of the strip, each wholly inside one pixel (away from its edges by
+    # more than r): the coverage −ln I of every pixel is its bead count times one bead's shadow
+    r = 1e-4 * length / bins
+    zc = rng.uniform(0, length, 2000)
+    kk = an.axial_bin_index(zc, length, bins)
+    keep = (zc - edges[kk] > 2 * r) & (edges[kk + 1] - zc > 2 * r)
+    pos = np.column_stack([np.zeros(keep.sum()), np.zeros(keep.sum()), zc[keep]])
+    w = 5.0 * length / bins
+    raw = an.transmitted_intensity(pos, r, 0.01, length, bins, reference=None, strip_width=w)
+    shadow = np.pi * r ** 2 / (length / bins * w)
+    np.testing.assert_allclose(-np.log(raw) / shadow, an.axial_profile(zc[keep], length, bins), rtol=1e-6,
+                               atol=1e-6)
+
+
 def test_rebin_profile():
     p = np.arange(8)
     assert an.rebin_profile(p, 4).tolist() == [6, 22]

@@ -73,13 +73,13 @@ def config_path(out_path: PathLike) -> pathlib.Path:
 
 
 def axial_profile(z: np.ndarray, length: float, bins: int, periodic: bool) -> np.ndarray:
-    """Bead counts in ``bins`` equal axial bins over [0, L] (int32).  Periodic z is wrapped
-    into [0, L); between plugs z is clipped into [0, L] (beads cannot leave, this only guards
-    rounding)."""
-    z = np.asarray(z, dtype=np.float64)
-    z = np.mod(z, length) if periodic else np.clip(z, 0.0, length)
-    idx = np.minimum((z * (bins / length)).astype(np.int64), bins - 1)
-    return np.bincount(idx, minlength=bins).astype(np.int32)
+    """Bead counts in ``bins`` equal axial bins over [0, L] as stored in the output (int32):
+    :func:`dem_drum.analysis.axial_profile` (one binning rule, the stored ``bin_edges``;
+    periodic z wrapped into [0, L), between plugs z outside [0, L] — rounding only — counted in
+    the end bins)."""
+    from ..analysis import axial_profile as _profile
+
+    return _profile(z, length, bins, periodic=periodic).astype(np.int32)
 
 
 def _h5py():
