@@ -1,0 +1,461 @@
+r"""Incompressible Navier–Stokes in a periodic section of the rotating tube, in the tube's frame.
+
+Equations (SI)
+--------------
+Tube axis ẑ, tube angular velocity Ω(t) ẑ, α = dΩ/dt.  In the frame co-rotating with the tube,
+u is the water's velocity *relative to rigid rotation with the tube* (rigid rotation is u = 0):
+
+.. math::
+
+    ∂u/∂t + (u·∇)u + 2Ω ẑ×u = −∇p/ρ + ν∇²u − α ẑ×x + f,\qquad ∇·u = 0,\qquad u(r = R) = 0,
+
+(Greenspan, *The Theory of Rotating Fluids*, 1968, §1.2, with the Euler force −α ẑ×x of a
+non-uniform rotation).  Centrifugal force −Ω ẑ×(Ω ẑ×x) and gravity are gradients and live in the
+reduced pressure p (which this solver does not report).  f [m/s²] is a body force per unit mass
+(the beads' reaction, later).  In cylindrical components (r, θ, z): ẑ×u = (−u_θ, u_r, 0),
+ẑ×x = (0, r, 0), and
+
+* (u·∇)u = (u·∇u_r − u_θ²/r,  u·∇u_θ + u_r u_θ/r,  u·∇u_z),  u·∇ = u_r∂_r + (u_θ/r)∂_θ + u_z∂_z;
+* ∇²u = (Lu_r − u_r/r² − (2/r²)∂_θu_θ,  Lu_θ − u_θ/r² + (2/r²)∂_θu_r,  Lu_z),
+  L = ∂_r² + (1/r)∂_r + (1/r²)∂_θ² + ∂_z²;
+* ∇·u = ∂_r u_r + u_r/r + (1/r)∂_θ u_θ + ∂_z u_z.
+
+The lab-frame velocity is v_lab = Ω ẑ×x_lab + Q(φ)u (φ the tube angle): :mod:`dem_drum.fluid.frames`.
+
+Discretisation
+--------------
+* θ and z: Fourier, u = Σ û_{mk}(r) e^{i(mθ + kz)}, k = 2πn/L (periodic section of length L),
+  real fields (m ≥ 0 stored), 2/3 rule: only |m| ≤ M = ⌊(n_θ − 1)/3⌋ and |n| ≤ K = ⌊(n_z − 1)/3⌋
+  are kept, so that the quadratic products evaluated on the n_θ × n_z grid alias only into
+  discarded modes (Orszag, J. Atmos. Sci. 28 (1971) 1074; Canuto et al., *Spectral Methods*, §3.2).
+* r: Chebyshev collocation on [−R, R] with parity, nodes in (0, R] only (:mod:`.radial`).
+* Per Fourier mode the velocity (u_r, u_θ, u_z) and the pressure are solved together ("coupled
+  direct solve"): the momentum equations are collocated at the interior nodes, the no-slip
+  conditions at the wall node, and ∇·u = 0 at *every* node, wall included.  The discrete velocity
+  is therefore divergence-free and no-slip to round-off after every substep.  With the scaling
+  u_θ = i b, u_z = i sgn(k) c the operator of mode (m, k) is real and depends on (m, |k|) only; its
+  inverse (velocity rows) is computed once per substep coefficient and stored.
+  The mean mode (m, k) = (0, 0) has u_r ≡ 0 (continuity and regularity) and u_θ, u_z obey
+  scalar diffusion equations (Bessel operators of order 1 and 0).
+* Time: the low-storage third-order Runge–Kutta / Crank–Nicolson scheme of Spalart, Moser &
+  Rogers, J. Comput. Phys. 96 (1991) 297, App. A: per substep j = 1, 2, 3
+
+  .. math::  u^j − β_j Δt ν∇²u^j + Δt(α_j+β_j)∇p^j = u^{j−1} + α_j Δt ν∇²u^{j−1}
+             + Δt(γ_j N^{j−1} + ζ_j N^{j−2}),
+
+  α = β = (4/15, 1/15, 1/6), γ = (8/15, 5/12, 3/4), ζ = (0, −17/60, −5/12), with the explicit
+  N = −(u·∇)u − 2Ω ẑ×u − α ẑ×x + f (Ω, α and f held over the step).  Viscosity is implicit
+  (Crank–Nicolson, no viscous limit); the scheme is third order for the explicit terms and second
+  order overall; Coriolis and advection are explicit with the imaginary-axis stability bound of
+  third-order Runge–Kutta |λΔt| ≤ √3.
+
+Time-step rule (:func:`stable_dt`, :func:`auto_dt`)
+--------------------------------------------------
+The explicit operator's largest imaginary eigenvalue is bounded by λ = 2|Ω| + λ_adv with
+λ_adv = max over the grid of |u_r|/h_r + |u_θ|M/r + |u_z|·2πK/L (h_r: the distance from a node to
+its nearest radial neighbour, the mirror node at −r included).  Stable: λΔt ≤ √3.  ``auto_dt``
+gives Δt = cfl·√3/(2|Ω|_max + u_ref(2M/R + 2πK/L)) for flows with relative speed ≤ u_ref
+(azimuthal speed ≤ u_ref at mid-radius).  A Δt above √3/(2|Ω|) is refused at construction, and
+every step checks λΔt ≤ √3 on the actual field: either raises :class:`UnstableError`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+import scipy.fft as sfft
+
+from ..errors import InputError, UnstableError
+from .radial import half_grid, radial_weights
+
+__all__ = ["TubeFlow", "stable_dt", "auto_dt", "RK3_SQRT3"]
+
+#: imaginary-axis stability bound of 3-stage third-order Runge–Kutta
+RK3_SQRT3 = math.sqrt(3.0)
+
+_ALPHA = (4.0 / 15.0, 1.0 / 15.0, 1.0 / 6.0)
+_BETA = _ALPHA
+_GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
+_ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
+
+
+def _retained(ntheta: int, nz: int):
+    return (ntheta - 1) // 3, (nz - 1) // 3
+
+
+def stable_dt(omega: float, lam_adv: float = 0.0) -> float:
+    """Largest stable Δt of the explicit part: √3 / (2|Ω| + λ_adv) [s]."""
+    lam = 2.0 * abs(omega) + lam_adv
+    return math.inf if lam == 0.0 else RK3_SQRT3 / lam
+
+
+def auto_dt(radius: float, length: float, ntheta: int, nz: int, omega_max: float, u_ref: float,
+            cfl: float = 0.5) -> float:
+    """The documented automatic step: cfl·√3/(2|Ω|_max + u_ref(2M/R + 2πK/L))."""
+    M, K = _retained(ntheta, nz)
+    lam = 2.0 * abs(omega_max) + abs(u_ref) * (2.0 * M / radius + 2.0 * math.pi * K / length)
+    if lam == 0.0:
+        raise UnstableError("fluid.grid.dt: 'auto' needs a rotation rate or a velocity scale > 0")
+    return cfl * RK3_SQRT3 / lam
+
+
+class TubeFlow:
+    """Navier–Stokes solver for a periodic section (length L) of the tube (radius R).
+
+    Parameters: ``radius`` R [m], ``length`` L [m], ``nu`` ν [m²/s], ``rho`` ρ [kg/m³],
+    ``nr`` radial nodes in (0, R] (the last one the wall), ``ntheta``, ``nz`` physical grid points,
+    ``dt`` [s], ``omega_max`` the largest |Ω| [rad/s] the run will see (checked against the
+    Coriolis limit now; every step checks again), ``workers`` for scipy.fft.
+
+    Grid: ``r`` ascending with r[-1] = R (the wall, where u = 0), ``theta`` = 2πj/n_θ,
+    ``z`` = Lj/n_z.  Arrays of physical values are (3, nr, ntheta, nz), components (r, θ, z).
+    """
+
+    def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
+                 nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None):
+        for name, v in (("radius", radius), ("length", length), ("nu", nu), ("rho", rho), ("dt", dt)):
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"fluid: {name} must be a positive finite number, got {v!r}")
+        if nr < 4 or ntheta < 4 or nz < 1:
+            raise InputError(f"fluid: grid too small (nr={nr} ≥ 4, ntheta={ntheta} ≥ 4, nz={nz} ≥ 1)")
+        lim = stable_dt(omega_max)
+        if dt > lim:
+            raise UnstableError(
+                f"fluid dt = {dt:.4g} s exceeds the Coriolis stability limit √3/(2|Ω|) = {lim:.4g} s "
+                f"at |Ω| = {abs(omega_max):.4g} rad/s; use a smaller dt or dt: auto")
+        self.radius, self.length, self.nu, self.rho = float(radius), float(length), float(nu), float(rho)
+        self.nr, self.ntheta, self.nz = int(nr), int(ntheta), int(nz)
+        self.dt = float(dt)
+        self.workers = workers
+        self.time = 0.0
+        self.nstep = 0
+        self.M, self.K = _retained(self.ntheta, self.nz)
+        M, K = self.M, self.K
+        x, d1, d2 = half_grid(self.nr)
+        R = self.radius
+        self.r = R * x
+        self.r[-1] = R
+        self.theta = 2.0 * np.pi * np.arange(self.ntheta) / self.ntheta
+        self.z = self.length * np.arange(self.nz) / self.nz
+        self._D1 = {s: d1[s] / R for s in (1, -1)}
+        self._D2 = {s: d2[s] / R ** 2 for s in (1, -1)}
+        self._wr = radial_weights(x) * R ** 2          # Σ w g(r_i) = ∫_0^R g r dr
+        self.cell_volume = (self._wr[:, None, None] * (2.0 * np.pi / self.ntheta)
+                            * (self.length / self.nz)) * np.ones((1, 1, 1))
+        # radial spacing for the advective bound (mirror node −r_0 included)
+        xr = np.concatenate([[-self.r[0]], self.r])
+        gaps = np.diff(xr)
+        self._hr = np.minimum(gaps, np.concatenate([gaps[1:], [np.inf]]))
+        self.m = np.arange(M + 1)
+        self.kn = np.concatenate([np.arange(K + 1), np.arange(-K, 0)])   # compact fft order
+        self.kwave = 2.0 * np.pi * self.kn / self.length
+        self._kidx = np.concatenate([np.arange(K + 1), np.arange(self.nz - K, self.nz)])
+        # compact index of +q and −q for q = 0..K (−0 → a dummy column)
+        self._pos = np.arange(K + 1)
+        self._neg = np.concatenate([[0], 2 * K + 1 - np.arange(1, K + 1)])
+        self._sgn = np.where(self.kn >= 0, 1.0, -1.0)
+        self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
+        self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
+        self._last_wall = (0.0, 0.0)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_config(cls, cfg, omega_max: Optional[float] = None, u_ref: Optional[float] = None,
+                    workers: Optional[int] = None) -> "TubeFlow":
+        """From a :class:`dem_drum.config.Config` (``tube``, ``fluid``, ``fluid.grid``).  With
+        ``fluid.grid.dt: auto`` the step is :func:`auto_dt` with |Ω|_max the schedule's largest
+        rotation rate and u_ref = ``fluid.grid.velocity_scale`` (or, when 0, the largest change of
+        wall speed 2π|Δf|R in the schedule, at least 1 % of the largest wall speed)."""
+        g = cfg.fluid.grid
+        fr = [cfg.rotation.frequency, cfg.rotation.final_frequency] + [s[0] for s in cfg.rotation.steps]
+        om = omega_max if omega_max is not None else 2.0 * math.pi * max(abs(f) for f in fr)
+        if u_ref is None:
+            u_ref = g.velocity_scale
+            if u_ref == 0.0:
+                df = max(fr) - min(fr)
+                u_ref = max(2.0 * math.pi * df * cfg.tube.radius, 0.01 * om * cfg.tube.radius)
+        dt = g.dt if not isinstance(g.dt, str) else auto_dt(cfg.tube.radius, cfg.tube.length, g.ntheta,
+                                                              g.nz, om, u_ref, g.cfl)
+        return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
+                   cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, omega_max=om, workers=workers)
+
+    def _parities(self, m: int):
+        sv = -1 if m % 2 == 0 else 1      # u_r, u_θ: (−1)^{m+1}
+        return sv, -sv                    # u_z, p: (−1)^m
+
+    def _mode_matrix(self, m: int, q: float, c: float) -> np.ndarray:
+        """The real (4nr)² matrix of mode (m, |k| = q) for implicit coefficient c = βΔtν
+        (unknowns a = u_r, b = −iu_θ, c = −i sgn(k) u_z, d = (α+β)Δt p)."""
+        n = self.nr
+        r = self.r
+        sv, sp = self._parities(m)
+        I = np.eye(n)
+        ir = np.diag(1.0 / r)
+        ir2 = np.diag(1.0 / r ** 2)
+        Lv = self._D2[sv] + ir @ self._D1[sv] - np.diag(m * m / r ** 2 + q * q)
+        Lp = self._D2[sp] + ir @ self._D1[sp] - np.diag(m * m / r ** 2 + q * q)
+        A = np.zeros((4 * n, 4 * n))
+        a, b, cc, d = (slice(j * n, (j + 1) * n) for j in range(4))
+        if m == 0 and q == 0.0:
+            A[a, a] = I
+            A[b, b] = I - c * (Lv - ir2)
+            A[cc, cc] = I - c * Lp
+            A[d, d] = I
+        else:
+            A[a, a] = I - c * (Lv - ir2)
+            A[a, b] = -c * 2.0 * m * ir2
+            A[a, d] = self._D1[sp]
+            A[b, b] = I - c * (Lv - ir2)
+            A[b, a] = -c * 2.0 * m * ir2
+            A[b, d] = m * ir
+            A[cc, cc] = I - c * Lp
+            A[cc, d] = q * I
+            A[d, a] = self._D1[sv] + ir
+            A[d, b] = -m * ir
+            A[d, cc] = -q * I
+        for j in range(3):                 # no-slip rows at the wall node
+            row = j * n + n - 1
+            A[row, :] = 0.0
+            A[row, row] = 1.0
+        return A
+
+    def _build_ops(self, c: float) -> np.ndarray:
+        """Velocity rows of the inverse for every (m, q): (M+1, K+1, 3nr, 3nr), real."""
+        n = self.nr
+        ops = np.empty((self.M + 1, self.K + 1, 3 * n, 3 * n))
+        wall = [j * n + n - 1 for j in range(3)]
+        for m in range(self.M + 1):
+            mats = np.stack([self._mode_matrix(m, 2.0 * np.pi * q / self.length, c) for q in range(self.K + 1)])
+            inv = np.linalg.inv(mats)[:, : 3 * n, : 3 * n]
+            inv[:, :, wall] = 0.0          # the rhs is zero there
+            inv[:, wall, :] = 0.0          # exact no-slip
+            if m == 0:
+                inv[0, :n, :] = 0.0        # mean mode: u_r ≡ 0
+            ops[m] = inv
+        return ops
+
+    # ------------------------------------------------------------------ transforms
+    def _to_spec(self, f: np.ndarray) -> np.ndarray:
+        F = sfft.rfftn(f, axes=(-1, -2), norm="forward", workers=self.workers)
+        return F[..., : self.M + 1, :][..., self._kidx]
+
+    def _to_phys(self, fh: np.ndarray) -> np.ndarray:
+        shape = fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz)
+        F = np.zeros(shape, dtype=complex)
+        F[..., : self.M + 1, self._kidx] = fh
+        return sfft.irfftn(F, s=(self.nz, self.ntheta), axes=(-1, -2), norm="forward", workers=self.workers)
+
+    def _dr(self, fh: np.ndarray, comp: int) -> np.ndarray:
+        """∂_r of one component's spectral profiles (nr, M+1, nk); comp 0, 1 (u_r, u_θ) or 2 (u_z, p)."""
+        out = np.empty_like(fh)
+        for par in (0, 1):
+            sv = -1 if par == 0 else 1
+            s = sv if comp < 2 else -sv
+            out[:, par::2, :] = np.einsum("ij,jmk->imk", self._D1[s], fh[:, par::2, :])
+        return out
+
+    def _d2r(self, fh: np.ndarray, comp: int) -> np.ndarray:
+        out = np.empty_like(fh)
+        for par in (0, 1):
+            sv = -1 if par == 0 else 1
+            s = sv if comp < 2 else -sv
+            out[:, par::2, :] = np.einsum("ij,jmk->imk", self._D2[s], fh[:, par::2, :])
+        return out
+
+    # ------------------------------------------------------------------ operators
+    def _laplacian(self, uh: np.ndarray) -> np.ndarray:
+        r = self.r[:, None, None]
+        m = self.m[None, :, None]
+        k2 = (self.kwave ** 2)[None, None, :]
+        out = np.empty_like(uh)
+        for c in range(3):
+            f = uh[c]
+            out[c] = self._d2r(f, c) + self._dr(f, c) / r - (m * m / r ** 2 + k2) * f
+        ur, ut = uh[0], uh[1]
+        out[0] += -ur / r ** 2 - 2j * m * ut / r ** 2
+        out[1] += -ut / r ** 2 + 2j * m * ur / r ** 2
+        return out
+
+    def _divergence_spec(self, uh: np.ndarray) -> np.ndarray:
+        r = self.r[:, None, None]
+        im = 1j * self.m[None, :, None]
+        ik = 1j * self.kwave[None, None, :]
+        return self._dr(uh[0], 0) + uh[0] / r + im * uh[1] / r + ik * uh[2]
+
+    def _explicit(self, uh: np.ndarray, omega: float, alpha: float, fh, check: bool) -> np.ndarray:
+        """N = −(u·∇)u − 2Ωẑ×u − αẑ×x + f in spectral space (dealiased)."""
+        r = self.r[:, None, None]
+        im = 1j * self.m[None, :, None]
+        ik = 1j * self.kwave[None, None, :]
+        stack = np.empty((12,) + uh.shape[1:], dtype=complex)
+        for c in range(3):
+            stack[c] = uh[c]
+            stack[3 + c] = self._dr(uh[c], c)
+            stack[6 + c] = im * uh[c]
+            stack[9 + c] = ik * uh[c]
+        P = self._to_phys(stack)
+        rr = self.r[:, None, None]
+        ur, ut, uz = P[0], P[1], P[2]
+        if check:
+            lam = float(np.max(np.abs(ur) / self._hr[:, None, None] + np.abs(ut) * self.M / rr
+                               + np.abs(uz) * (2.0 * np.pi * self.K / self.length)))
+            if not math.isfinite(lam):
+                raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
+            if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
+                raise UnstableError(
+                    f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
+                    f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
+                    f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
+        adv = ut / rr
+        nl = np.empty((3,) + ur.shape)
+        for c in range(3):
+            nl[c] = ur * P[3 + c] + adv * P[6 + c] + uz * P[9 + c]
+        nl[0] -= ut * ut / rr
+        nl[1] += ur * ut / rr
+        N = -self._to_spec(nl)
+        N[0] += 2.0 * omega * uh[1]
+        N[1] -= 2.0 * omega * uh[0]
+        if alpha != 0.0:
+            N[1, :, 0, 0] -= alpha * self.r
+        if fh is not None:
+            N += fh
+        del r, im, ik
+        return N
+
+    def _solve(self, j: int, rhs: np.ndarray) -> np.ndarray:
+        """Apply the stored inverse of substep j to the momentum right-hand side (compact layout)."""
+        n = self.nr
+        sg = self._sgn[None, None, :]
+        sc = np.empty_like(rhs)
+        sc[0] = rhs[0]
+        sc[1] = -1j * rhs[1]
+        sc[2] = -1j * sg * rhs[2]
+        # (3, nr, M+1, nk) → (M+1, K+1, 3nr, 2): columns +q, −q
+        V = np.empty((self.M + 1, self.K + 1, 3 * n, 2), dtype=complex)
+        t = sc.transpose(2, 3, 0, 1).reshape(self.M + 1, -1, 3 * n)
+        V[..., 0] = t[:, self._pos, :]
+        V[..., 1] = t[:, self._neg, :]
+        V[:, 0, :, 1] = 0.0
+        W = np.matmul(self._ops[j], V.real) + 1j * np.matmul(self._ops[j], V.imag)
+        out_t = np.empty_like(t)
+        out_t[:, self._pos, :] = W[..., 0]
+        out_t[:, self._neg[1:], :] = W[:, 1:, :, 1]
+        out = out_t.reshape(self.M + 1, -1, 3, n).transpose(2, 3, 0, 1).copy()
+        out[1] *= 1j
+        out[2] *= 1j * sg
+        return out
+
+    # ------------------------------------------------------------------ public API
+    def step(self, omega: float, alpha: float = 0.0, force: Optional[np.ndarray] = None) -> None:
+        """Advance one Δt with tube rate ``omega`` [rad/s], angular acceleration ``alpha`` [rad/s²]
+        and body force ``force`` [m/s²] (3, nr, ntheta, nz) cylindrical, all held over the step."""
+        fh = None
+        if force is not None:
+            force = np.asarray(force, dtype=float)
+            if force.shape != (3, self.nr, self.ntheta, self.nz):
+                raise InputError(f"fluid force must have shape {(3, self.nr, self.ntheta, self.nz)}, got {force.shape}")
+            fh = self._to_spec(force)
+        u = self.uh
+        n_prev = None
+        dt, nu = self.dt, self.nu
+        wint = self._wr.copy()
+        wint[-1] = 0.0
+        fz_w = (fh[2, -1, 0, 0].real if fh is not None else 0.0)
+        ft_w = (fh[1, -1, 0, 0].real if fh is not None else 0.0) - alpha * self.radius
+        imp_z = imp_t = 0.0
+        for j in range(3):
+            N = self._explicit(u, omega, alpha, fh, check=(j == 0))
+            lap0 = self._laplacian(u)
+            rhs = u + (_ALPHA[j] * dt * nu) * lap0 + (_GAMMA[j] * dt) * N
+            if n_prev is not None:
+                rhs += (_ZETA[j] * dt) * n_prev
+            unew = self._solve(j, rhs)
+            lap1 = self._laplacian(unew)
+            # discrete wall impulse: viscous stress on the interior nodes minus the body force the
+            # wall node would have felt (that node is held at rest by the wall)
+            vz = nu * (_ALPHA[j] * lap0[2, :, 0, 0].real + _BETA[j] * lap1[2, :, 0, 0].real)
+            vt = nu * (_ALPHA[j] * lap0[1, :, 0, 0].real + _BETA[j] * lap1[1, :, 0, 0].real)
+            gz = _GAMMA[j] + _ZETA[j]
+            imp_z += dt * (wint @ vz - self._wr[-1] * gz * fz_w)
+            imp_t += dt * ((wint * self.r) @ vt - self._wr[-1] * self.radius * gz * ft_w)
+            n_prev = N
+            u = unew
+        self.uh = u
+        vol = 2.0 * np.pi * self.length * self.rho
+        self._last_wall = (vol * imp_z / dt, vol * imp_t / dt)
+        self.time += dt
+        self.nstep += 1
+
+    def velocity(self) -> np.ndarray:
+        """(u_r, u_θ, u_z) [m/s] on the physical grid, shape (3, nr, ntheta, nz)."""
+        return self._to_phys(self.uh)
+
+    def set_velocity(self, u: np.ndarray) -> None:
+        """Set the state from physical values (3, nr, ntheta, nz); the field is truncated to the
+        retained modes and projected: u ← u* − ∇φ at the interior nodes, u = 0 at the wall,
+        ∇·u = 0 at every node (the discrete projection of the solver's own constraint)."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (3, self.nr, self.ntheta, self.nz):
+            raise InputError(f"fluid velocity must have shape {(3, self.nr, self.ntheta, self.nz)}, got {u.shape}")
+        self.set_spectral(self._to_spec(u))
+
+    def set_spectral(self, uh: np.ndarray, project: bool = True) -> None:
+        """Set the compact spectral state (3, nr, M+1, 2K+1) (projected as in :meth:`set_velocity`)."""
+        uh = np.array(uh, dtype=complex)
+        uh[:, -1] = 0.0
+        if project:
+            saved = self._ops[0]
+            self._ops[0] = self._build_ops(0.0)
+            try:
+                uh = self._solve(0, uh)
+            finally:
+                self._ops[0] = saved
+        self.uh = uh
+
+    def kinetic_energy(self) -> float:
+        """(ρ/2)∫|u|² dV [J] (relative to rigid rotation)."""
+        cm = np.where(self.m == 0, 1.0, 2.0)[None, None, :, None]
+        e = (np.abs(self.uh) ** 2 * cm).sum(axis=(0, 2, 3))
+        return 0.5 * self.rho * 2.0 * np.pi * self.length * float(self._wr @ e)
+
+    def momentum(self) -> np.ndarray:
+        """ρ∫u dV [kg m/s] in the tube's Cartesian axes (x', y', z); the lab-frame momentum of the
+        water is Q(φ) times this (rigid rotation carries none)."""
+        vol = self.rho * 2.0 * np.pi * self.length
+        pxy = vol * (self._wr @ (np.conj(self.uh[0, :, 1, 0]) + 1j * np.conj(self.uh[1, :, 1, 0]))) \
+            if self.M >= 1 else 0.0
+        pz = vol * float(self._wr @ self.uh[2, :, 0, 0].real)
+        return np.array([float(np.real(pxy)), float(np.imag(pxy)), pz])
+
+    def angular_momentum(self) -> float:
+        """ρ∫r u_θ dV [kg m²/s] about the axis (relative to rigid rotation)."""
+        return self.rho * 2.0 * np.pi * self.length * float((self._wr * self.r) @ self.uh[1, :, 0, 0].real)
+
+    def max_divergence(self) -> float:
+        """max |∇·u| over all nodes [1/s] (evaluated spectrally in θ, z and by collocation in r)."""
+        return float(np.abs(self._to_phys(self._divergence_spec(self.uh)[None])).max())
+
+    def wall_shear_force(self):
+        """(F_z [N], T_z [N m]): the axial force and torque the wall exerted on the water, averaged
+        over the last step, as the discrete scheme applies them: the viscous stress summed over the
+        interior nodes with the quadrature weights minus the body force on the wall node (held at
+        rest).  With these, ΔP_z = Δt(∫ρf_z dV + F_z) and ΔL_z = Δt(∫ρ r(f_θ − αr) dV + T_z) hold to
+        round-off for axisymmetric flows (where advection carries no net momentum)."""
+        return self._last_wall
+
+    def get_state(self) -> dict:
+        """Plain dict of numpy arrays; :meth:`set_state` resumes bit-identically."""
+        return {"uh": self.uh.copy(), "time": np.array(self.time), "nstep": np.array(self.nstep),
+                "grid": np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta,
+                                  self.nz, self.dt])}
+
+    def set_state(self, d: dict) -> None:
+        g = np.asarray(d["grid"], dtype=float)
+        mine = np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta, self.nz, self.dt])
+        if g.shape != mine.shape or not np.array_equal(g, mine):
+            raise InputError("fluid state was saved with another grid, fluid or time step")
+        self.uh = np.array(d["uh"], dtype=complex).copy()
+        self.time = float(d["time"])
+        self.nstep = int(d["nstep"])

@@ -1,0 +1,135 @@
+r"""Exact and asymptotic solutions used to validate the tube-flow solver (SI units).
+
+Spin-up of a periodic (infinitely long) tube
+--------------------------------------------
+The wall's rate steps by Δω at t = 0 with the water in rigid rotation at the old rate.  The
+flow stays axisymmetric and purely azimuthal; the increment over the old rigid rotation obeys
+∂v/∂t = ν(∂_r² + ∂_r/r − 1/r²)v, v(R, t) = ΔωR, v(r, 0) = 0, solved by separation of variables:
+
+.. math::  v(r, t) = Δω r + 2ΔωR \sum_n \frac{J_1(j_n r/R)}{j_n J_0(j_n)} e^{−j_n^2 ν t/R^2},
+
+j_n the positive zeros of J₁ (the series is the Fourier–Bessel expansion of −Δω r, using
+∫_0^R r² J₁(j_n r/R) dr = −R³J₀(j_n)/j_n and ∫_0^R r J₁²(j_n r/R) dr = R²J₀²(j_n)/2).
+
+Inviscid inertial (Kelvin) modes of a rotating cylinder
+-------------------------------------------------------
+Kelvin (1880); Greenspan (1968) §2.7.  Linearised about rigid rotation, in the rotating frame,
+∂u/∂t + 2Ωẑ×u = −∇p, ∇·u = 0, u_r(R) = 0.  For u, p ∝ exp(i(mθ + kz − ωt)):
+
+    −iωu_r − 2Ωu_θ = −p′,  −iωu_θ + 2Ωu_r = −imp/r,  −iωu_z = −ikp,
+
+so with Δ = 4Ω² − ω²: u_r = i(ωp′ − 2Ωmp/r)/Δ, u_θ = (2Ωp′ − ωmp/r)/Δ, u_z = kp/ω, and
+continuity gives Bessel's equation for p: p = J_m(ξr/R), ξ² = k²R²(4Ω²/ω² − 1), real for
+|ω| < 2Ω.  The wall condition u_r(R) = 0 is the dispersion relation
+
+.. math::  ξ J_m′(ξ) = (2Ωm/ω) J_m(ξ).
+
+With s = ω/(2Ω), |s| = kR/√(ξ² + k²R²); the retrograde branch (s < 0) reads
+ξJ_m′(ξ) + m√(ξ² + k²R²)/(kR)·J_m(ξ) = 0, and its smallest root ξ gives the largest |ω|.
+
+Resonance with the gravity forcing (m = 1, ω = −Ω): ξJ₁′(ξ) + 2J₁(ξ) = 0 and kR = ξ/√3
+(:func:`resonant_wavelengths`: ξ = 2.7346, 5.6914, 8.7666 → λ/R = 2π√3/ξ = 3.98, 1.91, 1.24).
+
+Viscous damping (side-wall boundary layer)
+------------------------------------------
+An oscillating boundary layer of thickness √(ν/|ω|) on the side wall damps the mode at a rate
+of order E^{1/2}Ω, E = ν/(ΩR²) (Greenspan 1968 §2.8; Kerswell & Barenghi, JFM 285 (1995) 203
+for the cylinder).  :func:`kelvin_boundary_layer_decay` evaluates the standard estimate from the
+energy dissipated in a Stokes layer under the inviscid tangential slip U_s at the wall,
+D = ρ∮ √(|ω|ν/2)·|U_s|²/2 dA (time-averaged, Stokes' second problem; Landau & Lifshitz,
+*Fluid Mechanics* §24), giving the amplitude decay rate σ = D/(2E_k), E_k = (ρ/4)∫|u|²dV.
+This neglects the Coriolis modification of the layer (the layer of a rotating fluid has the two
+thicknesses √(ν/|ω ± 2Ω|)); it is an order-of-magnitude check, not an exact result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.special import j0, j1, jn_zeros, jv, jvp
+
+__all__ = ["spinup_profile", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths",
+           "kelvin_boundary_layer_decay"]
+
+
+def spinup_profile(r, t, radius: float, nu: float, domega: float, nterms: int = 400) -> np.ndarray:
+    """Azimuthal velocity increment v(r, t) [m/s] after a step Δω of the wall (series above)."""
+    r = np.asarray(r, dtype=float)
+    jn = jn_zeros(1, nterms)
+    x = r[..., None] / radius
+    if t <= 0:
+        return np.zeros_like(r)
+    ser = (j1(jn * x) * np.exp(-(jn ** 2) * nu * t / radius ** 2) / (jn * j0(jn))).sum(axis=-1)
+    return domega * r + 2.0 * domega * radius * ser
+
+
+def _first_root(fun, xmax: float = 60.0, n: int = 60000) -> float:
+    xs = np.linspace(1e-6, xmax, n)
+    f = fun(xs)
+    idx = np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0]
+    if idx.size == 0:
+        raise ValueError("no root found")
+    i = idx[0]
+    return brentq(fun, xs[i], xs[i + 1], xtol=1e-14, rtol=1e-15, maxiter=200)
+
+
+def kelvin_retrograde(m: int, kR: float):
+    """(ω/Ω, ξ) of the retrograde inertial mode of azimuthal order m ≥ 1 with the largest |ω|."""
+    if m < 1 or kR <= 0:
+        raise ValueError("need m ≥ 1 and kR > 0")
+
+    def F(xi):
+        return xi * jvp(m, xi) + m * np.sqrt(xi ** 2 + kR ** 2) / kR * jv(m, xi)
+
+    xi = _first_root(F)
+    return -2.0 * kR / math.sqrt(xi ** 2 + kR ** 2), xi
+
+
+def kelvin_mode(r, m: int, k: float, omega_ratio: float, xi: float, radius: float, Omega: float):
+    """Complex radial profiles (u_r, u_θ, u_z) of the mode ∝ e^{i(mθ + kz − ωt)}, ω = ratio·Ω,
+    for the pressure eigenfunction p = J_m(ξr/R) [units: m/s per unit p]."""
+    r = np.asarray(r, dtype=float)
+    w = omega_ratio * Omega
+    a = xi / radius
+    p = jv(m, a * r)
+    dp = a * jvp(m, a * r)
+    det = 4.0 * Omega ** 2 - w ** 2
+    ur = 1j * (w * dp - 2.0 * Omega * m * p / r) / det
+    ut = (2.0 * Omega * dp - w * m * p / r) / det + 0j
+    uz = (k * p / w) + 0j
+    return np.array([ur, ut, uz])
+
+
+def resonant_roots(count: int = 3) -> np.ndarray:
+    """The first roots ξ of ξJ₁′(ξ) + 2J₁(ξ) = 0 (m = 1 mode at ω = −Ω)."""
+    def F(x):
+        return x * jvp(1, x) + 2.0 * jv(1, x)
+
+    xs = np.linspace(0.1, 5.0 * count + 10.0, 20000)
+    f = F(xs)
+    idx = np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0][:count]
+    return np.array([brentq(F, xs[i], xs[i + 1], xtol=1e-14) for i in idx])
+
+
+def resonant_wavelengths(count: int = 3) -> np.ndarray:
+    """λ/R = 2π√3/ξ of the m = 1 modes resonant with forcing at ω = −Ω (kR = ξ/√3)."""
+    return 2.0 * math.pi * math.sqrt(3.0) / resonant_roots(count)
+
+
+def kelvin_boundary_layer_decay(m: int, k: float, omega_ratio: float, xi: float, radius: float,
+                                Omega: float, nu: float) -> float:
+    """Stokes-layer estimate of the amplitude decay rate σ [1/s] of the mode (see module text)."""
+    w = abs(omega_ratio) * Omega
+    # slip at the wall: u_θ(R), u_z(R) of the inviscid mode (u_r(R) = 0)
+    ur, ut, uz = kelvin_mode(np.array([radius]), m, k, omega_ratio, xi, radius, Omega)
+    slip2 = abs(ut[0]) ** 2 + abs(uz[0]) ** 2
+    # per unit length and unit ρ: D = √(ων/2)·|U_s|²/2 · 2πR ; E_k = (1/4)∫|u|² 2πr dr
+    gx, gw = np.polynomial.legendre.leggauss(400)
+    rr = 0.5 * radius * (gx + 1.0)
+    ww = 0.5 * radius * gw
+    u = kelvin_mode(rr, m, k, omega_ratio, xi, radius, Omega)
+    ek = 0.25 * float(((np.abs(u) ** 2).sum(axis=0) * rr * ww).sum()) * 2.0 * math.pi
+    D = math.sqrt(w * nu / 2.0) * 0.5 * slip2 * 2.0 * math.pi * radius
+    return D / (2.0 * ek)
