@@ -56,6 +56,7 @@ __all__ = [
     "Tube",
     "Bead",
     "Fluid",
+    "FluidGrid",
     "SingleParticle",
     "Contact",
     "Forces",
@@ -151,6 +152,35 @@ class Bead:
 
 
 @dataclass(frozen=True)
+class FluidGrid:
+    """Grid and time step of the Navier–Stokes fluid (``fluid.model: navier_stokes``;
+    dem_drum.fluid.solver): ``nr`` Chebyshev nodes in (0, R] (the last on the wall), ``ntheta``
+    and ``nz`` Fourier points (2/3 of the modes kept), ``dt`` [s] or ``auto`` (cfl × the stable
+    limit of the explicit Coriolis + advection terms at the schedule's largest rotation rate and
+    the relative speed ``velocity_scale`` [m/s]; 0 = estimated from the schedule).  The default
+    cfl = 0.2 keeps the third-order Runge–Kutta's own damping of an inertial wave of frequency ω,
+    ω⁴Δt³/24, below 2 % of its viscous decay at the seed's parameters."""
+
+    nr: int = 40
+    ntheta: int = 96
+    nz: int = 64
+    dt: Union[float, str] = "auto"
+    cfl: float = 0.2
+    velocity_scale: float = 0.0
+
+    def validate(self, p: str) -> None:
+        _require(self.nr >= 4, f"{p}.nr", f"must be at least 4, got {self.nr!r}")
+        _require(self.ntheta >= 4, f"{p}.ntheta", f"must be at least 4, got {self.ntheta!r}")
+        _require(self.nz >= 1, f"{p}.nz", f"must be at least 1, got {self.nz!r}")
+        if isinstance(self.dt, str):
+            _require(self.dt == "auto", f"{p}.dt", f"must be a positive number or 'auto', got {self.dt!r}")
+        else:
+            _positive(self.dt, f"{p}.dt")
+        _require(math.isfinite(self.cfl) and 0 < self.cfl <= 1, f"{p}.cfl", f"must be in (0, 1], got {self.cfl!r}")
+        _nonneg(self.velocity_scale, f"{p}.velocity_scale")
+
+
+@dataclass(frozen=True)
 class Fluid:
     """The fluid (water): density ρ_f, dynamic viscosity η, and the model of its motion.
 
@@ -159,6 +189,8 @@ class Fluid:
     R²/(j₁² ν) ≈ 9.6 s (infinitely long tube); ``spinup_time`` > 0 lets the fluid's angular
     velocity relax towards the wall's with that time constant instead of following it at once.
     ``viscosity_range`` (optional) is used for uncertainty estimates (temperature).
+    ``model: navier_stokes`` — incompressible Navier–Stokes in the tube's frame
+    (dem_drum.fluid) on the grid ``grid``.
     """
 
     density: float = 998.2
@@ -166,11 +198,13 @@ class Fluid:
     model: str = "rigid"
     spinup_time: float = 0.0
     viscosity_range: Optional[tuple[float, float]] = None
+    grid: FluidGrid = field(default_factory=FluidGrid)
 
     def validate(self, p: str) -> None:
         _positive(self.density, f"{p}.density")
         _positive(self.viscosity, f"{p}.viscosity")
-        _require(self.model in ("rigid",), f"{p}.model", f"unknown fluid model {self.model!r} (known: rigid)")
+        _require(self.model in ("rigid", "navier_stokes"), f"{p}.model",
+                 f"unknown fluid model {self.model!r} (known: rigid, navier_stokes)")
         _nonneg(self.spinup_time, f"{p}.spinup_time")
         if self.viscosity_range is not None:
             _require(len(self.viscosity_range) == 2, f"{p}.viscosity_range", "must be [min, max]")

@@ -51,7 +51,7 @@ from scipy.optimize import brentq
 from scipy.special import j0, j1, jn_zeros, jv, jvp
 
 __all__ = ["spinup_profile", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths",
-           "kelvin_boundary_layer_decay"]
+           "kelvin_boundary_layer_decay", "kelvin_viscous"]
 
 
 def spinup_profile(r, t, radius: float, nu: float, domega: float, nterms: int = 400) -> np.ndarray:
@@ -133,3 +133,41 @@ def kelvin_boundary_layer_decay(m: int, k: float, omega_ratio: float, xi: float,
     ek = 0.25 * float(((np.abs(u) ** 2).sum(axis=0) * rr * ww).sum()) * 2.0 * math.pi
     D = math.sqrt(w * nu / 2.0) * 0.5 * slip2 * 2.0 * math.pi * radius
     return D / (2.0 * ek)
+
+
+def kelvin_viscous(m: int, k: float, radius: float, Omega: float, nu: float):
+    r"""Complex frequency ω/Ω of the retrograde mode with the viscous corrections to O(E^{1/2}):
+
+    * side wall: the oscillating layer has the plain Stokes-layer structure because Ω·n = 0 on the
+      side wall (Greenspan 1968 §2.6: the layer thicknesses are √(ν/|ω ± 2Ω·n|)), so the tangential
+      slip U_s decays as e^{−λy}, λ = (1 − i sgn ω)/δ, δ = √(2ν/|ω|); mass conservation in the layer
+      turns the no-penetration condition into the transpiration condition
+      u_r(R) = −(1/λ)(imU_θ/R + ikU_z) for the inviscid interior (displacement-thickness argument,
+      e.g. Greenspan §2.8, Kerswell & Barenghi 1995);
+    * interior: every velocity component of the mode is a constant-coefficient derivative of
+      p = J_m(ξr/R)e^{i(mθ+kz)}, so ν∇²u = −νκ²u with κ² = ξ²/R² + k², i.e. ω = ω′ − iνκ² where ω′
+      satisfies the inviscid relations.
+
+    Returns (ω/Ω complex, amplitude decay rate σ = −Im ω [1/s])."""
+    w0, xi0 = kelvin_retrograde(m, k * radius)
+    w0 *= Omega
+
+    def residual(w):
+        xi = k * radius * np.sqrt(4.0 * Omega ** 2 / w ** 2 - 1.0 + 0j)
+        a = xi / radius
+        p = jv(m, a * radius)
+        dp = a * jvp(m, a * radius)
+        det = 4.0 * Omega ** 2 - w ** 2
+        ur = 1j * (w * dp - 2.0 * Omega * m * p / radius) / det
+        ut = (2.0 * Omega * dp - w * m * p / radius) / det
+        uz = k * p / w
+        lam = (1.0 - 1j * np.sign(w.real)) / math.sqrt(2.0 * nu / abs(w.real))
+        return ur + (1j * m * ut / radius + 1j * k * uz) / lam
+
+    from scipy.optimize import newton
+
+    wp = newton(residual, w0 * (1 + 1e-3) + 0j, x1=w0 * (1 - 1e-3) + 1e-3j, tol=1e-13, maxiter=200)
+    xi = k * radius * np.sqrt(4.0 * Omega ** 2 / wp ** 2 - 1.0 + 0j)
+    kap2 = (xi / radius) ** 2 + k ** 2
+    w = wp - 1j * nu * kap2
+    return complex(w / Omega), float(-w.imag)
