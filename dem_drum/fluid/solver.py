@@ -141,6 +141,8 @@ class TubeFlow:
         self.z = self.length * np.arange(self.nz) / self.nz
         self._D1 = {s: d1[s] / R for s in (1, -1)}
         self._D2 = {s: d2[s] / R ** 2 for s in (1, -1)}
+        self._D1c = {s: self._D1[s].astype(complex) for s in (1, -1)}
+        self._D2c = {s: self._D2[s].astype(complex) for s in (1, -1)}
         self._wr = radial_weights(x) * R ** 2          # Σ w g(r_i) = ∫_0^R g r dr
         self.cell_volume = (self._wr[:, None, None] * (2.0 * np.pi / self.ntheta)
                             * (self.length / self.nz)) * np.ones((1, 1, 1))
@@ -159,6 +161,7 @@ class TubeFlow:
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._last_wall = (0.0, 0.0)
+        self._lap_cache = (None, None)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -185,40 +188,48 @@ class TubeFlow:
         sv = -1 if m % 2 == 0 else 1      # u_r, u_θ: (−1)^{m+1}
         return sv, -sv                    # u_z, p: (−1)^m
 
-    def _mode_matrix(self, m: int, q: float, c: float) -> np.ndarray:
-        """The real (4nr)² matrix of mode (m, |k| = q) for implicit coefficient c = βΔtν
-        (unknowns a = u_r, b = −iu_θ, c = −i sgn(k) u_z, d = (α+β)Δt p)."""
+    def _mode_matrices(self, m: int, qs: np.ndarray, c: float) -> np.ndarray:
+        """The real (4nr)² matrices of modes (m, |k| = q) for all q in ``qs`` and implicit
+        coefficient c = βΔtν (unknowns a = u_r, b = −iu_θ, c = −i sgn(k) u_z, d = (α+β)Δt p)."""
         n = self.nr
         r = self.r
         sv, sp = self._parities(m)
         I = np.eye(n)
         ir = np.diag(1.0 / r)
         ir2 = np.diag(1.0 / r ** 2)
-        Lv = self._D2[sv] + ir @ self._D1[sv] - np.diag(m * m / r ** 2 + q * q)
-        Lp = self._D2[sp] + ir @ self._D1[sp] - np.diag(m * m / r ** 2 + q * q)
-        A = np.zeros((4 * n, 4 * n))
+        Lv = self._D2[sv] + ir @ self._D1[sv] - np.diag(m * m / r ** 2)
+        Lp = self._D2[sp] + ir @ self._D1[sp] - np.diag(m * m / r ** 2)
         a, b, cc, d = (slice(j * n, (j + 1) * n) for j in range(4))
-        if m == 0 and q == 0.0:
-            A[a, a] = I
-            A[b, b] = I - c * (Lv - ir2)
-            A[cc, cc] = I - c * Lp
-            A[d, d] = I
-        else:
-            A[a, a] = I - c * (Lv - ir2)
-            A[a, b] = -c * 2.0 * m * ir2
-            A[a, d] = self._D1[sp]
-            A[b, b] = I - c * (Lv - ir2)
-            A[b, a] = -c * 2.0 * m * ir2
-            A[b, d] = m * ir
-            A[cc, cc] = I - c * Lp
-            A[cc, d] = q * I
-            A[d, a] = self._D1[sv] + ir
-            A[d, b] = -m * ir
-            A[d, cc] = -q * I
+        base = np.zeros((4 * n, 4 * n))
+        Q2 = np.zeros((4 * n, 4 * n))      # coefficient of q²
+        Q1 = np.zeros((4 * n, 4 * n))      # coefficient of q
+        base[a, a] = I - c * (Lv - ir2)
+        base[a, b] = -c * 2.0 * m * ir2
+        base[a, d] = self._D1[sp]
+        base[b, b] = I - c * (Lv - ir2)
+        base[b, a] = -c * 2.0 * m * ir2
+        base[b, d] = m * ir
+        base[cc, cc] = I - c * Lp
+        base[d, a] = self._D1[sv] + ir
+        base[d, b] = -m * ir
+        for blk in (a, b, cc):
+            Q2[blk, blk] = c * I
+        Q1[cc, d] = I
+        Q1[d, cc] = -I
+        qs = np.asarray(qs, dtype=float)
+        A = base[None] + qs[:, None, None] ** 2 * Q2[None] + qs[:, None, None] * Q1[None]
+        if m == 0 and qs[0] == 0.0:
+            # mean mode: u_r ≡ 0, pressure not needed: scalar diffusion of u_θ, u_z
+            A0 = np.zeros((4 * n, 4 * n))
+            A0[a, a] = I
+            A0[b, b] = I - c * (Lv - ir2)
+            A0[cc, cc] = I - c * Lp
+            A0[d, d] = I
+            A[0] = A0
         for j in range(3):                 # no-slip rows at the wall node
             row = j * n + n - 1
-            A[row, :] = 0.0
-            A[row, row] = 1.0
+            A[:, row, :] = 0.0
+            A[:, row, row] = 1.0
         return A
 
     def _build_ops(self, c: float) -> np.ndarray:
@@ -226,9 +237,9 @@ class TubeFlow:
         n = self.nr
         ops = np.empty((self.M + 1, self.K + 1, 3 * n, 3 * n))
         wall = [j * n + n - 1 for j in range(3)]
+        qs = 2.0 * np.pi * np.arange(self.K + 1) / self.length
         for m in range(self.M + 1):
-            mats = np.stack([self._mode_matrix(m, 2.0 * np.pi * q / self.length, c) for q in range(self.K + 1)])
-            inv = np.linalg.inv(mats)[:, : 3 * n, : 3 * n]
+            inv = np.linalg.inv(self._mode_matrices(m, qs, c))[:, : 3 * n, : 3 * n]
             inv[:, :, wall] = 0.0          # the rhs is zero there
             inv[:, wall, :] = 0.0          # exact no-slip
             if m == 0:
@@ -247,22 +258,24 @@ class TubeFlow:
         F[..., : self.M + 1, self._kidx] = fh
         return sfft.irfftn(F, s=(self.nz, self.ntheta), axes=(-1, -2), norm="forward", workers=self.workers)
 
-    def _dr(self, fh: np.ndarray, comp: int) -> np.ndarray:
-        """∂_r of one component's spectral profiles (nr, M+1, nk); comp 0, 1 (u_r, u_θ) or 2 (u_z, p)."""
+    def _apply_r(self, mats: dict, fh: np.ndarray, comp: int) -> np.ndarray:
+        """Apply a parity-reduced radial matrix (mats[s]) to one component's profiles
+        (nr, M+1, nk); comp 0, 1 (u_r, u_θ: parity (−1)^{m+1}) or 2 (u_z, p: (−1)^m)."""
         out = np.empty_like(fh)
+        n = self.nr
         for par in (0, 1):
             sv = -1 if par == 0 else 1
             s = sv if comp < 2 else -sv
-            out[:, par::2, :] = np.einsum("ij,jmk->imk", self._D1[s], fh[:, par::2, :])
+            blk = fh[:, par::2, :]
+            out[:, par::2, :] = (mats[s] @ blk.reshape(n, -1)).reshape(blk.shape)
         return out
 
+    def _dr(self, fh: np.ndarray, comp: int) -> np.ndarray:
+        """∂_r of one component's spectral profiles."""
+        return self._apply_r(self._D1c, fh, comp)
+
     def _d2r(self, fh: np.ndarray, comp: int) -> np.ndarray:
-        out = np.empty_like(fh)
-        for par in (0, 1):
-            sv = -1 if par == 0 else 1
-            s = sv if comp < 2 else -sv
-            out[:, par::2, :] = np.einsum("ij,jmk->imk", self._D2[s], fh[:, par::2, :])
-        return out
+        return self._apply_r(self._D2c, fh, comp)
 
     # ------------------------------------------------------------------ operators
     def _laplacian(self, uh: np.ndarray) -> np.ndarray:
@@ -365,9 +378,9 @@ class TubeFlow:
         fz_w = (fh[2, -1, 0, 0].real if fh is not None else 0.0)
         ft_w = (fh[1, -1, 0, 0].real if fh is not None else 0.0) - alpha * self.radius
         imp_z = imp_t = 0.0
+        lap0 = self._lap_cache[1] if self._lap_cache[0] is u else self._laplacian(u)
         for j in range(3):
             N = self._explicit(u, omega, alpha, fh, check=(j == 0))
-            lap0 = self._laplacian(u)
             rhs = u + (_ALPHA[j] * dt * nu) * lap0 + (_GAMMA[j] * dt) * N
             if n_prev is not None:
                 rhs += (_ZETA[j] * dt) * n_prev
@@ -382,7 +395,9 @@ class TubeFlow:
             imp_t += dt * ((wint * self.r) @ vt - self._wr[-1] * self.radius * gz * ft_w)
             n_prev = N
             u = unew
+            lap0 = lap1
         self.uh = u
+        self._lap_cache = (u, lap0)
         vol = 2.0 * np.pi * self.length * self.rho
         self._last_wall = (vol * imp_z / dt, vol * imp_t / dt)
         self.time += dt

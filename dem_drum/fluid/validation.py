@@ -10,7 +10,7 @@ at ``samples`` times evenly spaced in (0, ``time.duration``]; the error is max|�
 ``kelvin``: the water starts in the inviscid retrograde Kelvin mode m = 1, k = 2π/L
 (L = ``tube.length``) with peak speed ``amplitude``·ΩR at Ω = 2π·``rotation.frequency``; the
 complex amplitude a(t) of the (m, k) = (1, 1) Fourier coefficient projected on the inviscid
-profile is fitted over ``time.duration``: ω from the slope of its unwrapped phase (a ∝ e^{−iωt}),
+profile is fitted over the last three quarters of ``time.duration``: ω from the slope of its unwrapped phase (a ∝ e^{−iωt}),
 the decay rate σ from the slope of ln|a|.  Compared with the inviscid ω and with the viscous
 complex frequency of :func:`dem_drum.fluid.theory.kelvin_viscous` (side-wall Stokes layer +
 interior damping, both O(E^{1/2}) and O(E)).
@@ -112,9 +112,12 @@ def _kelvin_run(cfg: Config, nr: Optional[int], amplitude: float, workers: Optio
         ts[i] = fl.time
         a[i] = (np.conj(prof) * fl.uh[:, :, 1, 1] * w).sum() / norm
     wall = time.perf_counter() - t0
+    # fit over the last three quarters: the first quarter lets the wall layer form (the initial
+    # field is the inviscid mode, which slips at the wall)
+    sel = slice(nsteps // 4, None)
     ph = np.unwrap(np.angle(a))
-    om_meas = -np.polyfit(ts, ph, 1)[0] / Om
-    sigma = -np.polyfit(ts, np.log(np.abs(a)), 1)[0]
+    om_meas = -np.polyfit(ts[sel], ph[sel], 1)[0] / Om
+    sigma = -np.polyfit(ts[sel], np.log(np.abs(a[sel])), 1)[0]
     return fl, om_meas, sigma, ratio, xi, wall, Om
 
 

@@ -1,0 +1,253 @@
+"""Navier–Stokes tube flow (dem_drum.fluid): exact solutions, conservation, constraints, API."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem_drum.config import ConfigError, load_config
+from dem_drum.errors import UnstableError
+from dem_drum.fluid import TubeFlow, cart_to_cyl, cyl_to_cart, from_lab, to_lab
+from dem_drum.fluid.theory import kelvin_retrograde, kelvin_viscous, resonant_roots, resonant_wavelengths
+from dem_drum.fluid.validation import kelvin, spinup
+
+ROOT = Path(__file__).resolve().parents[1]
+R0 = 0.011865
+OM = 2 * math.pi * 3.5
+
+
+def _random_field(fl, scale, seed=0):
+    """A smooth random relative velocity (low modes only), projected by set_velocity."""
+    rng = np.random.default_rng(seed)
+    r = fl.r[:, None, None] / fl.radius
+    th = fl.theta[None, :, None]
+    z = fl.z[None, None, :]
+    u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    for c in range(3):
+        for m in range(0, min(fl.M, 2) + 1):
+            for n in range(-min(fl.K, 1), min(fl.K, 1) + 1):
+                a, b = rng.standard_normal(2)
+                u[c] += scale * (1 - r ** 2) * r * (a * np.cos(m * th + 2 * np.pi * n * z / fl.length)
+                                                    + b * np.sin(m * th + 2 * np.pi * n * z / fl.length))
+    fl.set_velocity(u)
+    return fl
+
+
+def test_resonance_roots_and_wavelengths():
+    from scipy.special import jv, jvp
+    xi = resonant_roots(3)
+    assert np.all(np.abs(xi * jvp(1, xi) + 2 * jv(1, xi)) < 1e-12)
+    # literature: Kelvin modes m = 1 at ω = −Ω, kR = ξ/√3 → λ = 3.98 R, 1.91 R, 1.24 R
+    assert np.allclose(resonant_wavelengths(3), [3.98, 1.91, 1.24], atol=0.005)
+    # the retrograde relation reproduces ω = −Ω at kR = ξ₁/√3
+    ratio, xi1 = kelvin_retrograde(1, xi[0] / math.sqrt(3))
+    assert abs(ratio + 1.0) < 1e-10 and abs(xi1 - xi[0]) < 1e-9
+
+
+def test_rest_with_gradient_force_stays_at_rest():
+    """A uniform force g x̂′ (a gradient) is balanced by pressure: u stays 0 to round-off."""
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, 10, 8, 4, 0.01, omega_max=OM)
+    g = 9.81
+    th = fl.theta[None, :, None]
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    f[0] = g * np.cos(th)
+    f[1] = -g * np.sin(th)
+    for _ in range(300):
+        fl.step(OM, 0.0, f)
+    assert np.abs(fl.velocity()).max() < 1e-12 * g * fl.time
+
+
+@pytest.mark.slow
+def test_rest_stays_at_rest_10k_steps():
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, 6, 4, 4, 0.01, omega_max=OM)
+    for _ in range(10000):
+        fl.step(OM)
+    assert np.abs(fl.velocity()).max() == 0.0
+
+
+@pytest.mark.parametrize("over", [
+    {},
+    {"tube.radius": 0.005, "fluid.viscosity": 3.0e-3, "rotation.frequency": 4.0, "rotation.final_frequency": 2.5,
+     "time.duration": 0.5, "fluid.grid.nr": 20},
+])
+def test_spinup_matches_bessel_series(over):
+    cfg = load_config(ROOT / "configs" / "fluid_spinup.yaml", {"time.duration": 0.6, "fluid.grid.nr": 24, **over})
+    out = spinup(cfg, samples=3)
+    # tolerance: 1e-3 of ΔωR (the validation target is 1e-2)
+    assert out["max_rel_error"] < 1e-3, out["rel_error_per_time"]
+    assert out["max_divergence_1_s"] < 1e-8
+
+
+@pytest.mark.parametrize("over", [
+    {},
+    {"tube.radius": 0.008, "tube.length": 0.03, "rotation.frequency": 3.0},
+])
+def test_kelvin_frequency_and_decay(over):
+    cfg = load_config(ROOT / "configs" / "fluid_kelvin.yaml", {"time.duration": 0.6, **over})
+    out = kelvin(cfg)
+    # frequency against the viscous theory (Stokes layer + interior): 0.1 %; against the
+    # inviscid value: within E^{1/2} (the size of the viscous shift)
+    assert abs(out["rel_error_vs_viscous"]) < 1e-3
+    assert abs(out["rel_error_vs_inviscid"]) < math.sqrt(out["ekman"])
+    # decay rate against the boundary-layer theory: 5 %
+    assert abs(out["decay_rate_per_s"] / out["decay_rate_theory_per_s"] - 1) < 0.05
+
+
+def test_kelvin_frequency_inviscid_limit():
+    """At E ≈ 3e-6 the viscous shift is < 0.1 %: the measured ω matches Kelvin's within 0.3 %."""
+    cfg = load_config(ROOT / "configs" / "fluid_kelvin.yaml",
+                      {"time.duration": 0.5, "fluid.viscosity": 1.0e-5, "fluid.grid.nr": 40})
+    out = kelvin(cfg)
+    assert abs(out["rel_error_vs_inviscid"]) < 3e-3
+
+
+def test_divergence_free_and_no_slip_after_random_forcing():
+    fl = TubeFlow(R0, 0.03, 1e-6, 998.0, 14, 16, 8, 0.005, omega_max=OM)
+    rng = np.random.default_rng(3)
+    f = rng.standard_normal((3, fl.nr, fl.ntheta, fl.nz))
+    fl.step(OM, 2.0, f)
+    u = fl.velocity()
+    umax = np.abs(u).max()
+    assert umax > 1e-4
+    assert np.all(u[:, -1] == 0.0)                        # no-slip, exactly
+    hmin = fl.r[-1] - fl.r[-2]
+    assert fl.max_divergence() < 1e-10 * umax / hmin      # round-off relative to the largest gradient
+
+
+def test_axial_momentum_and_torque_balance_one_step():
+    """From rest under a uniform axial force and an angular acceleration: the discrete momentum
+    and angular momentum change by Δt(body force + wall force) to round-off, and before the wall
+    layer has spread (νΔt ≪ R²) the gain is within 1 % of ρ f V Δt."""
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, 24, 8, 4, 0.002, omega_max=OM)
+    fz, alpha = 0.37, 5.0
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    f[2] = fz
+    fl.step(OM, alpha, f)
+    V = math.pi * R0 ** 2 * fl.length
+    Fz, Tz = fl.wall_shear_force()
+    P = fl.momentum()
+    assert abs(P[2] - fl.dt * (fl.rho * fz * V + Fz)) < 1e-12 * fl.rho * fz * V * fl.dt
+    # ∫ρ r(−αr) dV = −ρα π R⁴ L/2
+    body_t = -fl.rho * alpha * math.pi * R0 ** 4 * fl.length / 2
+    assert abs(fl.angular_momentum() - fl.dt * (body_t + Tz)) < 1e-12 * abs(body_t) * fl.dt
+    assert Fz < 0 and abs(P[2] / (fl.rho * fz * V * fl.dt) - 1) < 0.01
+    # the quadrature weights are the solver's: Σ w ρ u_z = P_z
+    assert abs((fl.cell_volume * fl.velocity()[2]).sum() * fl.rho - P[2]) < 1e-12 * abs(P[2])
+
+
+def test_poiseuille_under_axial_force():
+    """Steady axial flow under a constant force: u_z = f(R² − r²)/(4ν), rotation irrelevant."""
+    R, nu, fz = 0.002, 1e-6, 0.01
+    fl = TubeFlow(R, 0.01, nu, 998.0, 12, 8, 4, 0.02, omega_max=OM)
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    f[2] = fz
+    tau = R ** 2 / (2.405 ** 2 * nu)          # slowest decay time of the transient
+    nsteps = int(20 * tau / fl.dt)
+    for _ in range(nsteps):
+        fl.step(OM, 0.0, f)
+    u = fl.velocity()
+    ex = fz * (R ** 2 - fl.r ** 2) / (4 * nu)
+    assert np.abs(u[2] - ex[:, None, None]).max() < 1e-6 * ex.max()
+    assert np.abs(u[:2]).max() < 1e-9 * ex.max()
+
+
+def test_exact_resume():
+    fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 12, 8, 0.005, omega_max=OM), 0.01)
+    for _ in range(3):
+        fl.step(OM, 1.0)
+    st = fl.get_state()
+    for _ in range(4):
+        fl.step(OM, 1.0)
+    a = fl.velocity()
+    fl2 = TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 12, 8, 0.005, omega_max=OM)
+    fl2.set_state(st)
+    for _ in range(4):
+        fl2.step(OM, 1.0)
+    assert np.array_equal(a, fl2.velocity()) and fl2.time == fl.time
+
+
+def test_temporal_order():
+    """Nonlinear 3-D flow with rotation: halving Δt divides the error by ≥ 3.5 (second order;
+    Crank–Nicolson viscous part, third-order explicit part)."""
+    def run(dt):
+        fl = _random_field(TubeFlow(0.005, 0.02, 2e-6, 998.0, 10, 8, 8, dt, omega_max=OM), 0.005, seed=5)
+        for _ in range(int(round(0.08 / dt))):
+            fl.step(OM, 0.0)
+        return fl.velocity()
+    ref = run(0.08 / 128)
+    e = [np.abs(run(0.08 / n) - ref).max() for n in (8, 16, 32)]
+    assert e[0] > 0 and e[0] / e[1] > 3.5 and e[1] / e[2] > 3.5, e
+
+
+def test_energy_and_quadrature_consistent():
+    fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 12, 8, 0.005, omega_max=OM), 0.01)
+    u = fl.velocity()
+    ek = 0.5 * fl.rho * (fl.cell_volume * (u ** 2).sum(axis=0)).sum()
+    assert abs(ek - fl.kinetic_energy()) < 1e-12 * ek
+    th = fl.theta[None, :, None]
+    px = fl.rho * (fl.cell_volume * (u[0] * np.cos(th) - u[1] * np.sin(th))).sum()
+    pz = fl.rho * (fl.cell_volume * u[2]).sum()
+    P = fl.momentum()
+    assert abs(pz - P[2]) < 1e-12 * abs(pz)
+    # a solenoidal field with u·n = 0 at the wall carries no transverse momentum
+    # (∫u dV = ∮x(u·n)dA): zero to round-off, as the discrete divergence is
+    scale = fl.rho * np.abs(u).max() * math.pi * fl.radius ** 2 * fl.length
+    assert abs(px - P[0]) < 1e-13 * scale and abs(P[0]) < 1e-13 * scale and abs(P[1]) < 1e-13 * scale
+
+
+def test_unstable_dt_is_an_error():
+    with pytest.raises(UnstableError, match="stability limit"):
+        TubeFlow(R0, 0.02, 1e-6, 998.0, 8, 8, 4, 0.05, omega_max=OM)
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, 8, 8, 4, 0.045, omega_max=1.0)   # 2Ω·dt = 1.98 > √3 at OM
+    with pytest.raises(UnstableError, match="stable limit"):
+        fl.step(OM)
+    cfg = load_config(ROOT / "configs" / "fluid_kelvin.yaml", {"fluid.grid.dt": 0.1})
+    with pytest.raises(UnstableError):
+        TubeFlow.from_config(cfg)
+
+
+def test_frames_roundtrip():
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((5, 3)) * 0.01
+    u = rng.standard_normal((5, 3)) * 0.1
+    phi, om = 0.7, 21.0
+    xt, ut = from_lab(x, to_lab(x, u, phi, om), phi, om)
+    assert np.allclose(ut, u, atol=1e-15)
+    assert np.allclose(np.linalg.norm(xt, axis=1), np.linalg.norm(x, axis=1))
+    # u = 0 is rigid rotation: v = Ω ẑ×x
+    v = to_lab(x, np.zeros_like(x), phi, om)
+    assert np.allclose(v[:, 0], -om * x[:, 1]) and np.allclose(v[:, 1], om * x[:, 0])
+    th = np.arctan2(x[:, 1], x[:, 0])
+    assert np.allclose(cyl_to_cart(th, cart_to_cyl(x, u)), u)
+
+
+@pytest.mark.parametrize("over,key", [
+    ({"fluid.grid.nr": 2}, "fluid.grid.nr"),
+    ({"fluid.grid.dt": "fast"}, "fluid.grid.dt"),
+    ({"fluid.grid.dt": -1.0}, "fluid.grid.dt"),
+    ({"fluid.grid.cfl": 0}, "fluid.grid.cfl"),
+    ({"fluid.grid.ntheta": 3}, "fluid.grid.ntheta"),
+    ({"fluid.grid.velocity_scale": -1}, "fluid.grid.velocity_scale"),
+    ({"fluid.grid.bogus": 1}, "fluid.grid.bogus"),
+    ({"fluid.model": "stokes"}, "fluid.model"),
+])
+def test_fluid_config_errors_name_the_key(over, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(ROOT / "configs" / "fluid_spinup.yaml", over)
+    assert e.value.key == key and key in str(e.value)
+
+
+def test_config_accepts_navier_stokes_and_rigid_stays_default():
+    assert load_config(None).fluid.model == "rigid"
+    cfg = load_config(None, {"fluid.model": "navier_stokes", "fluid.grid.dt": 0.001})
+    assert cfg.fluid.grid.dt == 0.001
+
+
+def test_script_bad_input_exits_nonzero():
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "fluid_validation.py"), "spinup",
+                        str(ROOT / "configs" / "fluid_spinup.yaml"), "--set", "fluid.grid.nr=1"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and "fluid.grid.nr" in p.stderr and len(p.stderr.strip().splitlines()) == 1
