@@ -44,9 +44,10 @@ Discretisation
              + Δt(γ_j N^{j−1} + ζ_j N^{j−2}),
 
   α = β = (4/15, 1/15, 1/6), γ = (8/15, 5/12, 3/4), ζ = (0, −17/60, −5/12), with the explicit
-  N = −(u·∇)u − 2Ω ẑ×u − α ẑ×x + f (Ω, α and f held over the step).  Viscosity is implicit
+  N = u×(∇×u) − 2Ω ẑ×u − α ẑ×x + f (Ω, α and f held over the step).  Viscosity is implicit
   (Crank–Nicolson, no viscous limit); the scheme is third order for the explicit terms and second
-  order overall; Coriolis and advection are explicit with the imaginary-axis stability bound of
+  order overall; Coriolis and advection (in rotational form, u×ω, the gradient ∇(|u|²/2) going
+  into the pressure) are explicit with the imaginary-axis stability bound of
   third-order Runge–Kutta |λΔt| ≤ √3.
 
 Time-step rule (:func:`stable_dt`, :func:`auto_dt`)
@@ -270,22 +271,31 @@ class TubeFlow:
             out[:, par::2, :] = (mats[s] @ blk.reshape(n, -1)).reshape(blk.shape)
         return out
 
+    def _apply_r3(self, mats: dict, uh: np.ndarray) -> np.ndarray:
+        """Apply a parity-reduced radial matrix to all three components (3, nr, M+1, nk) at once:
+        one product per parity, u_r and u_θ of even m sharing D[−1] with u_z of odd m."""
+        out = np.empty_like(uh)
+        n = self.nr
+        for s, vp, zp in ((-1, 0, 1), (1, 1, 0)):
+            A = uh[0:2, :, vp::2, :]
+            B = uh[2, :, zp::2, :]
+            na = A.size // n
+            X = np.concatenate([A.transpose(1, 0, 2, 3).reshape(n, -1), B.reshape(n, -1)], axis=1)
+            Y = mats[s] @ X
+            out[0:2, :, vp::2, :] = Y[:, :na].reshape((n, 2) + A.shape[2:]).transpose(1, 0, 2, 3)
+            out[2, :, zp::2, :] = Y[:, na:].reshape(B.shape)
+        return out
+
     def _dr(self, fh: np.ndarray, comp: int) -> np.ndarray:
         """∂_r of one component's spectral profiles."""
         return self._apply_r(self._D1c, fh, comp)
-
-    def _d2r(self, fh: np.ndarray, comp: int) -> np.ndarray:
-        return self._apply_r(self._D2c, fh, comp)
 
     # ------------------------------------------------------------------ operators
     def _laplacian(self, uh: np.ndarray) -> np.ndarray:
         r = self.r[:, None, None]
         m = self.m[None, :, None]
         k2 = (self.kwave ** 2)[None, None, :]
-        out = np.empty_like(uh)
-        for c in range(3):
-            f = uh[c]
-            out[c] = self._d2r(f, c) + self._dr(f, c) / r - (m * m / r ** 2 + k2) * f
+        out = self._apply_r3(self._D2c, uh) + self._apply_r3(self._D1c, uh) / r - (m * m / r ** 2 + k2) * uh
         ur, ut = uh[0], uh[1]
         out[0] += -ur / r ** 2 - 2j * m * ut / r ** 2
         out[1] += -ut / r ** 2 + 2j * m * ur / r ** 2
@@ -298,16 +308,17 @@ class TubeFlow:
         return self._dr(uh[0], 0) + uh[0] / r + im * uh[1] / r + ik * uh[2]
 
     def _explicit(self, uh: np.ndarray, omega: float, alpha: float, fh, check: bool) -> np.ndarray:
-        """N = −(u·∇)u − 2Ωẑ×u − αẑ×x + f in spectral space (dealiased)."""
+        """N = u×ω − 2Ωẑ×u − αẑ×x + f in spectral space (dealiased; ω = ∇×u).  The rotational form
+        −(u·∇)u = u×ω − ∇(|u|²/2) is used and the gradient is left to the pressure."""
         r = self.r[:, None, None]
         im = 1j * self.m[None, :, None]
         ik = 1j * self.kwave[None, None, :]
-        stack = np.empty((12,) + uh.shape[1:], dtype=complex)
-        for c in range(3):
-            stack[c] = uh[c]
-            stack[3 + c] = self._dr(uh[c], c)
-            stack[6 + c] = im * uh[c]
-            stack[9 + c] = ik * uh[c]
+        dr = self._apply_r3(self._D1c, uh)
+        stack = np.empty((6,) + uh.shape[1:], dtype=complex)
+        stack[0:3] = uh
+        stack[3] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
+        stack[4] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
+        stack[5] = dr[1] + uh[1] / r - im * uh[0] / r            # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
         P = self._to_phys(stack)
         rr = self.r[:, None, None]
         ur, ut, uz = P[0], P[1], P[2]
@@ -321,20 +332,18 @@ class TubeFlow:
                     f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
                     f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
                     f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
-        adv = ut / rr
+        wr, wt, wz = P[3], P[4], P[5]
         nl = np.empty((3,) + ur.shape)
-        for c in range(3):
-            nl[c] = ur * P[3 + c] + adv * P[6 + c] + uz * P[9 + c]
-        nl[0] -= ut * ut / rr
-        nl[1] += ur * ut / rr
-        N = -self._to_spec(nl)
+        nl[0] = ut * wz - uz * wt
+        nl[1] = uz * wr - ur * wz
+        nl[2] = ur * wt - ut * wr
+        N = self._to_spec(nl)
         N[0] += 2.0 * omega * uh[1]
         N[1] -= 2.0 * omega * uh[0]
         if alpha != 0.0:
             N[1, :, 0, 0] -= alpha * self.r
         if fh is not None:
             N += fh
-        del r, im, ik
         return N
 
     def _solve(self, j: int, rhs: np.ndarray) -> np.ndarray:
@@ -346,15 +355,16 @@ class TubeFlow:
         sc[1] = -1j * rhs[1]
         sc[2] = -1j * sg * rhs[2]
         # (3, nr, M+1, nk) → (M+1, K+1, 3nr, 2): columns +q, −q
-        V = np.empty((self.M + 1, self.K + 1, 3 * n, 2), dtype=complex)
         t = sc.transpose(2, 3, 0, 1).reshape(self.M + 1, -1, 3 * n)
-        V[..., 0] = t[:, self._pos, :]
-        V[..., 1] = t[:, self._neg, :]
-        V[:, 0, :, 1] = 0.0
-        W = np.matmul(self._ops[j], V.real) + 1j * np.matmul(self._ops[j], V.imag)
+        V = np.empty((self.M + 1, self.K + 1, 3 * n, 4))   # Re(+q), Im(+q), Re(−q), Im(−q)
+        tp = t[:, self._pos, :]
+        tn = t[:, self._neg, :]
+        V[..., 0], V[..., 1], V[..., 2], V[..., 3] = tp.real, tp.imag, tn.real, tn.imag
+        V[:, 0, :, 2:] = 0.0
+        W = np.matmul(self._ops[j], V)
         out_t = np.empty_like(t)
-        out_t[:, self._pos, :] = W[..., 0]
-        out_t[:, self._neg[1:], :] = W[:, 1:, :, 1]
+        out_t[:, self._pos, :] = W[..., 0] + 1j * W[..., 1]
+        out_t[:, self._neg[1:], :] = W[:, 1:, :, 2] + 1j * W[:, 1:, :, 3]
         out = out_t.reshape(self.M + 1, -1, 3, n).transpose(2, 3, 0, 1).copy()
         out[1] *= 1j
         out[2] *= 1j * sg
