@@ -10,7 +10,7 @@ fluid:
   viscosity: 1.0016e-3
   model: navier_stokes
   grid:
-    nr: 32          # 7 nodes in the boundary layer sqrt(nu/Omega) = 0.21 mm
+    nr: 32          # first spacing 14.7 um; 4 nodes (wall included) within sqrt(nu/Omega) = 0.21 mm
     ntheta: 8       # the mode m = 1, k = 2 pi/L (and its small nonlinear products)
     nz: 4
     dt: auto

@@ -10,7 +10,7 @@ fluid:
   viscosity: 1.0016e-3
   model: navier_stokes
   grid:
-    nr: 32          # first spacing 14 um at R = 11.865 mm
+    nr: 32          # first spacing 14.7 um at R = 11.865 mm
     ntheta: 8       # the flow is axisymmetric: the mean mode carries it
     nz: 4
     dt: auto

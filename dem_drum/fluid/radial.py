@@ -9,7 +9,9 @@ and 2·nr = N + 1 nodes, nr of them in (0, 1].  A derivative of f on the positiv
 D f = (D_full[P, P] + s·D_full[P, P̄]) f_P, where P are the positive nodes and P̄ their mirrors.
 
 The first spacing at the wall is R(1 − cos(π/N)) ≈ π²R/(2N²) (N = 2nr − 1): nr = 40 gives
-≈ 9.6 µm at R = 11.865 mm, and 7 nodes inside the boundary layer √(ν/Ω) = 0.21 mm at 3.5 Hz.
+9.4 µm at R = 11.865 mm.  Node j from the wall sits at R − r ≈ R(πj/N)²/2, so a layer of
+thickness δ holds the nodes j ≤ (N/π)√(2δ/R); five of them (wall included) need
+nr ≥ 2π√(R/(2δ)) + 1/2: nr ≥ 34 for √(ν/Ω) = 0.21 mm at 3.5 Hz (nr = 40: 5 nodes, 48: 6).
 
 Quadrature (:func:`radial_weights`): weights w_i with Σ w_i g(r_i) = ∫_0^R g(r) r dr exact for
 every even polynomial g of degree ≤ 2nr − 2 (the span of the even Chebyshev polynomials

@@ -1,0 +1,69 @@
+#!/usr/bin/env python
+"""Cost of the Navier–Stokes tube flow: set-up time, memory of the stored operators and time per
+step (wall and CPU) on given grids, at the seed's tube (R = 11.865 mm, water, 3.5 Hz), on a
+random divergence-free field of ~1 mm/s (noise at every mode).
+
+Usage::
+
+    OPENBLAS_NUM_THREADS=1 python scripts/fluid_cost.py --length 0.0422 --grid 40,96,64 [--grid ...] [--steps 5] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="fluid_cost.py", description=__doc__.split("\n\n")[0])
+    p.add_argument("--length", type=float, default=0.0422, help="section length [m] (0.0422)")
+    p.add_argument("--grid", action="append", default=[], help="nr,ntheta,nz (repeatable)")
+    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--threads", type=int, default=None, help="FFT threads (scipy.fft workers)")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    import numpy as np
+
+    from dem_drum.fluid import TubeFlow, auto_dt
+
+    R, nu, rho, om = 0.011865, 1.0016e-3 / 998.2, 998.2, 2 * math.pi * 3.5
+    rows = []
+    for g in args.grid or ["40,96,64"]:
+        try:
+            nr, nt, nz = (int(x) for x in g.split(","))
+        except ValueError:
+            print(f"fluid_cost.py: error: --grid: expected nr,ntheta,nz, got {g!r}", file=sys.stderr)
+            return 2
+        dt = auto_dt(R, args.length, nt, nz, om, 0.01, 0.2)
+        t0, c0 = time.perf_counter(), time.process_time()
+        fl = TubeFlow(R, args.length, nu, rho, nr, nt, nz, dt, omega_max=om, workers=args.threads)
+        build_wall, build_cpu = time.perf_counter() - t0, time.process_time() - c0
+        rng = np.random.default_rng(0)
+        fl.set_velocity(0.001 * rng.standard_normal((3, nr, nt, nz)) * (1 - (fl.r / R) ** 2)[None, :, None, None])
+        fl.step(om)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(args.steps):
+            fl.step(om)
+        wall, cpu = (time.perf_counter() - t0) / args.steps, (time.process_time() - c0) / args.steps
+        rows.append({"length_m": args.length, "nr": nr, "ntheta": nt, "nz": nz, "M": fl.M, "K": fl.K,
+                     "dt_s": dt, "first_spacing_um": 1e6 * (fl.r[-1] - fl.r[-2]),
+                     "wall_spacing_theta_mm": 1e3 * 2 * math.pi * R / nt, "spacing_z_mm": 1e3 * args.length / nz,
+                     "build_wall_s": build_wall, "build_cpu_s": build_cpu,
+                     "operators_MB": sum(o.nbytes for o in fl._ops) / 1e6,
+                     "ms_per_step_wall": 1e3 * wall, "ms_per_step_cpu": 1e3 * cpu,
+                     "max_divergence_1_s": fl.max_divergence()})
+        r = rows[-1]
+        if not args.json:
+            print(f"L = {1e3 * args.length:.1f} mm  {nr}x{nt}x{nz} (M={fl.M}, K={fl.K}): dt_auto = {dt * 1e3:.2f} ms, "
+                  f"set-up {build_wall:.1f} s wall / {build_cpu:.1f} s CPU, operators {r['operators_MB']:.0f} MB, "
+                  f"{r['ms_per_step_wall']:.0f} ms/step wall, {r['ms_per_step_cpu']:.0f} ms/step CPU")
+    if args.json:
+        print(json.dumps(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
