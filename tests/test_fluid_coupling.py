@@ -11,7 +11,7 @@ import pytest
 from dem_drum.config import load_config
 from dem_drum.dem.numba_engine import NumbaEngine
 from dem_drum.dem.schedule import RotationSchedule
-from dem_drum.fluid.coupled import CoupledFluid, to_lab, to_tube
+from dem_drum.fluid.coupled import CoupledFluid
 from dem_drum.fluid.kernel import TransferGrid
 
 
@@ -66,12 +66,6 @@ def _scene(freq=2.0):
     eng = NumbaEngine(cfg, n)
     eng.set_state(dict(position=x, velocity=v, angular_velocity=np.zeros((n, 3)), radius=np.full(n, cfg.bead.radius)))
     return cfg, eng
-
-
-def test_to_tube_and_back():
-    x = np.random.default_rng(0).normal(size=(5, 3))
-    assert np.allclose(to_lab(to_tube(x, 0.7), 0.7), x, atol=1e-15)
-    assert np.allclose(to_tube(np.array([[1.0, 0.0, 0.3]]), 0.5 * math.pi), [[0.0, -1.0, 0.3]], atol=1e-15)
 
 
 def test_fluid_receives_exactly_the_negated_drag_impulses():

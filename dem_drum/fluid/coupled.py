@@ -2,9 +2,8 @@ r"""Water that answers the beads: a Navier–Stokes fluid two-way coupled to the
 
 The fluid is solved in the frame turning with the tube (angle φ(t) = ∫ω_w dt, the wall's;
 :class:`dem_drum.dem.schedule.RotationSchedule.angle`), as the velocity u beyond the rigid
-rotation with the wall; the beads stay in the lab frame.  The one transformation between the
-two, for a point or a vector:  x_tube = Q(−φ) x_lab,  v_lab = ω_w ẑ × x_lab + Q(φ) u_tube
-(Q(φ) the rotation by φ about z) — :func:`to_tube` and :func:`to_lab`.
+rotation with the wall; the beads stay in the lab frame.  The transformation between the two is
+that of :mod:`dem_drum.fluid.frames`: x_tube = Q(φ)ᵀ x_lab, v_lab = ω_w ẑ × x_lab + Q(φ) u.
 
 Unresolved (volume-averaged) coupling with sub-cycling (Capecelatro & Desjardins, J. Comput.
 Phys. 238, 1 (2013) for the structure; the kernel: :mod:`dem_drum.fluid.kernel`).  One fluid
@@ -34,28 +33,20 @@ from typing import Optional
 
 import numpy as np
 
+from .frames import rotation_matrix
 from .kernel import TransferGrid, interpolate, spread
 
-__all__ = ["CoupledFluid", "to_tube", "to_lab"]
+__all__ = ["CoupledFluid"]
 
 
-def _rotate(v, phi):
-    c, s = math.cos(phi), math.sin(phi)
-    out = np.array(v, dtype=np.float64, copy=True)
-    out[:, 0] = c * v[:, 0] - s * v[:, 1]
-    out[:, 1] = s * v[:, 0] + c * v[:, 1]
-    return out
+def _points_to_tube(x_lab, phi):
+    """Q(φ)ᵀ x for points or vectors (N, 3) (:mod:`.frames`)."""
+    return np.asarray(x_lab, dtype=np.float64) @ rotation_matrix(phi)
 
 
-def to_tube(x_lab, phi):
-    """Points or vectors (N, 3) from the lab frame into the tube's frame: Q(−φ) x."""
-    return _rotate(np.asarray(x_lab, dtype=np.float64), -phi)
-
-
-def to_lab(v_tube, phi):
-    """Vectors (N, 3) from the tube's frame into the lab frame: Q(φ) v (add ω_w ẑ × x for a
-    velocity relative to the rigid rotation)."""
-    return _rotate(np.asarray(v_tube, dtype=np.float64), phi)
+def _vectors_to_lab(u_tube, phi):
+    """Q(φ) u for vectors (N, 3) given in the tube's frame (:mod:`.frames`)."""
+    return np.asarray(u_tube, dtype=np.float64) @ rotation_matrix(phi).T
 
 
 class CoupledFluid:
@@ -88,14 +79,14 @@ class CoupledFluid:
     def bead_velocity(self, x_lab, t: float) -> np.ndarray:
         """u at the beads (N, 3), lab frame, at time t (the wall's angle φ(t))."""
         phi = float(self.schedule.angle(t))
-        u = interpolate(self.grid, to_tube(x_lab, phi), self.flow.velocity())
-        return to_lab(u, phi)
+        u = interpolate(self.grid, _points_to_tube(x_lab, phi), self.flow.velocity())
+        return _vectors_to_lab(u, phi)
 
     def forcing(self, x_lab, impulse_lab, t_mid: float, dt_fluid: float) -> np.ndarray:
         """The body force per unit mass (3, nr, ntheta, nz) [m/s², cylindrical, tube frame] that
         the beads' drag impulses J (N, 3) over a fluid step exert on the water."""
         phi = float(self.schedule.angle(t_mid))
-        f = spread(self.grid, to_tube(x_lab, phi), -to_tube(impulse_lab, phi))
+        f = spread(self.grid, _points_to_tube(x_lab, phi), -_points_to_tube(impulse_lab, phi))
         f *= 1.0 / (self.rho * dt_fluid)
         return f
 
