@@ -181,6 +181,30 @@ class FluidGrid:
 
 
 @dataclass(frozen=True)
+class FluidCoupling:
+    """The two-way coupling of the beads to the Navier–Stokes fluid (dem_drum.fluid.coupled,
+    dem_drum.fluid.kernel): the transfer kernel's width along the wall (θ arc and z)
+    ``kernel_width`` [m] and across it ``kernel_width_radial`` [m] (null: the same), and the DEM
+    steps per fluid step ``substeps`` (``auto``: as many as fit in the fluid's own step,
+    ``fluid.grid.dt``; an integer: the fluid step is that many DEM steps, which must not exceed
+    the fluid's stable step)."""
+
+    kernel_width: float = 1.0e-3
+    kernel_width_radial: Optional[float] = None
+    substeps: Union[int, str] = "auto"
+
+    def validate(self, p: str) -> None:
+        _positive(self.kernel_width, f"{p}.kernel_width")
+        if self.kernel_width_radial is not None:
+            _positive(self.kernel_width_radial, f"{p}.kernel_width_radial")
+        if isinstance(self.substeps, str):
+            _require(self.substeps == "auto", f"{p}.substeps", f"must be a positive integer or 'auto', got "
+                                                                f"{self.substeps!r}")
+        else:
+            _require(self.substeps >= 1, f"{p}.substeps", f"must be at least 1, got {self.substeps!r}")
+
+
+@dataclass(frozen=True)
 class Fluid:
     """The fluid (water): density ρ_f, dynamic viscosity η, and the model of its motion.
 
@@ -190,7 +214,8 @@ class Fluid:
     velocity relax towards the wall's with that time constant instead of following it at once.
     ``viscosity_range`` (optional) is used for uncertainty estimates (temperature).
     ``model: navier_stokes`` — incompressible Navier–Stokes in the tube's frame
-    (dem_drum.fluid) on the grid ``grid``.
+    (dem_drum.fluid) on the grid ``grid``, two-way coupled to the beads as ``coupling`` says
+    (a periodic section only; the fluid's own spin-up replaces ``spinup_time``).
     """
 
     density: float = 998.2
@@ -199,6 +224,7 @@ class Fluid:
     spinup_time: float = 0.0
     viscosity_range: Optional[tuple[float, float]] = None
     grid: FluidGrid = field(default_factory=FluidGrid)
+    coupling: FluidCoupling = field(default_factory=FluidCoupling)
 
     def validate(self, p: str) -> None:
         _positive(self.density, f"{p}.density")
@@ -206,6 +232,8 @@ class Fluid:
         _require(self.model in ("rigid", "navier_stokes"), f"{p}.model",
                  f"unknown fluid model {self.model!r} (known: rigid, navier_stokes)")
         _nonneg(self.spinup_time, f"{p}.spinup_time")
+        _require(not (self.model == "navier_stokes" and self.spinup_time > 0), f"{p}.spinup_time",
+                 "must be 0 with fluid.model: navier_stokes (the fluid spins up by itself)")
         if self.viscosity_range is not None:
             _require(len(self.viscosity_range) == 2, f"{p}.viscosity_range", "must be [min, max]")
             lo, hi = self.viscosity_range
@@ -477,6 +505,9 @@ class Config:
             _require(self.bead.radius_max < R - d, "bead.radius_max", "must be smaller than tube.radius - tube.roughness")
         if not self.tube.periodic:
             _require(2 * r < self.tube.length, "tube.length", "must exceed the bead diameter")
+            _require(self.fluid.model == "rigid", "fluid.model",
+                     "navier_stokes needs a periodic section (tube.periodic: true); the closed tube's "
+                     "end plugs are not in the fluid solver")
 
     # convenience -------------------------------------------------------------------------
     def to_dict(self) -> dict:

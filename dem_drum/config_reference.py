@@ -34,6 +34,8 @@ SECTIONS: dict[str, str] = {
     "tube": "The tube: a horizontal cylinder, axis z, rotating about +z.",
     "bead": "The glass beads.",
     "fluid": "The fluid filling the tube completely (water).",
+    "fluid.grid": "Grid and time step of the Navier–Stokes fluid (`fluid.model: navier_stokes`; docs/fluid.md).",
+    "fluid.coupling": "Two-way coupling of the beads to the Navier–Stokes fluid (docs/fluid.md, Coupling).",
     "single_particle": "The seed's single-particle model (`dem-drum single-particle`): the d_max(f) scan, the root "
                        "solve for f_c and the integrator.  Not used by the DEM.",
     "contact": "Contact law for bead–bead and bead–wall (and end-plug) contacts (docs/dem.md, Contacts).",
@@ -71,12 +73,27 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.density": ("kg/m³", "Fluid density ρ_f (buoyancy, centrifugal buoyancy, added mass)."),
     "fluid.viscosity": ("Pa·s", "Dynamic viscosity η (Stokes drag 6πηr, Brenner's factor)."),
     "fluid.model": ("", "Motion of the fluid: `rigid` — rigid-body rotation with the tube (the seed's "
-                        "assumption)."),
+                        "assumption); `navier_stokes` — incompressible Navier–Stokes in the tube's frame, "
+                        "two-way coupled to the beads (periodic sections)."),
     "fluid.spinup_time": ("s", "0: the fluid follows the tube's frequency at once; > 0: its angular velocity "
                                "relaxes towards the wall's with this time constant (a long tube: "
                                "R²/(j₁²ν) ≈ 9.6 s)."),
     "fluid.viscosity_range": ("Pa·s", "[min, max] bracketing `fluid.viscosity` (temperature range) for the "
                                       "uncertainty of f_c; null: none."),
+    "fluid.grid.nr": ("", "Chebyshev nodes in (0, R], the last on the wall (clustered there: the boundary layer "
+                          "√(ν/Ω) ≈ 0.21 mm holds several)."),
+    "fluid.grid.ntheta": ("", "Fourier points in θ (2/3 of the modes kept)."),
+    "fluid.grid.nz": ("", "Fourier points along the periodic axis (2/3 of the modes kept)."),
+    "fluid.grid.dt": ("s", "The fluid's time step, or `auto`: cfl × the stable limit of the explicit Coriolis + "
+                           "advection terms."),
+    "fluid.grid.cfl": ("", "Fraction of the stable step that `dt: auto` takes (0, 1]."),
+    "fluid.grid.velocity_scale": ("m/s", "Relative flow speed assumed by `dt: auto`; 0: estimated from the "
+                                         "rotation schedule."),
+    "fluid.coupling.kernel_width": ("m", "Width σ of the Gaussian transfer kernel along the wall (θ arc and z), "
+                                         "cut at 3σ."),
+    "fluid.coupling.kernel_width_radial": ("m", "Width across the wall (null: `kernel_width`); smaller than the "
+                                                "boundary layer lets a bead on the wall sample the layer."),
+    "fluid.coupling.substeps": ("", "DEM steps per fluid step, or `auto`: as many as fit in the fluid's step."),
     # single particle
     "single_particle.f_min": ("Hz", "Lowest frequency of the d_max(f) scan that brackets f_c."),
     "single_particle.f_max": ("Hz", "Highest frequency of the scan."),

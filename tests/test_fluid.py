@@ -242,8 +242,17 @@ def test_fluid_config_errors_name_the_key(over, key):
 
 def test_config_accepts_navier_stokes_and_rigid_stays_default():
     assert load_config(None).fluid.model == "rigid"
-    cfg = load_config(None, {"fluid.model": "navier_stokes", "fluid.grid.dt": 0.001})
+    cfg = load_config(None, {"fluid.model": "navier_stokes", "fluid.grid.dt": 0.001, "tube.periodic": True})
     assert cfg.fluid.grid.dt == 0.001
+    # the solver has no end plugs: a closed tube with that fluid is refused, naming the key
+    with pytest.raises(ConfigError, match="fluid.model.*periodic"):
+        load_config(None, {"fluid.model": "navier_stokes"})
+    with pytest.raises(ConfigError, match="fluid.spinup_time"):
+        load_config(None, {"fluid.model": "navier_stokes", "tube.periodic": True, "fluid.spinup_time": 1.0})
+    for key, val in (("fluid.coupling.kernel_width", 0.0), ("fluid.coupling.substeps", 0),
+                     ("fluid.coupling.substeps", "many"), ("fluid.coupling.kernel_width_radial", -1.0)):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            load_config(None, {"fluid.model": "navier_stokes", "tube.periodic": True, key: val})
 
 
 def test_script_bad_input_exits_nonzero():

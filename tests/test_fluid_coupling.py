@@ -20,6 +20,7 @@ class GivenFlow:
 
     def __init__(self, grid, u_cart, dt):
         nr, nt, nz = grid.shape
+        nr += 1                                           # the flow's wall node, outside the kernel's grid
         th = np.arange(nt) * grid.dtheta
         self.u = np.empty((3, nr, nt, nz))
         self.u[0] = (u_cart[0] * np.cos(th) + u_cart[1] * np.sin(th))[None, :, None]
@@ -88,7 +89,8 @@ def test_fluid_receives_exactly_the_negated_drag_impulses():
                        rtol=1e-9, atol=0)
     # momentum: the fluid received, over the 4 fluid steps, what the beads gained
     V = grid.volumes()
-    pz_fluid = sum(float((f[2] * V).sum()) for f in flow.forces) * cfg.fluid.density * N * eng.dt
+    assert all(np.all(f[:, -1] == 0.0) for f in flow.forces)     # nothing put on the wall node
+    pz_fluid = sum(float((f[2, :-1] * V).sum()) for f in flow.forces) * cfg.fluid.density * N * eng.dt
     pz_beads = m * float((eng.get_state()["velocity"][:, 2] - v0[:, 2]).sum())
     assert pz_fluid == pytest.approx(-pz_beads, rel=1e-10)
 
@@ -128,3 +130,33 @@ def test_state_round_trip_mid_fluid_step():
     fl2.advance(eng2, 40, 60)
     assert np.array_equal(eng2.get_state()["velocity"], ref_v)
     assert np.array_equal(flow2.forces[-1], ref_f)
+
+
+def test_coupled_axial_momentum_balance_with_the_navier_stokes_fluid():
+    """Beads moving along the axis in the bulk, the real solver: in every fluid step the water's
+    axial momentum changes by −Σ J_z (the beads' drag impulses) plus the wall's shear impulse, to
+    round-off; the beads' axial momentum changes by +Σ J_z.  Beads + water + wall: exact."""
+    from dem_drum.fluid.factory import make_fluid
+
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "rotation.frequency": 2.0,
+                             "fluid.model": "navier_stokes", "fluid.grid.nr": 16, "fluid.grid.ntheta": 16,
+                             "fluid.grid.nz": 8, "fluid.coupling.substeps": 40})
+    cfg0, eng = _scene()
+    st = eng.get_state()
+    st["velocity"][:, 2] = 0.02                         # an axial stream of beads through the water
+    eng = NumbaEngine(cfg, eng.n)
+    eng.set_state({k: st[k] for k in ("position", "velocity", "angular_velocity", "radius")})
+    sched = RotationSchedule.from_config(cfg.rotation)
+    fl = make_fluid(cfg, sched, eng.dt)
+    assert fl.substeps == 40 and fl.flow.dt == pytest.approx(40 * eng.dt, rel=1e-15)
+    m = cfg.bead.density * 4.0 / 3.0 * math.pi * cfg.bead.radius ** 3
+    for step in range(3):
+        p0 = fl.flow.momentum()[2]
+        b0 = m * eng.get_state()["velocity"][:, 2].sum()
+        fl.advance(eng, 40 * step, 40)
+        J = -(m * eng.get_state()["velocity"][:, 2].sum() - b0)      # what the water must have received
+        dp = fl.flow.momentum()[2] - p0
+        wall = fl.flow.wall_shear_force()[0] * fl.flow.dt
+        assert abs(J) > 1e-10
+        assert dp - wall == pytest.approx(J, rel=1e-9, abs=1e-18)
+        assert fl.flow.max_divergence() < 1e-8

@@ -112,7 +112,8 @@ def _bench(args) -> int:
     from ..cli import load_from_args
     from ..config import ConfigError
     from ..dem.initial import initial_state
-    from ..fluid.rigid import RigidRotation
+    from ..dem.schedule import RotationSchedule
+    from ..fluid.factory import make_fluid
 
     if args.steps < 1:
         raise ConfigError("--steps", f"must be at least 1, got {args.steps}")
@@ -121,8 +122,8 @@ def _bench(args) -> int:
         raise ConfigError("--warmup", f"must be >= 0, got {warm}")
     cfg = load_from_args(args)
     try:
-        sched = RigidRotation.from_config(cfg)
-        state = initial_state(cfg, sched.schedule)
+        sched = RotationSchedule.from_config(cfg.rotation)
+        state = initial_state(cfg, sched)
     except ConfigError as e:
         raise (e.with_source(args.config) if not e.source else e) from None
     n = len(state["radius"])
@@ -133,26 +134,35 @@ def _bench(args) -> int:
     eng = make_engine(cfg, n, arch=args.arch, debug=args.debug)
     eng.set_state(state)
     dt = eng.dt
+    try:
+        fluid = make_fluid(cfg, sched, dt)
+    except ConfigError as e:
+        raise (e.with_source(args.config) if not e.source else e) from None
     if warm:
-        ww, wf = sched.step_arrays(0, warm, dt)
-        eng.advance(ww, wf)
+        fluid.advance(eng, 0, warm)
     eng.positions()  # synchronise (the GPU runs asynchronously)
     t_setup = time.perf_counter() - t0
-    ww, wf = sched.step_arrays(warm, args.steps, dt)
+    f0 = getattr(fluid, "fluid_seconds", 0.0)
     t1 = time.perf_counter()
-    eng.advance(ww, wf)
+    fluid.advance(eng, warm, args.steps)
     eng.positions()
     sec = time.perf_counter() - t1
     eng.check_finite()
     res = dict(n=n, steps=args.steps, seconds=sec, particle_steps_per_s=n * args.steps / sec,
+               simulated_seconds_per_hour=args.steps * dt / sec * 3600.0,
                arch=args.arch, engine=kind, loops=getattr(eng, "rows_kind", kind),
                threads=_threads(args.arch, kind), precision=cfg.precision, dt=dt,
-               warmup_steps=warm, setup_seconds=t_setup)
+               warmup_steps=warm, setup_seconds=t_setup, fluid=cfg.fluid.model)
+    if hasattr(fluid, "fluid_seconds"):
+        res.update(fluid_share=(fluid.fluid_seconds - f0) / sec, fluid_substeps=fluid.substeps,
+                   fluid_dt=fluid.flow.dt, fluid_grid=[fluid.flow.nr, fluid.flow.ntheta, fluid.flow.nz])
     if args.json:
         print(json.dumps(res))
     else:
+        share = f", fluid {100 * res['fluid_share']:.0f} %" if "fluid_share" in res else ""
         print(f"{n} beads, {args.steps} steps (dt = {dt:.3g} s) in {sec:.3f} s: "
-              f"{res['particle_steps_per_s']:.4g} particle-steps/s "
+              f"{res['particle_steps_per_s']:.4g} particle-steps/s, "
+              f"{res['simulated_seconds_per_hour']:.3g} simulated s per hour{share} "
               f"[{args.arch}, {res['engine']} engine ({res['loops']} loops), {res['threads']} threads, {cfg.precision}; "
               f"setup+warm-up {t_setup:.1f} s]")
     return 0

@@ -44,7 +44,7 @@ from ..config import Config, config_from_dict, dump_config
 from ..errors import InputError
 from .initial import initial_state
 from .io import OutputWriter, axial_profile, checkpoint_path, config_path, read_checkpoint, write_checkpoint
-from ..fluid.rigid import RigidRotation
+from ..fluid.factory import make_fluid
 from .schedule import RotationSchedule
 
 __all__ = ["run", "RESUME_MUTABLE", "chunk_length", "config_differences"]
@@ -134,7 +134,6 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
     yml = config_path(out)
     factory = engine_factory or _default_engine
     schedule = RotationSchedule.from_config(cfg.rotation)
-    fluid = RigidRotation(schedule, cfg.fluid.spinup_time)
 
     if resume:
         if not out.exists():
@@ -150,7 +149,8 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
             shown = ", ".join(diff[:6]) + (" …" if len(diff) > 6 else "")
             raise InputError(f"{ckpt}: cannot resume with a different config (differs in: {shown}; "
                              f"only {', '.join(RESUME_MUTABLE)} may change)")
-        state = ck["state"]
+        state = dict(ck["state"])
+        fluid_state = state.pop("fluid", None)
         n = int(np.asarray(state["radius"]).shape[0]) if "radius" in state else int(ck["attrs"]["n_beads"])
         eng = factory(cfg, n, arch, debug)
         if not math.isclose(eng.dt, ck["dt"], rel_tol=0, abs_tol=0):
@@ -161,6 +161,9 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
                              f"{cfg.time.duration:g} s; nothing to resume")
         eng.set_state(state)
         dt = eng.dt
+        fluid = make_fluid(cfg, schedule, dt)
+        if fluid_state is not None:
+            fluid.set_state(fluid_state)
         writer = OutputWriter(out, mode="append", truncate_step=step0)
         # rows that only existed because the previous run ended off-cadence
         n_out, n_snap = _steps(cfg.output.cadence, dt), _steps(cfg.output.snapshot_cadence, dt)
@@ -178,6 +181,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         eng = factory(cfg, n, arch, debug)
         eng.set_state(state)
         dt = eng.dt
+        fluid = make_fluid(cfg, schedule, dt)     # before any file is touched: a bad fluid config fails here
         out.parent.mkdir(parents=True, exist_ok=True)
         for p in existing:
             p.unlink()
@@ -206,7 +210,10 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         writer.append_snapshot(k * dt, k, st["position"], st["velocity"])
 
     def checkpoint(k: int) -> None:
-        write_checkpoint(ckpt, eng.get_state(), step=k, t=k * dt, dt=dt, cfg=cfg,
+        st = eng.get_state()
+        if hasattr(fluid, "get_state"):
+            st["fluid"] = fluid.get_state()
+        write_checkpoint(ckpt, st, step=k, t=k * dt, dt=dt, cfg=cfg,
                          extra={"n_beads": n, "schedule_kind": schedule.kind})
 
     def nxt(k: int, every: int) -> int:

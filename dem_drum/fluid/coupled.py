@@ -18,7 +18,9 @@ step of Δt_f = N·dt covers N DEM steps (N = ``substeps``), in this order:
    f = −S[Q(−φ_m) J_p]/(ρ_f Δt_f) (S the kernel spreading at the beads' positions in the tube's
    frame, φ_m the angle at mid-step), the tube's Ω and α = dΩ/dt at mid-step (Coriolis, Euler
    force).  Σ_p J_p and the momentum the fluid receives cancel to round-off (the kernel's
-   spreading is exact).
+   spreading is exact).  The kernel's nodes are the solver's nodes *inside* the tube: the wall
+   node is held at rest by the no-slip condition, so a force put there would pass to the wall
+   at once (momentum leaving through it); the kernel is renormalised over the inner nodes.
 
 The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
 and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
@@ -28,7 +30,6 @@ inside a fluid step: the impulses so far and the velocities at the beads are par
 
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import numpy as np
@@ -52,7 +53,8 @@ def _vectors_to_lab(u_tube, phi):
 class CoupledFluid:
     """The coupled fluid of one run: ``flow`` (a tube-frame Navier–Stokes solver with
     ``step(omega, alpha, force)``, ``velocity()``, ``dt``, ``get_state``/``set_state``), the wall's
-    ``schedule``, the transfer ``grid`` and ``substeps`` N (flow.dt = N·dt_DEM)."""
+    ``schedule``, the transfer ``grid`` (the flow's radial nodes but the last, the wall) and
+    ``substeps`` N (flow.dt = N·dt_DEM)."""
 
     model = "navier_stokes"
 
@@ -79,7 +81,7 @@ class CoupledFluid:
     def bead_velocity(self, x_lab, t: float) -> np.ndarray:
         """u at the beads (N, 3), lab frame, at time t (the wall's angle φ(t))."""
         phi = float(self.schedule.angle(t))
-        u = interpolate(self.grid, _points_to_tube(x_lab, phi), self.flow.velocity())
+        u = interpolate(self.grid, _points_to_tube(x_lab, phi), self.flow.velocity()[:, :-1])
         return _vectors_to_lab(u, phi)
 
     def forcing(self, x_lab, impulse_lab, t_mid: float, dt_fluid: float) -> np.ndarray:
@@ -88,7 +90,7 @@ class CoupledFluid:
         phi = float(self.schedule.angle(t_mid))
         f = spread(self.grid, _points_to_tube(x_lab, phi), -_points_to_tube(impulse_lab, phi))
         f *= 1.0 / (self.rho * dt_fluid)
-        return f
+        return np.concatenate([f, np.zeros((3, 1) + f.shape[2:])], axis=1)      # nothing at the wall node
 
     def advance(self, eng, step0: int, nsteps: int) -> None:
         """DEM steps step0 … step0 + nsteps − 1 with the fluid steps they complete (module
@@ -119,7 +121,7 @@ class CoupledFluid:
                 self.fluid_seconds += time.perf_counter() - t0
 
     def get_state(self) -> dict:
-        st = {f"flow/{k}": v for k, v in self.flow.get_state().items()}
+        st = {"flow": self.flow.get_state()}
         if self._u is not None:
             st["bead_velocity"] = self._u.copy()
         if self._J is not None:
@@ -127,6 +129,6 @@ class CoupledFluid:
         return st
 
     def set_state(self, st: dict) -> None:
-        self.flow.set_state({k[5:]: v for k, v in st.items() if k.startswith("flow/")})
+        self.flow.set_state(st["flow"])
         self._u = np.asarray(st["bead_velocity"], dtype=np.float64).copy() if "bead_velocity" in st else None
         self._J = np.asarray(st["drag_impulse"], dtype=np.float64).copy() if "drag_impulse" in st else None

@@ -165,13 +165,12 @@ class TubeFlow:
         self._lap_cache = (None, None)
 
     # ------------------------------------------------------------------ construction
-    @classmethod
-    def from_config(cls, cfg, omega_max: Optional[float] = None, u_ref: Optional[float] = None,
-                    workers: Optional[int] = None) -> "TubeFlow":
-        """From a :class:`dem_drum.config.Config` (``tube``, ``fluid``, ``fluid.grid``).  With
-        ``fluid.grid.dt: auto`` the step is :func:`auto_dt` with |Ω|_max the schedule's largest
-        rotation rate and u_ref = ``fluid.grid.velocity_scale`` (or, when 0, the largest change of
-        wall speed 2π|Δf|R in the schedule, at least 1 % of the largest wall speed)."""
+    @staticmethod
+    def config_dt(cfg, omega_max: Optional[float] = None, u_ref: Optional[float] = None):
+        """(Δt, |Ω|_max) that :meth:`from_config` uses: ``fluid.grid.dt``, or with ``auto``
+        :func:`auto_dt` with |Ω|_max the schedule's largest rotation rate and u_ref =
+        ``fluid.grid.velocity_scale`` (or, when 0, the largest change of wall speed 2π|Δf|R in the
+        schedule, at least 1 % of the largest wall speed)."""
         g = cfg.fluid.grid
         fr = [cfg.rotation.frequency, cfg.rotation.final_frequency] + [s[0] for s in cfg.rotation.steps]
         om = omega_max if omega_max is not None else 2.0 * math.pi * max(abs(f) for f in fr)
@@ -182,8 +181,18 @@ class TubeFlow:
                 u_ref = max(2.0 * math.pi * df * cfg.tube.radius, 0.01 * om * cfg.tube.radius)
         dt = g.dt if not isinstance(g.dt, str) else auto_dt(cfg.tube.radius, cfg.tube.length, g.ntheta,
                                                               g.nz, om, u_ref, g.cfl)
+        return dt, om
+
+    @classmethod
+    def from_config(cls, cfg, omega_max: Optional[float] = None, u_ref: Optional[float] = None,
+                    workers: Optional[int] = None, dt: Optional[float] = None) -> "TubeFlow":
+        """From a :class:`dem_drum.config.Config` (``tube``, ``fluid``, ``fluid.grid``), with the
+        step of :meth:`config_dt` unless ``dt`` is given."""
+        g = cfg.fluid.grid
+        dt0, om = cls.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
-                   cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, omega_max=om, workers=workers)
+                   cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,
+                   workers=workers)
 
     def _parities(self, m: int):
         sv = -1 if m % 2 == 0 else 1      # u_r, u_θ: (−1)^{m+1}
@@ -412,6 +421,11 @@ class TubeFlow:
         self._last_wall = (vol * imp_z / dt, vol * imp_t / dt)
         self.time += dt
         self.nstep += 1
+
+    @property
+    def radial_weights(self) -> np.ndarray:
+        """(nr,) quadrature weights w of the radial nodes: Σ w g(r_i) = ∫_0^R g r dr [m²]."""
+        return self._wr.copy()
 
     def velocity(self) -> np.ndarray:
         """(u_r, u_θ, u_z) [m/s] on the physical grid, shape (3, nr, ntheta, nz)."""

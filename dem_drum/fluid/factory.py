@@ -1,0 +1,50 @@
+"""The fluid of a run from its config: ``make_fluid(cfg, schedule, dem_dt)``.
+
+* ``fluid.model: rigid`` → :class:`~dem_drum.fluid.rigid.RigidRotation` (no grid, no solver);
+* ``fluid.model: navier_stokes`` → :class:`~dem_drum.fluid.coupled.CoupledFluid` on a
+  :class:`~dem_drum.fluid.solver.TubeFlow`.  Sub-cycling rule: the fluid step is N DEM steps,
+  N = ``fluid.coupling.substeps`` or, with ``auto``, the largest N with N·dt_DEM ≤ the fluid's
+  step of ``fluid.grid`` (its CFL rule, :meth:`TubeFlow.config_dt`), at least 1; an explicit N
+  whose fluid step exceeds the fluid's stability limit is refused by the solver
+  (UnstableError).  The transfer kernel works on the solver's own nodes and quadrature weights.
+
+Both objects offer ``advance(eng, step0, nsteps)``, ``step_arrays``, ``omega(t)`` and (coupled)
+``get_state``/``set_state``.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["make_fluid", "substeps_for"]
+
+
+def substeps_for(cfg, dem_dt: float) -> int:
+    """N of the sub-cycling rule (module docstring)."""
+    n = cfg.fluid.coupling.substeps
+    if not isinstance(n, str):
+        return int(n)
+    from .solver import TubeFlow
+
+    dt_f, _ = TubeFlow.config_dt(cfg)
+    return max(1, int(math.floor(dt_f / dem_dt * (1.0 + 1e-12))))
+
+
+def make_fluid(cfg, schedule, dem_dt: float):
+    """The fluid object of ``cfg`` on the wall's ``schedule`` for a DEM step ``dem_dt`` [s]."""
+    if cfg.fluid.model == "rigid":
+        from .rigid import RigidRotation
+
+        return RigidRotation(schedule, cfg.fluid.spinup_time)
+    from .coupled import CoupledFluid
+    from .kernel import TransferGrid
+    from .solver import TubeFlow
+
+    n = substeps_for(cfg, dem_dt)
+    flow = TubeFlow.from_config(cfg, dt=n * dem_dt)
+    c = cfg.fluid.coupling
+    # the kernel's nodes: all but the wall node (held at rest by the wall, a force there would leave
+    # through the wall at once)
+    grid = TransferGrid(flow.r[:-1], flow.ntheta, flow.z, cfg.tube.length, True, flow.radial_weights[:-1],
+                        c.kernel_width, c.kernel_width_radial)
+    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density)
