@@ -170,16 +170,18 @@ def test_exact_resume():
 
 
 def test_temporal_order():
-    """Nonlinear 3-D flow with rotation: halving Δt divides the error by ≥ 3.5 (second order;
-    Crank–Nicolson viscous part, third-order explicit part)."""
+    """Nonlinear 3-D flow with rotation: halving Δt divides the error by ≥ 3.6 (order ≥ 1.85;
+    the scheme is second order, Crank–Nicolson viscous part, third-order explicit part).  The
+    viscosity is small so that the initial wall transient (an incompatible initial field is
+    projected) does not mask the asymptotic order of Crank–Nicolson."""
     def run(dt):
-        fl = _random_field(TubeFlow(0.005, 0.02, 2e-6, 998.0, 10, 8, 8, dt, omega_max=OM), 0.005, seed=5)
+        fl = _random_field(TubeFlow(0.005, 0.02, 2e-7, 998.0, 10, 8, 8, dt, omega_max=OM), 0.005, seed=5)
         for _ in range(int(round(0.08 / dt))):
             fl.step(OM, 0.0)
         return fl.velocity()
-    ref = run(0.08 / 128)
+    ref = run(0.08 / 512)
     e = [np.abs(run(0.08 / n) - ref).max() for n in (8, 16, 32)]
-    assert e[0] > 0 and e[0] / e[1] > 3.5 and e[1] / e[2] > 3.5, e
+    assert e[0] > 0 and e[0] / e[1] > 3.6 and e[1] / e[2] > 3.6, e
 
 
 def test_energy_and_quadrature_consistent():
