@@ -250,14 +250,19 @@ class TubeFlow:
 
     # ------------------------------------------------------------------ transforms
     def _to_spec(self, f: np.ndarray) -> np.ndarray:
-        F = sfft.rfftn(f, axes=(-1, -2), norm="forward", workers=self.workers)
-        return F[..., : self.M + 1, :][..., self._kidx]
+        """Physical (…, ntheta, nz) → compact spectral (…, M+1, 2K+1), u = Σ û e^{i(mθ+kz)}: the
+        z transform is done on the retained m only."""
+        F = sfft.rfft(f, axis=-2, norm="forward", workers=self.workers)[..., : self.M + 1, :]
+        F = sfft.fft(F, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
+        return F[..., self._kidx]
 
     def _to_phys(self, fh: np.ndarray) -> np.ndarray:
-        shape = fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz)
-        F = np.zeros(shape, dtype=complex)
-        F[..., : self.M + 1, self._kidx] = fh
-        return sfft.irfftn(F, s=(self.nz, self.ntheta), axes=(-1, -2), norm="forward", workers=self.workers)
+        """Compact spectral (…, M+1, 2K+1) → physical (…, ntheta, nz)."""
+        G = np.zeros(fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz), dtype=complex)
+        G[..., : self.M + 1, self._kidx] = fh
+        G[..., : self.M + 1, :] = sfft.ifft(G[..., : self.M + 1, :], axis=-1, norm="forward",
+                                            workers=self.workers, overwrite_x=True)
+        return sfft.irfft(G, n=self.ntheta, axis=-2, norm="forward", workers=self.workers, overwrite_x=True)
 
     def _apply_r(self, mats: dict, fh: np.ndarray, comp: int) -> np.ndarray:
         """Apply a parity-reduced radial matrix (mats[s]) to one component's profiles
