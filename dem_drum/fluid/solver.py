@@ -173,7 +173,9 @@ class TubeFlow:
         rotation rate and u_ref = ``fluid.grid.velocity_scale`` (or, when 0, the largest change of
         wall speed 2π|Δf|R in the schedule, at least 1 % of the largest wall speed)."""
         g = cfg.fluid.grid
-        fr = [cfg.rotation.frequency, cfg.rotation.final_frequency] + [s[0] for s in cfg.rotation.steps]
+        rot = cfg.rotation
+        fr = [rot.frequency] + ([rot.final_frequency] if rot.kind == "quench" else []) \
+            + ([s[0] for s in rot.steps] if rot.kind == "steps" else [])
         om = omega_max if omega_max is not None else 2.0 * math.pi * max(abs(f) for f in fr)
         if u_ref is None:
             u_ref = g.velocity_scale

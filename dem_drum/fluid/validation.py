@@ -39,7 +39,8 @@ def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict
         from ..config import ConfigError
         raise ConfigError("rotation.final_frequency", "must differ from rotation.frequency for a spin-up")
     om = 2.0 * math.pi * f1
-    fl = TubeFlow.from_config(cfg, workers=workers)
+    fl = TubeFlow.from_config(cfg, omega_max=2.0 * math.pi * max(abs(f0), abs(f1)),
+                              u_ref=cfg.fluid.grid.velocity_scale or abs(dw) * cfg.tube.radius, workers=workers)
     R = fl.radius
     u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
     u[1] = -dw * fl.r[:, None, None]
