@@ -117,6 +117,18 @@ def test_divergence_free_and_no_slip_after_random_forcing():
     assert fl.max_divergence() < 1e-10 * umax / hmin      # round-off relative to the largest gradient
 
 
+@pytest.mark.parametrize("nt,nz", [(7, 1), (12, 8)])
+def test_set_velocity_is_a_projection(nt, nz):
+    """set_velocity projects: a second projection changes nothing (1e-14), the result is
+    solenoidal and no-slip; odd n_θ and a 2-D section (n_z = 1) work."""
+    fl = TubeFlow(0.01, 0.02, 1e-6, 998.0, 10, nt, nz, 0.005, omega_max=OM)
+    fl.set_velocity(1e-3 * np.random.default_rng(0).standard_normal((3, fl.nr, nt, nz)))
+    v = fl.velocity()
+    fl.set_velocity(v)
+    assert np.abs(fl.velocity() - v).max() < 1e-14 * np.abs(v).max()
+    assert np.all(v[:, -1] == 0.0) and fl.max_divergence() < 1e-12 * np.abs(v).max() / (fl.r[-1] - fl.r[-2])
+
+
 def test_axial_momentum_and_torque_balance_one_step():
     """From rest under a uniform axial force and an angular acceleration: the discrete momentum
     and angular momentum change by Δt(body force + wall force) to round-off, and before the wall
