@@ -117,6 +117,18 @@ def test_divergence_free_and_no_slip_after_random_forcing():
     assert fl.max_divergence() < 1e-10 * umax / hmin      # round-off relative to the largest gradient
 
 
+@pytest.mark.parametrize("nt,nz", [(7, 1), (12, 8)])
+def test_set_velocity_is_a_projection(nt, nz):
+    """set_velocity projects: a second projection changes nothing (1e-14), the result is
+    solenoidal and no-slip; odd n_θ and a 2-D section (n_z = 1) work."""
+    fl = TubeFlow(0.01, 0.02, 1e-6, 998.0, 10, nt, nz, 0.005, omega_max=OM)
+    fl.set_velocity(1e-3 * np.random.default_rng(0).standard_normal((3, fl.nr, nt, nz)))
+    v = fl.velocity()
+    fl.set_velocity(v)
+    assert np.abs(fl.velocity() - v).max() < 1e-14 * np.abs(v).max()
+    assert np.all(v[:, -1] == 0.0) and fl.max_divergence() < 1e-12 * np.abs(v).max() / (fl.r[-1] - fl.r[-2])
+
+
 def test_axial_momentum_and_torque_balance_one_step():
     """From rest under a uniform axial force and an angular acceleration: the discrete momentum
     and angular momentum change by Δt(body force + wall force) to round-off, and before the wall
@@ -170,16 +182,18 @@ def test_exact_resume():
 
 
 def test_temporal_order():
-    """Nonlinear 3-D flow with rotation: halving Δt divides the error by ≥ 3.5 (second order;
-    Crank–Nicolson viscous part, third-order explicit part)."""
+    """Nonlinear 3-D flow with rotation: halving Δt divides the error by ≥ 3.6 (order ≥ 1.85;
+    the scheme is second order, Crank–Nicolson viscous part, third-order explicit part).  The
+    viscosity is small so that the initial wall transient (an incompatible initial field is
+    projected) does not mask the asymptotic order of Crank–Nicolson."""
     def run(dt):
-        fl = _random_field(TubeFlow(0.005, 0.02, 2e-6, 998.0, 10, 8, 8, dt, omega_max=OM), 0.005, seed=5)
+        fl = _random_field(TubeFlow(0.005, 0.02, 2e-7, 998.0, 10, 8, 8, dt, omega_max=OM), 0.005, seed=5)
         for _ in range(int(round(0.08 / dt))):
             fl.step(OM, 0.0)
         return fl.velocity()
-    ref = run(0.08 / 128)
+    ref = run(0.08 / 512)
     e = [np.abs(run(0.08 / n) - ref).max() for n in (8, 16, 32)]
-    assert e[0] > 0 and e[0] / e[1] > 3.5 and e[1] / e[2] > 3.5, e
+    assert e[0] > 0 and e[0] / e[1] > 3.6 and e[1] / e[2] > 3.6, e
 
 
 def test_energy_and_quadrature_consistent():
