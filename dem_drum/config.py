@@ -187,11 +187,15 @@ class FluidCoupling:
     ``kernel_width`` [m] and across it ``kernel_width_radial`` [m] (null: the same), and the DEM
     steps per fluid step ``substeps`` (``auto``: as many as fit in the fluid's own step,
     ``fluid.grid.dt``; an integer: the fluid step is that many DEM steps, which must not exceed
-    the fluid's stable step)."""
+    the fluid's stable step).  ``self_correction``: ``stokes`` subtracts from the velocity a bead
+    sees the part its own smeared force induces in steady Stokes flow, F/(6πη σ_e √π) with
+    σ_e = (σ_r σ²)^{1/3} (exact for an isotropic Gaussian: Maxey & Patel, Int. J. Multiphase Flow
+    27, 1603 (2001)); ``none`` leaves it (the bead then settles faster by ≈ r/(σ_e √π))."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
     substeps: Union[int, str] = "auto"
+    self_correction: str = "stokes"
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
@@ -202,6 +206,8 @@ class FluidCoupling:
                                                                 f"{self.substeps!r}")
         else:
             _require(self.substeps >= 1, f"{p}.substeps", f"must be at least 1, got {self.substeps!r}")
+        _require(self.self_correction in ("stokes", "none"), f"{p}.self_correction",
+                 f"must be 'stokes' or 'none', got {self.self_correction!r}")
 
 
 @dataclass(frozen=True)

@@ -160,3 +160,79 @@ def test_coupled_axial_momentum_balance_with_the_navier_stokes_fluid():
         assert abs(J) > 1e-10
         assert dp - wall == pytest.approx(J, rel=1e-9, abs=1e-18)
         assert fl.flow.max_divergence() < 1e-8
+
+
+def test_coupled_run_resumes_exactly(tmp_path):
+    """dem-drum's run loop with the coupled fluid: a run stopped at a checkpoint that falls inside a
+    fluid step and resumed ends bit-identical to the uninterrupted run (beads and water)."""
+    from dem_drum.dem.io import read_checkpoint
+    from dem_drum.dem.runner import run
+
+    over = {"tube.periodic": True, "tube.length": 0.003, "rotation.frequency": 3.0, "initial.kind": "bed",
+            "initial.n_beads": 150, "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 12,
+            "fluid.grid.nz": 6, "fluid.coupling.substeps": 30, "output.cadence": 0.001,
+            "output.snapshot_cadence": 0.004, "output.checkpoint_cadence": 0.0035, "time.duration": 0.006}
+    cfg = load_config(None, over)
+    a = run(cfg, tmp_path / "a.h5")
+    run(cfg.replace(**{"time.duration": 0.0035}), tmp_path / "b.h5")
+    ck = read_checkpoint(tmp_path / "b.ckpt.h5")
+    assert ck["step"] % 30 != 0 and "fluid" in ck["state"]         # inside a fluid step
+    b = run(cfg, tmp_path / "b.h5", resume=True)
+    ca, cb = read_checkpoint(tmp_path / "a.ckpt.h5"), read_checkpoint(b.with_name("b.ckpt.h5"))
+    assert ca["step"] == cb["step"]
+    for k in ("position", "velocity", "angular_velocity"):
+        assert np.array_equal(ca["state"][k], cb["state"][k]), k
+    assert np.array_equal(ca["state"]["fluid"]["flow"]["uh"], cb["state"]["fluid"]["flow"]["uh"])
+    assert np.abs(ca["state"]["fluid"]["flow"]["uh"]).max() > 0       # the beads stirred the water
+    import h5py
+
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        for g in ("fluid_series", "fluid_snapshots"):
+            for k in fa[g]:
+                assert np.array_equal(fa[g][k][()], fb[g][k][()]), (g, k)
+        assert fa["fluid_series/t"].shape == fa["timeseries/t"].shape
+        assert fa["fluid_series/kinetic_energy"][-1] > 0
+        phi = fa["fluid_snapshots/volume_fraction"][-1]
+        assert phi.shape == (12, 12, 6) and 0 < phi.max() < 1 and np.all(phi[-1] == 0)
+
+
+def _settle(correction, t_end=0.6, sigma=2.0e-3):
+    """One bead settling (−y) far from the wall of a wide, still tube in a viscous fluid
+    (ν = 1e-4 m²/s: Re_p ≈ 1e-3, the kernel's viscous time σ²/ν = 0.04 s); returns v_y/U_Stokes
+    averaged over the last 0.1 s."""
+    from dem_drum.fluid.factory import make_fluid
+
+    R = 0.02
+    cfg = load_config(None, {"tube.radius": R, "tube.length": 0.024, "tube.periodic": True, "rotation.frequency": 0.0,
+                             "fluid.viscosity": 0.1, "fluid.density": 1000.0, "forces.brenner": False,
+                             "fluid.model": "navier_stokes", "fluid.grid.nr": 32, "fluid.grid.ntheta": 32,
+                             "fluid.grid.nz": 16, "fluid.grid.velocity_scale": 0.01,
+                             "fluid.coupling.kernel_width": sigma, "fluid.coupling.substeps": 100,
+                             "fluid.coupling.self_correction": correction})
+    r = cfg.bead.radius
+    eng = NumbaEngine(cfg, 1)
+    eng.set_state(dict(position=np.array([[0.0, 0.004, 0.012]]), velocity=np.zeros((1, 3)),
+                       angular_velocity=np.zeros((1, 3)), radius=np.array([r])))
+    fl = make_fluid(cfg, RotationSchedule.from_config(cfg.rotation), eng.dt)
+    U = 2.0 * (cfg.bead.density - cfg.fluid.density) * cfg.gravity * r * r / (9.0 * cfg.fluid.viscosity)
+    n = int(round(t_end / (100 * eng.dt))) * 100
+    vs = []
+    for k in range(0, n, 100):
+        fl.advance(eng, k, 100)
+        if k * eng.dt > t_end - 0.1:
+            vs.append(-eng.get_state()["velocity"][0, 1])
+    return float(np.mean(vs)) / U, r / (sigma * math.sqrt(math.pi))
+
+
+@pytest.mark.slow
+def test_one_bead_settles_at_its_stokes_velocity():
+    """Self-interaction: without the correction the bead is dragged along by its own smeared
+    disturbance and settles faster by ≈ r/(σ√π) (4 % here); with the Stokes correction it keeps
+    its Stokes velocity, less the tube wall's slowing 1 − 2.104 r/R (Haberman & Sayre 1958, the
+    sphere on the axis of a cylinder: 1.5 % here), within 1.5 % (the rest is the unsteady
+    approach, ∝ √(σ²/νt), and the bead's offset from the axis)."""
+    plain, excess = _settle("none")
+    corrected, _ = _settle("stokes")
+    wall = 2.104 * 145e-6 / 0.02          # the tube's own slowing of a settling sphere (Haberman & Sayre)
+    assert plain - 1.0 == pytest.approx(excess - wall, rel=0.3)
+    assert abs(corrected - (1.0 - wall)) < 0.015

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dem_drum.fluid.kernel import TransferGrid, interpolate, spread
+from dem_drum.fluid.kernel import TransferGrid, interpolate, spread, spread_scalar
 
 
 def _grid(nr=24, nt=32, nz=40, R=0.01, L=0.02, sigma=1.0e-3, periodic=True, sigma_r=None):
@@ -97,3 +97,12 @@ def test_the_kernel_is_local():
     d = np.sqrt((X - 0.005) ** 2 + Y ** 2 + (Z - 0.01) ** 2)
     assert mag[d > 7e-3].max(initial=0.0) == 0.0
     assert mag[d < 1e-3].sum() > 0
+
+
+def test_scalar_spreading_keeps_the_total():
+    grid = _grid(sigma_r=0.4e-3, nr=48)
+    x = _points(80, 0.01, 0.02, seed=9, rmax=0.0099)
+    q = np.random.default_rng(2).uniform(1e-11, 2e-11, 80)
+    c = spread_scalar(grid, x, q)
+    assert c.shape == grid.shape and c.min() >= 0
+    assert (c * grid.volumes()).sum() == pytest.approx(q.sum(), rel=1e-12)

@@ -85,14 +85,49 @@ def analyze(path, *, rebin: int = 1, average: float = 0.8, q_mode: float = 149.0
     if cfg is not None and cfg.rotation.kind == "quench":
         qa = pr.quench_run_analysis(data, q_mode=q_mode, rebin=rebin)
         out["quench"] = {k: v for k, v in qa.items() if k not in ("t", "A", "final_summary")}
+    fluid = _fluid_summary(path)
+    if fluid is not None:
+        out["fluid"] = fluid
     out["_profiles"] = prof
+    return out
+
+
+def _fluid_summary(path):
+    """The coupled fluid's series (HDF5 ``fluid_series``), or None for a rigid-fluid run: the water's
+    kinetic energy relative to rigid rotation [J], the rms axial velocity one bead radius from the
+    wall [m/s] and the axial momentum [kg m/s], each at the end and as the largest over the run."""
+    import h5py
+    import numpy as np
+
+    with h5py.File(path, "r") as f:
+        if "fluid_series" not in f:
+            return None
+        g = f["fluid_series"]
+        t = g["t"][()]
+        if t.size == 0:
+            return None
+        out = {"t": t.tolist()}
+        for k in ("kinetic_energy", "wall_axial_velocity_rms", "axial_momentum"):
+            v = g[k][()]
+            out[k] = v.tolist()
+            out[f"{k}_final"] = float(v[-1])
+            out[f"{k}_max"] = float(np.max(np.abs(v)))
     return out
 
 
 def _fmt(x, spec):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return format("nan", ">" + spec.split(".")[0].lstrip("<>^"))
+        return format("–", ">" + spec.split(".")[0].lstrip("<>^"))    # nothing to show
     return format(x, spec)
+
+
+def _why_not_significant(fit) -> str:
+    """The reason a growth fit does not count: σ·(window) below one e-fold, or σ within its error."""
+    window = fit["t_end"] - fit["t_start"]
+    efolds = fit["sigma"] * window
+    if abs(efolds) < 1.0:
+        return f" (not significant: {efolds:+.2g} e-folds over the {window:.3g} s window, one is needed)"
+    return f" (not significant: sigma within {fit['sigma_err']:.2g} of zero)"
 
 
 def _print_text(res) -> None:
@@ -124,12 +159,17 @@ def _print_text(res) -> None:
             w(f"transition: {t['branch']} {t['kind']} at {t['f_cross']:.4g} Hz ({t['quantity']})\n")
         if not res["transitions"]:
             w("no transitions\n")
+    if "fluid" in res:
+        fl = res["fluid"]
+        w(f"water (relative to rigid rotation): kinetic energy {fl['kinetic_energy_final']:.3g} J at the end "
+          f"(largest {fl['kinetic_energy_max']:.3g} J); rms axial velocity one bead radius from the wall "
+          f"{fl['wall_axial_velocity_rms_final']:.3g} m/s (largest {fl['wall_axial_velocity_rms_max']:.3g})\n")
     if "quench" in res:
         fit = res["quench"].get("fit")
         if fit:
             w(f"quench to {res['quench']['f_final']:.4g} Hz: sigma = {fit['sigma']:.4g} +- {fit['sigma_err']:.2g} 1/s "
               f"on [{fit['t_start']:.4g}, {fit['t_end']:.4g}] s after the quench"
-              f"{'' if fit['significant'] else ' (not significant)'}\n")
+              f"{'' if fit['significant'] else _why_not_significant(fit)}\n")
         else:
             w(f"quench: no growth fit ({res['quench'].get('fit_error')})\n")
 

@@ -117,6 +117,14 @@ def _open_checked(path: PathLike, mode: str, schema: str, version: int):
 # ------------------------------------------------------------------------------------------
 
 
+#: the coupled fluid's time series (``fluid_series``): name, unit, description
+_FLUID_SERIES = (
+    ("kinetic_energy", "J", "(rho/2) integral of |u|^2 over the tube: the water's motion relative to rigid rotation"),
+    ("wall_axial_velocity_rms", "m/s", "rms over theta and z of u_z at the node nearest one bead radius from the wall"),
+    ("axial_momentum", "kg m/s", "rho integral of u_z"),
+)
+
+
 class OutputWriter:
     """Writer for ``OUT.h5`` (schema version 1).
 
@@ -126,7 +134,8 @@ class OutputWriter:
     """
 
     def __init__(self, path: PathLike, cfg=None, radius: Optional[np.ndarray] = None, *, mode: str = "create",
-                 dt: Optional[float] = None, truncate_step: Optional[int] = None, attrs: Optional[dict] = None):
+                 dt: Optional[float] = None, truncate_step: Optional[int] = None, attrs: Optional[dict] = None,
+                 fluid_grid: Optional[tuple] = None):
         h5py = _h5py()
         self.path = pathlib.Path(path)
         if mode == "create":
@@ -186,6 +195,8 @@ class OutputWriter:
                 ds.dims[0].attach_scale(st)
                 ds.dims[0].attach_scale(ss)
             sn.create_dataset("radius", data=radius).attrs["units"] = "m"
+            if fluid_grid is not None:
+                self._create_fluid(fluid_grid)
         elif mode == "append":
             self.f = _open_checked(self.path, "r+", SCHEMA, SCHEMA_VERSION)
             self.f.attrs["complete"] = False
@@ -195,6 +206,63 @@ class OutputWriter:
             raise ValueError(f"mode must be 'create' or 'append', not {mode!r}")
         self.bins = self.f["timeseries/profile"].shape[1]
         self.n = self.f["snapshots/position"].shape[1]
+
+    def _create_fluid(self, grid) -> None:
+        """The coupled fluid's groups (``fluid.model`` other than rigid): ``fluid_series`` (at the
+        time-series cadence) and ``fluid_snapshots`` (at the snapshot cadence), on the solver's
+        grid ``(r, theta, z)`` [m, rad, m]."""
+        r, th, z = (np.asarray(a, dtype=np.float64) for a in grid)
+        fs = self.f.create_group("fluid_series")
+        t = fs.create_dataset("t", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
+        st = fs.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
+        t.attrs["units"] = "s"
+        t.make_scale("t")
+        st.make_scale("step")
+        for name, unit, desc in _FLUID_SERIES:
+            ds = fs.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
+            ds.attrs["units"], ds.attrs["description"] = unit, desc
+            ds.dims[0].attach_scale(t)
+            ds.dims[0].attach_scale(st)
+        g = self.f.create_group("fluid_snapshots")
+        for name, a, unit in (("r", r, "m"), ("theta", th, "rad"), ("z", z, "m")):
+            g.create_dataset(name, data=a).attrs["units"] = unit
+        t = g.create_dataset("t", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(64,))
+        st = g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(64,))
+        t.make_scale("t")
+        st.make_scale("step")
+        nr, nt, nz = r.size, th.size, z.size
+        for name, shape, desc in (
+                ("velocity", (3, nr, nt, nz), "u (u_r, u_theta, u_z) relative to rigid rotation, tube frame"),
+                ("mean_velocity", (3, nr, nz), "u averaged over theta"),
+                ("volume_fraction", (nr, nt, nz), "bead volume fraction (beads spread with the coupling kernel)")):
+            ds = g.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype=np.float32,
+                                  chunks=(1,) + shape)
+            ds.attrs["units"] = "" if name == "volume_fraction" else "m/s"
+            ds.attrs["description"] = desc
+            ds.dims[0].attach_scale(t)
+            ds.dims[0].attach_scale(st)
+
+    def append_fluid_row(self, t: float, step: int, values: dict) -> None:
+        """One row of ``fluid_series`` (keys of :data:`_FLUID_SERIES`)."""
+        fs = self.f["fluid_series"]
+        self._grow(fs["t"], float(t))
+        self._grow(fs["step"], int(step))
+        for name, _, _ in _FLUID_SERIES:
+            self._grow(fs[name], float(values[name]))
+
+    def append_fluid_snapshot(self, t: float, step: int, velocity, volume_fraction) -> None:
+        """One ``fluid_snapshots`` entry: u (3, nr, nθ, nz) and the beads' volume fraction."""
+        g = self.f["fluid_snapshots"]
+        u = np.asarray(velocity, dtype=np.float32)
+        self._grow(g["t"], float(t))
+        self._grow(g["step"], int(step))
+        self._grow(g["velocity"], u)
+        self._grow(g["mean_velocity"], u.mean(axis=2))
+        self._grow(g["volume_fraction"], np.asarray(volume_fraction, dtype=np.float32))
+
+    @property
+    def has_fluid(self) -> bool:
+        return "fluid_series" in self.f
 
     # --------------------------------------------------------------------------------------
     def _grow(self, ds, value) -> None:
@@ -230,6 +298,8 @@ class OutputWriter:
     def truncate_after(self, step: int, groups=("timeseries", "snapshots")) -> None:
         """Drop time-series rows and snapshots whose step exceeds ``step`` (they were written
         after the checkpoint a resume starts from)."""
+        groups = tuple(groups) + tuple("fluid_series" if g == "timeseries" else "fluid_snapshots"
+                                       for g in groups if ("fluid_series" in self.f))
         for grp in groups:
             g = self.f[grp]
             steps = g["step"][...]
@@ -237,6 +307,8 @@ class OutputWriter:
             if keep < len(steps):
                 log.info("%s: dropping %d %s rows after step %d", self.path, len(steps) - keep, grp, step)
                 for name, ds in g.items():
+                    if isinstance(ds, type(g)):
+                        continue
                     if name != "radius" and ds.shape and ds.maxshape[0] is None:
                         ds.resize(keep, axis=0)
 

@@ -185,7 +185,9 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         out.parent.mkdir(parents=True, exist_ok=True)
         for p in existing:
             p.unlink()
-        writer = OutputWriter(out, cfg, state["radius"], mode="create", dt=dt, attrs={"arch": arch})
+        coupled = hasattr(fluid, "observables")
+        writer = OutputWriter(out, cfg, state["radius"], mode="create", dt=dt, attrs={"arch": arch},
+                              fluid_grid=(fluid.flow.r, fluid.flow.theta, fluid.flow.z) if coupled else None)
         step0 = 0
     yml.write_text(dump_config(cfg), encoding="utf-8")
 
@@ -204,10 +206,15 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         obs = eng.observables(omega_wall=float(schedule.omega(t)))
         prof = axial_profile(eng.positions()[:, 2], L, bins, periodic)
         writer.append_row(t, k, schedule.frequency(t), prof, obs, fluid.omega(t) / (2 * math.pi))
+        if writer.has_fluid:
+            writer.append_fluid_row(t, k, fluid.observables(cfg.bead.radius))
 
     def snapshot(k: int) -> None:
         st = eng.get_state()
         writer.append_snapshot(k * dt, k, st["position"], st["velocity"])
+        if writer.has_fluid:
+            writer.append_fluid_snapshot(k * dt, k, fluid.flow.velocity(),
+                                         fluid.volume_fraction(st["position"], st["radius"], k * dt))
 
     def checkpoint(k: int) -> None:
         st = eng.get_state()

@@ -22,6 +22,14 @@ step of Δt_f = N·dt covers N DEM steps (N = ``substeps``), in this order:
    node is held at rest by the no-slip condition, so a force put there would pass to the wall
    at once (momentum leaving through it); the kernel is renormalised over the inner nodes.
 
+Self-interaction: the velocity I[u] at a bead contains the disturbance of the bead's own force,
+smeared by the kernel.  With ``self_correction: stokes`` its steady-Stokes value is removed,
+u_p ← u_p − F_p/(6πη a_k), F_p = −J_p/Δt_f the bead's force on the water in the previous fluid
+step and a_k = σ_e√π the force-coupling radius of a Gaussian of width σ_e = (σ_r σ²)^{1/3}
+(Maxey & Patel, Int. J. Multiphase Flow 27, 1603 (2001): exact for an isotropic Gaussian in an
+unbounded Stokes flow; an approximation for the anisotropic kernel, near walls, in unsteady or
+rotating flow — the settling test in tests/test_fluid_coupling.py states what it achieves).
+
 The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
 and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
 inside a fluid step: the impulses so far and the velocities at the beads are part of the state
@@ -35,7 +43,7 @@ from typing import Optional
 import numpy as np
 
 from .frames import rotation_matrix
-from .kernel import TransferGrid, interpolate, spread
+from .kernel import TransferGrid, interpolate, spread, spread_scalar
 
 __all__ = ["CoupledFluid"]
 
@@ -58,7 +66,8 @@ class CoupledFluid:
 
     model = "navier_stokes"
 
-    def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float):
+    def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
+                 self_mobility: float = 0.0):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -68,6 +77,9 @@ class CoupledFluid:
             raise ValueError("substeps must be >= 1")
         self._u: Optional[np.ndarray] = None   # fluid velocity at the beads (lab frame), this fluid step
         self._J: Optional[np.ndarray] = None   # drag impulses so far in this fluid step [N s]
+        #: 1/(6πη a_k) [s/kg] of the self-interaction correction (0: none)
+        self.self_mobility = float(self_mobility)
+        self._Jprev: Optional[np.ndarray] = None   # the previous fluid step's impulses
         self.fluid_seconds = 0.0               # wall time spent in the fluid (solver + transfer)
 
     # the rigid part the engines see: the water turns with the wall, u is the rest
@@ -94,7 +106,15 @@ class CoupledFluid:
 
     def advance(self, eng, step0: int, nsteps: int) -> None:
         """DEM steps step0 … step0 + nsteps − 1 with the fluid steps they complete (module
-        docstring)."""
+        docstring).  The fluid's BLAS runs on one thread (threadpoolctl): its matrices are small,
+        and BLAS threads left spinning between calls would take the cores from the DEM's
+        threads (measured: set-up 6–10× and steps several times slower on 2 busy cores)."""
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            self._advance(eng, step0, nsteps)
+
+    def _advance(self, eng, step0: int, nsteps: int) -> None:
         import time
 
         dt, N = eng.dt, self.substeps
@@ -104,6 +124,9 @@ class CoupledFluid:
             if k % N == 0 or self._u is None:
                 t0 = time.perf_counter()
                 self._u = self.bead_velocity(eng.positions(), k * dt)
+                if self.self_mobility and self._Jprev is not None:
+                    # the bead's own disturbance: its force on the water was −J/Δt_f
+                    self._u += self.self_mobility * self._Jprev / (N * dt)
                 if k % N == 0 or self._J is None:
                     self._J = np.zeros((n, 3))
                 self.fluid_seconds += time.perf_counter() - t0
@@ -118,7 +141,26 @@ class CoupledFluid:
                 f = self.forcing(eng.positions(), self._J, tm, dtf)
                 self.flow.step(float(self.schedule.omega(tm)), float(self.schedule.angular_acceleration(tm)), force=f)
                 self._u = None
+                self._Jprev = self._J
                 self.fluid_seconds += time.perf_counter() - t0
+
+    def observables(self, bead_radius: float) -> dict:
+        """The water's kinetic energy relative to rigid rotation [J], the rms over θ and z of u_z
+        at the node nearest one bead radius from the wall [m/s] (where the beads ride) and the
+        axial momentum [kg m/s] (the HDF5 ``fluid_series``)."""
+        u = self.flow.velocity()
+        j = int(np.argmin(np.abs(self.flow.r - (self.flow.radius - bead_radius))))
+        return dict(kinetic_energy=self.flow.kinetic_energy(),
+                    wall_axial_velocity_rms=float(np.sqrt(np.mean(u[2, j] ** 2))),
+                    axial_momentum=float(self.flow.momentum()[2]))
+
+    def volume_fraction(self, x_lab, radius, t: float) -> np.ndarray:
+        """The beads' volume fraction on the flow's grid (nr, ntheta, nz), spread with the coupling
+        kernel (zero on the wall node)."""
+        phi = float(self.schedule.angle(t))
+        vol = 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=np.float64) ** 3
+        c = spread_scalar(self.grid, _points_to_tube(x_lab, phi), vol)
+        return np.concatenate([c, np.zeros((1,) + c.shape[1:])], axis=0)
 
     def get_state(self) -> dict:
         st = {"flow": self.flow.get_state()}
@@ -126,9 +168,13 @@ class CoupledFluid:
             st["bead_velocity"] = self._u.copy()
         if self._J is not None:
             st["drag_impulse"] = self._J.copy()
+        if self._Jprev is not None:
+            st["previous_drag_impulse"] = self._Jprev.copy()
         return st
 
     def set_state(self, st: dict) -> None:
         self.flow.set_state(st["flow"])
         self._u = np.asarray(st["bead_velocity"], dtype=np.float64).copy() if "bead_velocity" in st else None
         self._J = np.asarray(st["drag_impulse"], dtype=np.float64).copy() if "drag_impulse" in st else None
+        self._Jprev = (np.asarray(st["previous_drag_impulse"], dtype=np.float64).copy()
+                       if "previous_drag_impulse" in st else None)

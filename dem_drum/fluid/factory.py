@@ -40,11 +40,19 @@ def make_fluid(cfg, schedule, dem_dt: float):
     from .kernel import TransferGrid
     from .solver import TubeFlow
 
+    from threadpoolctl import threadpool_limits
+
     n = substeps_for(cfg, dem_dt)
-    flow = TubeFlow.from_config(cfg, dt=n * dem_dt)
+    with threadpool_limits(limits=1, user_api="blas"):       # small inverses: threads only spin
+        flow = TubeFlow.from_config(cfg, dt=n * dem_dt)
     c = cfg.fluid.coupling
     # the kernel's nodes: all but the wall node (held at rest by the wall, a force there would leave
     # through the wall at once)
     grid = TransferGrid(flow.r[:-1], flow.ntheta, flow.z, cfg.tube.length, True, flow.radial_weights[:-1],
                         c.kernel_width, c.kernel_width_radial)
-    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density)
+    mob = 0.0
+    if c.self_correction == "stokes":
+        sr = c.kernel_width if c.kernel_width_radial is None else c.kernel_width_radial
+        a_k = (sr * c.kernel_width ** 2) ** (1.0 / 3.0) * math.sqrt(math.pi)
+        mob = 1.0 / (6.0 * math.pi * cfg.fluid.viscosity * a_k)
+    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob)

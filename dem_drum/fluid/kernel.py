@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["TransferGrid", "interpolate", "spread"]
+__all__ = ["TransferGrid", "interpolate", "spread", "spread_scalar"]
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 CUT = 3.0        # the kernel is cut at CUT·σ
@@ -112,6 +112,18 @@ def spread(grid: TransferGrid, x, force, out=None) -> np.ndarray:
         out += f
         return out
     return f
+
+
+def spread_scalar(grid: TransferGrid, x, q) -> np.ndarray:
+    """Density (nr, ntheta, nz) [q per m³] of point amounts q (N,) at x (N, 3), with the kernel
+    of :func:`spread` (Σ density·V = Σ q exactly); e.g. the beads' volume fraction."""
+    rp, tp, zp = _cyl(x)
+    F = np.zeros((rp.size, 3))
+    F[:, 0] = np.asarray(q, dtype=np.float64)
+    nr, nt, nz = grid.shape
+    cart = np.zeros((3, nr, nt, nz))
+    _spread(rp, tp, zp, F, grid.r, grid.w_r, nt, nz, grid._geo, cart)
+    return cart[0]
 
 
 @nb.njit(**_JIT)
