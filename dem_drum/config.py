@@ -61,6 +61,7 @@ __all__ = [
     "Forces",
     "Rotation",
     "Initial",
+    "Modulation",
     "TimeStepping",
     "Neighbor",
     "Output",
@@ -314,6 +315,43 @@ class Rotation:
 
 
 @dataclass(frozen=True)
+class Modulation:
+    """A seeded axial mode of the initial bead density (``initial.modulation``): the number of
+    beads per unit length is proportional to 1 + a·cos(q z + φ), the bead count and mean packing
+    unchanged (``dem_drum.dem.seeding``).  ``amplitude`` a ∈ [0, 1) (0: off); q is given either
+    as the integer ``mode`` n ≥ 1 (q = 2πn/L) or as the ``wavenumber`` q [1/m], which on a
+    periodic section must be one of the allowed 2πn/L (to 1e-6); ``phase`` φ [rad]."""
+
+    amplitude: float = 0.0
+    mode: Optional[int] = None
+    wavenumber: Optional[float] = None
+    phase: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self.amplitude > 0
+
+    def validate(self, p: str) -> None:
+        _require(math.isfinite(self.amplitude) and 0 <= self.amplitude < 1, f"{p}.amplitude",
+                 f"must be in [0, 1), got {self.amplitude!r}")
+        _require(math.isfinite(self.phase), f"{p}.phase", "must be finite")
+        if self.mode is not None:
+            _require(self.mode >= 1, f"{p}.mode", f"must be an integer >= 1, got {self.mode!r}")
+            _require(self.wavenumber is None, f"{p}.wavenumber", "give either mode or wavenumber, not both")
+        if self.wavenumber is not None:
+            _positive(self.wavenumber, f"{p}.wavenumber")
+        if self.active:
+            _require(self.mode is not None or self.wavenumber is not None, f"{p}.mode",
+                     "a modulation with amplitude > 0 needs mode (an integer >= 1) or wavenumber [1/m]")
+
+    def q(self, length: float) -> float:
+        """The wavenumber [1/m] on an axial length ``length`` [m]."""
+        if self.mode is not None:
+            return 2.0 * math.pi * self.mode / length
+        return float(self.wavenumber) if self.wavenumber is not None else 0.0
+
+
+@dataclass(frozen=True)
 class Initial:
     """Initial state of the DEM.
 
@@ -322,7 +360,11 @@ class Initial:
     ``bed`` (a settled-looking dense pack at the bottom), ``file`` (positions from an .npz with
     ``positions`` [and optionally ``radius``/``diameter``]).  The bead count is ``n_beads`` or,
     when that is 0, follows from ``volume_fraction`` of the tube volume.  ``seed`` makes it
-    reproducible.
+    reproducible.  ``arrangement`` (monolayer only): ``lattice`` (rows around the circumference,
+    the default) or ``helical`` (a randomly oriented lattice on the wall whose sites all lie at
+    different z, random vacancies and jitter: no rows perpendicular to the axis, no barcode in the
+    axial profile; ``dem_drum.dem.seeding``).  ``modulation``: a seeded axial density mode
+    (:class:`Modulation`, needs ``arrangement: helical``).
     """
 
     kind: str = "monolayer"
@@ -332,6 +374,8 @@ class Initial:
     seed: int = 1
     file: Optional[str] = None
     co_rotating: bool = True
+    arrangement: str = "lattice"
+    modulation: Modulation = field(default_factory=Modulation)
 
     def validate(self, p: str) -> None:
         _require(self.kind in ("monolayer", "suspension", "bed", "file"), f"{p}.kind",
@@ -343,6 +387,15 @@ class Initial:
                  f"must be in (0, 1] of hexagonal close packing, got {self.packing_fraction!r}")
         if self.kind == "file":
             _require(self.file is not None, f"{p}.file", "is required when initial.kind is 'file'")
+        _require(self.arrangement in ("lattice", "helical"), f"{p}.arrangement",
+                 f"unknown arrangement {self.arrangement!r} (known: lattice, helical)")
+        _require(self.arrangement == "lattice" or self.kind == "monolayer", f"{p}.arrangement",
+                 "'helical' is a wall monolayer: needs initial.kind: monolayer")
+        if self.modulation.active:
+            _require(self.kind == "monolayer", f"{p}.modulation",
+                     f"a seeded modulation is built for initial.kind: monolayer, not {self.kind!r}")
+            _require(self.arrangement == "helical", f"{p}.arrangement",
+                     "a seeded modulation needs arrangement: helical (the lattice's rows show in the axial profile)")
 
 
 @dataclass(frozen=True)
@@ -443,6 +496,14 @@ class Config:
             _require(self.bead.radius_max < R - d, "bead.radius_max", "must be smaller than tube.radius - tube.roughness")
         if not self.tube.periodic:
             _require(2 * r < self.tube.length, "tube.length", "must exceed the bead diameter")
+        mod = self.initial.modulation
+        if mod.active and mod.wavenumber is not None and self.tube.periodic:
+            L = self.tube.length
+            n = mod.wavenumber * L / (2 * math.pi)
+            k = max(1, int(round(n)))
+            _require(abs(n - round(n)) <= 1e-6 * max(1.0, n) and round(n) >= 1, "initial.modulation.wavenumber",
+                     f"{mod.wavenumber:g} 1/m does not fit the periodic length {L:g} m (q L / 2 pi = {n:.6g}; "
+                     f"nearest allowed: mode {k}, q = {2 * math.pi * k / L:.6g} 1/m)")
 
     # convenience -------------------------------------------------------------------------
     def to_dict(self) -> dict:

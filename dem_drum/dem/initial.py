@@ -19,6 +19,10 @@ Kinds (``initial.kind``):
   of close packing is ≈ 2.5 vol% in its tube (3.44e5 beads).  More beads than lattice sites is
   refused (``initial.n_beads`` / ``initial.packing_fraction``: monolayer beyond hexagonal close
   packing).
+  ``initial.arrangement: helical`` replaces the row lattice by a randomly oriented helical
+  lattice whose sites all lie at different z (no barcode in the axial profile), and
+  ``initial.modulation`` seeds an axial density mode 1 + a cos(qz + φ) on it
+  (``dem_drum.dem.seeding``).
 * ``suspension`` — random positions in the bulk: N sites drawn at random from a simple-cubic
   lattice (spacing chosen so that about twice as many sites as beads fit), each jittered
   isotropically by up to half the clearance between neighbours — random, never overlapping,
@@ -406,7 +410,12 @@ def bead_count(cfg: Config) -> int:
     vb = _mean_bead_volume(cfg)
     V = _tube_volume(cfg)
     if ini.kind == "monolayer":
-        m = len(monolayer_sites(cfg)[0])
+        if ini.arrangement == "helical":
+            from .seeding import helical_capacity
+
+            m = helical_capacity(cfg)
+        else:
+            m = len(monolayer_sites(cfg)[0])
         if ini.n_beads:
             n = ini.n_beads
             if n > m:
@@ -497,7 +506,11 @@ def initial_state(cfg: Config, schedule=None) -> dict:
     else:
         n = bead_count(cfg)
         rad = _radii(cfg, n, rng)
-        if ini.kind == "monolayer":
+        if ini.kind == "monolayer" and ini.arrangement == "helical":
+            from .seeding import helical_monolayer
+
+            pos = helical_monolayer(cfg, n, rng, rad)
+        elif ini.kind == "monolayer":
             pos = _monolayer(cfg, n, rng, rad)
         else:
             pos = _bulk(cfg, n, rng, rad, ini.kind)
