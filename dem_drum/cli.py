@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "dem_drum.commands.single_particle",
     "dem_drum.commands.run",
     "dem_drum.commands.analyze",
+    "dem_drum.commands.dispersion",
 )
 
 

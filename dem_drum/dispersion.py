@@ -1,0 +1,378 @@
+"""Growth rates of seeded axial modes: σ(q, f) for each fluid model (``dem-drum dispersion``).
+
+The seed measures σ by quenching a homogeneous layer and waiting for the q_low mode to grow
+out of the noise (Breu, Kruelle & Rehberg 2003, Figs. 4–5; ∂A/∂t = σA, eq. 1).  Growth from
+noise costs minutes of simulated time; here the mode is *seeded* instead: every run starts
+from the wall monolayer whose axial density is 1 + a·cos(qz + φ) (``initial.modulation``,
+``dem_drum.dem.seeding``), co-rotating at a *constant* frequency f, and σ is the rate at
+which the amplitude of that mode changes.  In the linear regime that is the growth rate of
+the mode whatever its start, so a seeded run measures in seconds what the quench measures in
+minutes, and gives the decay rate (σ < 0) where the layer is stable.
+
+One independent DEM run per (f, q, fluid model) (:func:`dispersion_jobs`), executed through
+:func:`dem_drum.protocols.run_jobs` (Dask distributed: a LocalCluster or an existing
+scheduler; a failed run does not lose the others; a rerun skips finished runs).  Per run
+(:func:`run_analysis`): the relative amplitude A(t) of the seeded mode
+(:func:`dem_drum.analysis.mode_amplitude` of the axial profile / its mean), and after the
+transient ``transient`` [s] — the layer's response to the start (beads leaving the wall,
+the wall gap settling) — the fit ln A = ln A₀ + σt of
+:func:`dem_drum.analysis.fit_growth_rate` (its automatic window and error bar: statistical
+and window-choice parts in quadrature; ``significant`` false when no window shows one e-fold
+beyond the noise, then σ is the net trend over the whole post-transient series).
+
+Per fluid model the critical frequency is the zero crossing of σ(q_low, f), q_low the
+smallest q of the scan (:func:`zero_crossing`): a weighted polynomial fit σ(f) (a parabola as
+in the seed's Fig. 5 when there are 4 or more frequencies, else a straight line) through
+:func:`dem_drum.analysis.critical_frequency_from_growth`, its root inside the scanned range
+and the uncertainty from the fit's covariance, δf_c² = J C Jᵀ, J = −(f_c^k)_k / σ'(f_c).
+No crossing is reported (null, with the reason) when σ does not change sign in the range.
+
+Outputs in ``outdir``: ``<run>.h5`` (the DEM output), ``<run>.yaml`` (its resolved config, from
+the runner: any run can be repeated with ``dem-drum run <run>.yaml``), ``<run>.json`` (A(t) and
+the fit), ``dispersion.json`` (the summary printed by ``--json``) and ``dispersion.png``
+(σ against f for each q, σ against q for each f, every fluid model in the same figure).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from . import analysis as an
+from . import protocols as pr
+from .config import Config, ConfigError
+from .errors import DemDrumError, InputError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "zero_crossing",
+           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
+
+#: fluid models a scan may name (the config decides which exist: an unknown one is a
+#: ConfigError on ``fluid.model`` when its jobs are built)
+FLUID_MODELS = ("rigid", "navier_stokes")
+
+
+def mode_wavenumber(cfg: Config, q: float, unit: str = "mode") -> tuple:
+    """``(mode n or None, q [1/m])`` for a requested q: ``unit="mode"`` — q is the integer
+    mode number n ≥ 1, q = 2πn/L; ``unit="per_m"`` — q in 1/m, which on a periodic section
+    must be one of 2πn/L (to 1e-6).  InputError naming ``--q`` otherwise."""
+    L = cfg.tube.length
+    if not math.isfinite(q) or q <= 0:
+        raise InputError(f"--q: must be positive, got {q!r}")
+    if unit == "mode":
+        if abs(q - round(q)) > 1e-9 or round(q) < 1:
+            raise InputError(f"--q: {q:g} is not a mode number (an integer >= 1; give --q-unit per_m for 1/m)")
+        n = int(round(q))
+        return n, 2 * math.pi * n / L
+    if unit != "per_m":
+        raise InputError(f"--q-unit: must be 'mode' or 'per_m', got {unit!r}")
+    if cfg.tube.periodic:
+        x = q * L / (2 * math.pi)
+        n = int(round(x))
+        if n < 1 or abs(x - n) > 1e-6 * max(1.0, x):
+            k = max(1, n)
+            raise InputError(f"--q: {q:g} 1/m does not fit the periodic length {L:g} m (q L / 2 pi = {x:.6g}; "
+                             f"nearest allowed: {2 * math.pi * k / L:.6g} 1/m, mode {k})")
+        return n, 2 * math.pi * n / L
+    return None, float(q)
+
+
+def _tag(x: float) -> str:
+    return f"{x:.4f}".rstrip("0").rstrip(".")
+
+
+def dispersion_jobs(cfg: Config, frequencies: Sequence[float], qs: Sequence[float], outdir, *,
+                    fluids: Sequence[str] = ("rigid",), q_unit: str = "mode", duration: Optional[float] = None,
+                    amplitude: Optional[float] = None) -> list:
+    """One :class:`dem_drum.protocols.Job` per (fluid, q, f): ``rotation.kind: constant`` at f,
+    ``initial.modulation`` with the mode q (amplitude from the config or ``amplitude``),
+    ``initial.arrangement: helical``, ``fluid.model`` = fluid, ``time.duration`` (default the
+    config's).  Output ``outdir/disp_<fluid>_q<q>_f<f>.h5``; ``meta`` holds f_hz, q_per_m,
+    mode and fluid.  Bad values: InputError naming the option, ConfigError naming the key."""
+    if not frequencies:
+        raise InputError("--f: give at least one frequency [Hz]")
+    if not qs:
+        raise InputError("--q: give at least one mode")
+    if not fluids:
+        raise InputError("--fluid: give at least one fluid model")
+    for f in frequencies:
+        if not (math.isfinite(f) and f > 0):
+            raise InputError(f"--f: frequencies must be positive [Hz], got {f!r}")
+    if len(set(frequencies)) != len(frequencies):
+        raise InputError("--f: a frequency is given twice")
+    for fl in fluids:
+        if fl not in FLUID_MODELS:
+            raise InputError(f"--fluid: unknown fluid model {fl!r} (known: {', '.join(FLUID_MODELS)})")
+    if len(set(fluids)) != len(fluids):
+        raise InputError("--fluid: a model is given twice")
+    dur = cfg.time.duration if duration is None else float(duration)
+    if not (math.isfinite(dur) and dur > 0):
+        raise InputError(f"--duration: must be positive [s], got {duration!r}")
+    amp = cfg.initial.modulation.amplitude if amplitude is None else float(amplitude)
+    if not (math.isfinite(amp) and 0 < amp < 1):
+        raise InputError(f"--amplitude: the seeded amplitude must be in (0, 1), got {amp!r}"
+                         + (" (initial.modulation.amplitude is 0 in the config)" if amplitude is None else ""))
+    modes = [mode_wavenumber(cfg, q, q_unit) for q in qs]
+    if len({round(m[1], 9) for m in modes}) != len(modes):
+        raise InputError("--q: a wavenumber is given twice")
+    jobs = []
+    for fl in fluids:
+        for n, q in modes:
+            for f in frequencies:
+                over = {"rotation.kind": "constant", "rotation.frequency": float(f), "time.duration": dur,
+                        "fluid.model": fl, "initial.arrangement": "helical",
+                        "initial.modulation.amplitude": amp,
+                        "initial.modulation.mode": n, "initial.modulation.wavenumber": None if n else q}
+                try:
+                    c = cfg.replace(**over)
+                except ConfigError as e:
+                    raise ConfigError(e.key, e.message, f"--fluid {fl} --q {q:g} --f {f:g}") from None
+                qtag = f"{n}" if n else _tag(q) + "pm"
+                name = f"disp_{fl}_q{qtag}_f{_tag(f)}"
+                jobs.append(pr.Job(name, c, os.path.join(os.fspath(outdir), name + ".h5"),
+                                   {"f_hz": float(f), "q_per_m": float(q), "mode": n, "fluid": fl}))
+    return jobs
+
+
+def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1, min_rise: float = 1.0) -> dict:
+    """A(t) of mode ``q`` [1/m] (relative to the mean count) in one run's output and the fit of
+    eq. (1) on t ≥ ``transient`` (module docstring).  Returns a JSON-ready dict: ``t``, ``A``,
+    ``phase`` (arg of the mode, rad), ``fit`` (:class:`dem_drum.analysis.GrowthFit` as dict or
+    None), ``fit_error``, ``A_start``/``A_end``, ``noise_floor`` (the Poisson mean |A| of N
+    independent beads, √(π/N))."""
+    ts = data["timeseries"]
+    L = an.output_length(data)
+    t = np.asarray(ts["t"], dtype=np.float64)
+    prof = np.asarray(ts["profile"], dtype=np.float64)
+    if rebin > 1:
+        if prof.shape[1] % rebin:
+            raise InputError(f"--rebin: {rebin} does not divide the {prof.shape[1]} profile bins")
+        prof = an.rebin_profile(prof, rebin)
+    nb = prof.shape[1]
+    zc = (np.arange(nb) + 0.5) * (L / nb)
+    mean = prof.mean(axis=1)
+    c = 2.0 * ((prof - mean[:, None]) @ np.exp(-1j * q * zc)) / nb  # complex amplitude, for the phase
+    A = np.asarray(an.mode_amplitude(prof, L, q, relative=True), dtype=np.float64).reshape(-1)
+    if t.size > 1 and np.any(np.diff(t) <= 0):  # rows repeated by a resume: keep the last
+        keep = np.concatenate([np.diff(t) > 0, [True]])
+        t, A, c, mean = t[keep], A[keep], c[keep], mean[keep]
+    n_beads = float(np.median(prof.sum(axis=1))) if prof.size else math.nan
+    out = {"q_per_m": float(q), "t": t.tolist(), "A": A.tolist(), "phase": np.angle(c).tolist(),
+           "transient_s": float(transient), "fit": None, "fit_error": None,
+           "A_start": float(A[0]) if A.size else math.nan, "A_end": float(A[-1]) if A.size else math.nan,
+           "n_beads": int(round(n_beads)) if math.isfinite(n_beads) else None,
+           "noise_floor": math.sqrt(math.pi / n_beads) if n_beads > 0 else math.nan}
+    sel = t >= transient - 1e-9
+    try:
+        out["fit"] = an.fit_growth_rate(t[sel], A[sel], min_rise=min_rise).to_dict()
+    except ValueError as e:
+        out["fit_error"] = str(e)
+    return out
+
+
+def zero_crossing(f: Sequence[float], sigma: Sequence[float], sigma_err: Sequence[float]) -> dict:
+    """The frequency where σ(f) crosses zero (module docstring): ``f_c_hz``, ``f_c_err_hz``,
+    ``degree`` (2 from 4 points on, else 1), ``coeffs`` (numpy.polyfit order), ``reason``
+    (None, or why there is no crossing: fewer than 2 frequencies, σ of one sign, no root of the
+    fit in the range).  Of two roots in the range the one where σ falls with f (the seed's f_c)
+    is taken."""
+    f = np.asarray(f, dtype=np.float64)
+    s = np.asarray(sigma, dtype=np.float64)
+    e = np.asarray(sigma_err, dtype=np.float64)
+    ok = np.isfinite(f) & np.isfinite(s) & np.isfinite(e) & (e > 0)
+    f, s, e = f[ok], s[ok], e[ok]
+    out = {"f_c_hz": None, "f_c_err_hz": None, "degree": None, "coeffs": None, "reason": None}
+    if np.unique(f).size < 2:
+        out["reason"] = f"{np.unique(f).size} frequency with a finite sigma: a crossing needs at least 2"
+        return out
+    if not (np.any(s > 0) and np.any(s < 0)):
+        out["reason"] = (f"sigma does not change sign in {f.min():g}-{f.max():g} Hz "
+                         f"(all {'positive' if np.all(s > 0) else 'negative or zero'})")
+        return out
+    degree = 2 if np.unique(f).size >= 4 else 1
+    fit = an.critical_frequency_from_growth(f, s, e, degree=degree)
+    coef = np.asarray(fit.coeffs)
+    cov = np.asarray(fit.cov)
+    roots = np.roots(coef) if abs(coef[0]) > 0 else np.roots(coef[1:])
+    roots = roots[np.abs(np.imag(roots)) < 1e-12 * max(1.0, float(np.max(np.abs(roots))) if roots.size else 1.0)]
+    roots = np.real(roots)
+    lo, hi = float(f.min()), float(f.max())
+    inside = [float(r) for r in roots if lo <= r <= hi]
+    out.update(degree=degree, coeffs=[float(x) for x in coef])
+    if not inside:
+        out["reason"] = f"the weighted {'parabola' if degree == 2 else 'line'} has no root in {lo:g}-{hi:g} Hz"
+        return out
+    d = np.polyder(coef)
+    falling = [r for r in inside if np.polyval(d, r) < 0]
+    fc = max(falling) if falling else inside[0]
+    slope = float(np.polyval(d, fc))
+    J = -np.array([fc ** (degree - k) for k in range(degree + 1)]) / slope
+    out["f_c_hz"] = fc
+    out["f_c_err_hz"] = float(math.sqrt(max(J @ cov @ J, 0.0)))
+    return out
+
+
+def dispersion_summary(runs: Sequence[dict]) -> dict:
+    """``runs`` (one dict per finished run, with f_hz, q_per_m, fluid, sigma_per_s,
+    sigma_err_per_s) → per fluid model the zero crossing of σ(q_low, f), q_low the smallest q
+    of that model's runs."""
+    fluids = {}
+    for fl in sorted({r["fluid"] for r in runs}):
+        rr = [r for r in runs if r["fluid"] == fl and r.get("sigma_per_s") is not None]
+        if not rr:
+            fluids[fl] = {"q_low_per_m": None, "f_c_hz": None, "f_c_err_hz": None, "reason": "no finished run"}
+            continue
+        qlow = min(r["q_per_m"] for r in rr)
+        sel = sorted((r for r in rr if math.isclose(r["q_per_m"], qlow, rel_tol=1e-9)), key=lambda r: r["f_hz"])
+        zc = zero_crossing([r["f_hz"] for r in sel], [r["sigma_per_s"] for r in sel],
+                           [r["sigma_err_per_s"] for r in sel])
+        fluids[fl] = {"q_low_per_m": qlow, **zc}
+    return fluids
+
+
+def plot_dispersion(runs: Sequence[dict], fluids: dict, path) -> str:
+    """σ against f for each q (left) and σ against q for each f (right: the dispersion
+    relation), every fluid model in the same figure (markers/lines per model); the zero
+    crossings f_c as vertical bands."""
+    plt = pr._agg()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5))
+    markers = {"rigid": "o", "navier_stokes": "s"}
+    styles = {"rigid": "-", "navier_stokes": "--"}
+    qs = sorted({r["q_per_m"] for r in runs})
+    fs = sorted({r["f_hz"] for r in runs})
+    cmap = plt.get_cmap("viridis")
+    for fl in sorted({r["fluid"] for r in runs}):
+        m, ls = markers.get(fl, "^"), styles.get(fl, ":")
+        for i, q in enumerate(qs):
+            rr = sorted((r for r in runs if r["fluid"] == fl and r["q_per_m"] == q and r["sigma_per_s"] is not None),
+                        key=lambda r: r["f_hz"])
+            if rr:
+                ax.errorbar([r["f_hz"] for r in rr], [r["sigma_per_s"] for r in rr],
+                            [r["sigma_err_per_s"] or 0.0 for r in rr], fmt=m + ls, capsize=2,
+                            color=cmap(i / max(1, len(qs) - 1)), label=f"{fl}, q = {q / 100:.3g} cm⁻¹")
+        for i, f in enumerate(fs):
+            rr = sorted((r for r in runs if r["fluid"] == fl and r["f_hz"] == f and r["sigma_per_s"] is not None),
+                        key=lambda r: r["q_per_m"])
+            if rr:
+                bx.errorbar([r["q_per_m"] / 100 for r in rr], [r["sigma_per_s"] for r in rr],
+                            [r["sigma_err_per_s"] or 0.0 for r in rr], fmt=m + ls, capsize=2,
+                            color=plt.get_cmap("plasma")(i / max(1, len(fs) - 1)), label=f"{fl}, f = {f:g} Hz")
+        fc = fluids.get(fl, {})
+        if fc.get("f_c_hz") is not None:
+            ax.axvspan(fc["f_c_hz"] - fc["f_c_err_hz"], fc["f_c_hz"] + fc["f_c_err_hz"], alpha=0.15, color="r")
+            ax.axvline(fc["f_c_hz"], color="r", ls=ls, lw=0.8,
+                       label=f"{fl}: f_c = {fc['f_c_hz']:.4g} ± {fc['f_c_err_hz']:.2g} Hz")
+    ax.axvline(3.641, color="k", ls=":", lw=0.8, label="seed f_c = 3.641 Hz")
+    bx.axvline(an.SEED_Q_LOW / 100, color="k", ls=":", lw=0.8, label="seed q_low")
+    for a in (ax, bx):
+        a.axhline(0, color="k", lw=0.5)
+        a.set_ylabel("σ [s⁻¹]")
+        a.legend(fontsize=7)
+    ax.set_xlabel("f [Hz]")
+    ax.set_title("growth rate of the seeded mode against f", fontsize=9)
+    bx.set_xlabel("q [cm⁻¹]")
+    bx.set_title("dispersion relation σ(q) at each f", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(os.fspath(path), dpi=110)
+    plt.close(fig)
+    return os.fspath(path)
+
+
+def format_table(summary: dict) -> str:
+    """The runs and the zero crossings as a plain-text table."""
+    lines = [f"{'fluid':<14} {'f [Hz]':>7} {'q [1/m]':>9} {'mode':>4} {'sigma [1/s]':>12} {'+-':>9} "
+             f"{'window [s]':>13} {'sig.':>4} {'N':>7} {'wall [s]':>8}  status"]
+    for r in summary["runs"]:
+        s = r.get("sigma_per_s")
+        w = r.get("window_s")
+        lines.append(f"{r['fluid']:<14} {r['f_hz']:>7.4g} {r['q_per_m']:>9.4g} {str(r.get('mode') or '-'):>4} "
+                     + (f"{s:>12.4g} {r['sigma_err_per_s']:>9.2g} " if s is not None else f"{'-':>12} {'-':>9} ")
+                     + (f"{w[0]:>6.3g}-{w[1]:<6.3g} " if w else f"{'-':>13} ")
+                     + f"{('yes' if r.get('significant') else 'no'):>4} {str(r.get('n_beads') or '-'):>7} "
+                     + f"{r.get('wall_s') or 0.0:>8.1f}  {r['status']}" + (f" ({r['error']})" if r.get("error") else ""))
+    for fl, fc in summary["fluids"].items():
+        if fc.get("f_c_hz") is not None:
+            lines.append(f"{fl}: f_c = {fc['f_c_hz']:.4g} +- {fc['f_c_err_hz']:.2g} Hz "
+                         f"(zero crossing of sigma(q = {fc['q_low_per_m']:.4g} 1/m, f), degree {fc['degree']})")
+        else:
+            lines.append(f"{fl}: f_c = null ({fc.get('reason')})")
+    return "\n".join(lines)
+
+
+def run_dispersion(cfg: Config, frequencies: Sequence[float], qs: Sequence[float], outdir, *,
+                   fluids: Sequence[str] = ("rigid",), q_unit: str = "mode", duration: Optional[float] = None,
+                   amplitude: Optional[float] = None, transient: float = 0.5, run_fn: Optional[Callable] = None,
+                   scheduler: Optional[str] = None, n_workers: Optional[int] = None, serial: bool = False,
+                   processes: bool = True, arch: str = "cpu", rebin: int = 1, plots: bool = True,
+                   overwrite: bool = False) -> dict:
+    """The whole scan (module docstring): jobs → :func:`dem_drum.protocols.run_jobs` → per run
+    :func:`run_analysis` (``<run>.json``) → :func:`dispersion_summary` → ``dispersion.json``
+    and ``dispersion.png``.  Returns the summary: ``runs`` (f_hz, q_per_m, mode, fluid,
+    sigma_per_s, sigma_err_per_s, window_s, significant, n_beads, wall_s, status, error,
+    files), ``fluids`` (per model: q_low_per_m, f_c_hz, f_c_err_hz, reason, …) and
+    ``files``."""
+    if not (math.isfinite(transient) and transient >= 0):
+        raise InputError(f"--transient: must be >= 0 [s], got {transient!r}")
+    if rebin < 1:
+        raise InputError(f"--rebin: must be >= 1, got {rebin}")
+    jobs = dispersion_jobs(cfg, frequencies, qs, outdir, fluids=fluids, q_unit=q_unit, duration=duration,
+                           amplitude=amplitude)
+    if transient >= jobs[0].cfg.time.duration:
+        raise InputError(f"--transient: {transient:g} s leaves nothing of the {jobs[0].cfg.time.duration:g} s runs to fit")
+    outdir = pr._prepare_outdir(outdir)
+    fn = run_fn or pr.default_run_fn()
+
+    def report(r):
+        (log.error if r.status == "failed" else log.info)(
+            f"{r.name}: {r.status}" + (f" ({r.error})" if r.error else "") + (f" in {r.seconds:.1f} s" if r.seconds else ""))
+
+    t0 = time.time()
+    results = pr.run_jobs(jobs, fn, scheduler=scheduler, n_workers=n_workers, serial=serial, processes=processes,
+                          arch=arch, on_result=report, overwrite=overwrite)
+    runs = []
+    for j, r in zip(jobs, results):
+        row = {**j.meta, "sigma_per_s": None, "sigma_err_per_s": None, "window_s": None, "significant": False,
+               "n_beads": None, "wall_s": r.seconds, "status": r.status, "error": r.error,
+               "files": {"h5": j.out_path, "config": os.fspath(Path(j.out_path).with_suffix(".yaml"))}}
+        jpath = Path(j.out_path).with_suffix(".json")
+        if r.status != "failed":
+            try:
+                data = an.read_output(j.out_path, snapshots=False)
+                ra = run_analysis(data, q=j.meta["q_per_m"], transient=transient, rebin=rebin)
+                if r.status == "skipped" and jpath.exists():  # the wall time of the run that made it
+                    try:
+                        import json
+
+                        row["wall_s"] = json.loads(jpath.read_text()).get("wall_s", r.seconds)
+                    except (OSError, ValueError):
+                        pass
+                fit = ra["fit"]
+                row.update(n_beads=ra["n_beads"], A_start=ra["A_start"], A_end=ra["A_end"],
+                           noise_floor=ra["noise_floor"])
+                if fit:
+                    row.update(sigma_per_s=fit["sigma"], sigma_err_per_s=fit["sigma_err"],
+                               window_s=[fit["t_start"], fit["t_end"]], significant=fit["significant"])
+                else:
+                    row["error"] = f"fit: {ra['fit_error']}"
+                pr.write_json(jpath, {**row, "config_yaml_path": row["files"]["config"], "analysis": ra})
+                row["files"]["json"] = os.fspath(jpath)
+            except DemDrumError as e:
+                row.update(status="failed", error=f"analysis: {e}")
+        runs.append(row)
+    fluids_out = dispersion_summary([r for r in runs if r["status"] != "failed"] or runs)
+    for fl in fluids:
+        fluids_out.setdefault(fl, {"q_low_per_m": None, "f_c_hz": None, "f_c_err_hz": None, "reason": "no finished run"})
+    summary = {"runs": runs, "fluids": fluids_out, "transient_s": transient, "wall_s": time.time() - t0,
+               "files": []}
+    if plots and any(r["sigma_per_s"] is not None for r in runs):
+        summary["files"].append(plot_dispersion(runs, fluids_out, outdir / "dispersion.png"))
+    summary["files"].append(os.fspath(outdir / "dispersion.json"))
+    pr.write_json(outdir / "dispersion.json", summary)
+    return summary
