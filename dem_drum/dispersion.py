@@ -122,7 +122,10 @@ def dispersion_jobs(cfg: Config, frequencies: Sequence[float], qs: Sequence[floa
     modes = [mode_wavenumber(cfg, q, q_unit) for q in qs]
     if len({round(m[1], 9) for m in modes}) != len(modes):
         raise InputError("--q: a wavenumber is given twice")
+    from .dem.seeding import check_fits
+
     jobs = []
+    checked = set()
     for fl in fluids:
         for n, q in modes:
             for f in frequencies:
@@ -134,6 +137,9 @@ def dispersion_jobs(cfg: Config, frequencies: Sequence[float], qs: Sequence[floa
                     c = cfg.replace(**over)
                 except ConfigError as e:
                     raise ConfigError(e.key, e.message, f"--fluid {fl} --q {q:g} --f {f:g}") from None
+                if q not in checked:  # refuse an unplaceable layer before anything runs
+                    check_fits(c)
+                    checked.add(q)
                 qtag = f"{n}" if n else _tag(q) + "pm"
                 name = f"disp_{fl}_q{qtag}_f{_tag(f)}"
                 jobs.append(pr.Job(name, c, os.path.join(os.fspath(outdir), name + ".h5"),

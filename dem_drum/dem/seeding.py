@@ -60,7 +60,7 @@ import numpy as np
 
 from ..config import Config, ConfigError
 
-__all__ = ["helical_lattice", "helical_capacity", "helical_monolayer", "occupation_probability",
+__all__ = ["helical_lattice", "helical_capacity", "helical_monolayer", "occupation_probability", "check_fits",
            "mode_noise_floor", "MIN_ROW_ANGLE", "SITE_DENSITY"]
 
 #: lattice rows (the three shortest lattice directions) must be at least this far [rad] from
@@ -168,6 +168,17 @@ def occupation_probability(cfg: Config, z: np.ndarray, n: int, n_sites: int) -> 
                           f"(occupation {p0:.3f}) allow at most a = {amax:.3f}")
     q = mod.q(cfg.tube.length)
     return p0 * (1.0 + mod.amplitude * np.cos(q * z + mod.phase))
+
+
+def check_fits(cfg: Config) -> None:
+    """Raise the ConfigError that building ``cfg``'s helical (modulated) monolayer would raise
+    (too many beads, overfilled crests) without building it — to refuse a scan before it runs."""
+    from .initial import bead_count
+
+    if cfg.initial.kind != "monolayer" or cfg.initial.arrangement != "helical":
+        return
+    n = bead_count(cfg)
+    occupation_probability(cfg, np.zeros(1), n, helical_capacity(cfg))
 
 
 def mode_noise_floor(n: int, n_sites: int) -> dict:

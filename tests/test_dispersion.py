@@ -1,0 +1,176 @@
+"""dem-drum dispersion: jobs, the zero crossing of sigma(f), the command end to end."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem_drum import dispersion as dp
+from dem_drum.config import ConfigError, load_config
+from dem_drum.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "dispersion_tiny.yaml"
+
+
+def _cli(*args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "dem_drum.cli", *args], capture_output=True, text=True, env=env,
+                          cwd=cwd)
+
+
+# ---------------------------------------------------------------------------- zero crossing
+
+@pytest.mark.parametrize("fc,slope,curv,nf", [(3.64, -1.0, 0.0, 5), (3.52, -0.4, -2.0, 6), (3.7, 0.8, 0.0, 3)])
+def test_zero_crossing_recovers_known_fc(fc, slope, curv, nf):
+    """sigma(f) = slope (f - f_c) + curv (f - f_c)^2 plus Gaussian noise of known error bars:
+    the crossing is within 3 of its own error bars for every one of 20 noise draws, and within
+    one error bar in 68 +- 20 % of 200 draws (the error bar is calibrated)."""
+    f = np.linspace(3.3, 3.9, nf)
+    e = np.full(nf, 0.02)
+    truth = slope * (f - fc) + curv * (f - fc) ** 2
+    rng = np.random.default_rng(5)
+    inside = 0
+    for k in range(200):
+        s = truth + rng.normal(0, 1, nf) * e
+        z = dp.zero_crossing(f, s, e)
+        if z["f_c_hz"] is None:
+            continue
+        dev = abs(z["f_c_hz"] - fc) / z["f_c_err_hz"]
+        if k < 20:
+            assert dev < 3, (k, z)
+        inside += dev < 1
+    assert 0.48 * 200 < inside < 0.88 * 200
+    assert dp.zero_crossing(f, truth, e)["degree"] == (2 if nf >= 4 else 1)
+
+
+def test_zero_crossing_exact_line_and_no_sign_change():
+    z = dp.zero_crossing([3.3, 3.9], [0.3, -0.3], [0.01, 0.01])
+    assert z["f_c_hz"] == pytest.approx(3.6, abs=1e-12)
+    # error of a two-point line root: f_c = f1 + s1 (f2 - f1)/(s1 - s2); propagate by hand
+    d = 0.6 / 0.6
+    err = math.hypot(0.01 * d * (1 - 0.5), 0.01 * d * 0.5)
+    assert z["f_c_err_hz"] == pytest.approx(err, rel=1e-9)
+    none = dp.zero_crossing([3.3, 3.9], [-0.01, -0.02], [0.001, 0.001])
+    assert none["f_c_hz"] is None and "does not change sign" in none["reason"]
+    one = dp.zero_crossing([3.3], [0.1], [0.01])
+    assert one["f_c_hz"] is None and "at least 2" in one["reason"]
+
+
+# ---------------------------------------------------------------------------- jobs
+
+def test_jobs_configs(tmp_path):
+    cfg = load_config(TINY)
+    jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)
+    assert len(jobs) == 4
+    for j in jobs:
+        c = j.cfg
+        assert c.rotation.kind == "constant" and c.rotation.frequency == j.meta["f_hz"]
+        assert c.initial.modulation.mode * 2 * math.pi / c.tube.length == pytest.approx(j.meta["q_per_m"])
+        assert c.initial.modulation.amplitude == 0.15 and c.time.duration == 0.3
+        assert c.fluid.model == "rigid"
+    # wavenumbers in 1/m must fit the period
+    L = cfg.tube.length
+    j2 = dp.dispersion_jobs(cfg, [3.5], [2 * math.pi * 3 / L], tmp_path, q_unit="per_m")
+    assert j2[0].cfg.initial.modulation.mode == 3
+    with pytest.raises(InputError, match="--q"):
+        dp.dispersion_jobs(cfg, [3.5], [500.0], tmp_path, q_unit="per_m")
+    with pytest.raises(InputError, match="--q"):
+        dp.dispersion_jobs(cfg, [3.5], [1.5], tmp_path)
+    with pytest.raises(InputError, match="--f"):
+        dp.dispersion_jobs(cfg, [-1.0], [1], tmp_path)
+    with pytest.raises(InputError, match="--fluid"):
+        dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["lattice_boltzmann"])
+
+
+def test_unbuilt_fluid_model_names_the_key(tmp_path):
+    """navier_stokes is accepted by the command; until the config knows it, the job fails as a
+    ConfigError on fluid.model (the scan itself is unchanged once it does)."""
+    cfg = load_config(TINY)
+    try:
+        jobs = dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["navier_stokes"])
+    except ConfigError as e:
+        assert e.key == "fluid.model"
+    else:
+        assert jobs[0].cfg.fluid.model == "navier_stokes"
+
+
+# ---------------------------------------------------------------------------- end to end
+
+def test_cli_end_to_end_tiny_scene(tmp_path):
+    """Two frequencies x two modes of the tiny scene through the real DEM: the summary JSON has
+    every run with a finite sigma and error, the window after the transient, the bead count of
+    the config; the per-run JSON and resolved YAML reproduce the run; the figure exists; a
+    rerun skips every run and reports the same sigma."""
+    out = tmp_path / "o"
+    args = [str(TINY), "--f", "3.4", "3.8", "--q", "1", "2", "--duration", "0.06", "--transient", "0.01",
+            "--serial", "--json", "-o", str(out)]
+    r = _cli("dispersion", *args)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert len(s["runs"]) == 4
+    L = 0.006
+    for run in s["runs"]:
+        assert run["status"] == "done" and run["fluid"] == "rigid"
+        assert math.isfinite(run["sigma_per_s"]) and run["sigma_err_per_s"] > 0
+        assert run["window_s"][0] >= 0.01 - 1e-9 and run["window_s"][1] <= 0.06 + 1e-9
+        assert run["n_beads"] == 400 and run["wall_s"] > 0
+        assert run["q_per_m"] == pytest.approx(2 * math.pi * run["mode"] / L)
+        per = json.loads(Path(run["files"]["json"]).read_text())
+        assert per["sigma_per_s"] == run["sigma_per_s"]
+        # the seeded amplitude is there at t = 0 (binning to 32 bins: sinc factor)
+        A0 = per["analysis"]["A"][0]
+        nb = 32
+        expect = 0.2 * math.sin(math.pi * run["mode"] / nb) / (math.pi * run["mode"] / nb)
+        assert abs(A0 - expect) < 4 * math.sqrt(2 / 400)
+        c = load_config(run["files"]["config"])
+        assert c.rotation.frequency == run["f_hz"] and c.initial.modulation.mode == run["mode"]
+    assert "rigid" in s["fluids"] and set(s["fluids"]["rigid"]) >= {"f_c_hz", "f_c_err_hz", "reason"}
+    assert (out / "dispersion.png").stat().st_size > 0
+    r2 = _cli("dispersion", *args)
+    assert r2.returncode == 0, r2.stderr
+    s2 = json.loads(r2.stdout)
+    assert [x["status"] for x in s2["runs"]] == ["skipped"] * 4
+    assert [x["sigma_per_s"] for x in s2["runs"]] == [x["sigma_per_s"] for x in s["runs"]]
+    t = _cli("dispersion", str(TINY), "--f", "3.4", "--q", "1", "--duration", "0.06", "--transient", "0.01",
+             "--serial", "-o", str(out))
+    assert t.returncode == 0 and "sigma [1/s]" in t.stdout and "rigid: f_c = null" in t.stdout
+
+
+@pytest.mark.slow
+def test_cli_through_dask_workers(tmp_path):
+    """The same scan in two Dask worker processes."""
+    pytest.importorskip("distributed")
+    r = _cli("dispersion", str(TINY), "--f", "3.4", "3.8", "--q", "1", "--duration", "0.04", "--transient", "0.01",
+             "--workers", "2", "--json", "-o", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert [x["status"] for x in s["runs"]] == ["done", "done"]
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--f", "3.5", "--q", "1.5"], "--q"),
+    (["--f", "3.5", "--q", "77", "--q-unit", "per_m"], "--q"),
+    (["--f", "-3", "--q", "1"], "--f"),
+    (["--f", "3.5", "--q", "1", "--fluid", "lbm"], "--fluid"),
+    (["--f", "3.5", "--q", "1", "--workers", "0"], "--workers"),
+    (["--f", "3.5", "--q", "1", "--transient", "5"], "--transient"),
+    (["--f", "3.5", "--q", "1", "--amplitude", "1.5"], "--amplitude"),
+    (["--f", "3.5", "--q", "1", "--set", "initial.modulation.phse=1"], "initial.modulation.phse"),
+    (["--f", "3.5", "--q", "1", "--amplitude", "0.5", "--set", "initial.n_beads=5000"],
+     "initial.modulation.amplitude"),
+    (["--f", "3.5", "--q", "1", "--fluid", "navier_stokes"], "fluid.model"),
+    (["--q", "1"], "--f"),
+])
+def test_cli_bad_input_exit_2_one_line(tmp_path, args, needle):
+    r = _cli("dispersion", str(TINY), *args, "--serial", "-o", str(tmp_path / "o"))
+    if needle == "fluid.model" and r.returncode != 2:  # the coupled fluid exists in this installation
+        pytest.skip("fluid.model navier_stokes is known here")
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert needle in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
