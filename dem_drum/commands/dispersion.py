@@ -67,10 +67,14 @@ def _dispersion(args) -> int:
         require_dask()
     if args.verbose < 2:
         logging.getLogger("distributed").setLevel(logging.WARNING)
-    s = run_dispersion(cfg, args.frequencies, args.qs, args.outdir, fluids=args.fluids, q_unit=args.q_unit,
-                       duration=args.duration, amplitude=args.amplitude, transient=args.transient, run_fn=run_fn,
-                       scheduler=args.scheduler, n_workers=args.workers, serial=args.serial, arch=args.arch,
-                       rebin=args.rebin, plots=not args.no_plots, overwrite=args.overwrite)
+    import contextlib
+
+    # libraries that print banners (Taichi) must not spoil the --json object on stdout
+    with contextlib.redirect_stdout(sys.stderr):
+        s = run_dispersion(cfg, args.frequencies, args.qs, args.outdir, fluids=args.fluids, q_unit=args.q_unit,
+                           duration=args.duration, amplitude=args.amplitude, transient=args.transient,
+                           run_fn=run_fn, scheduler=args.scheduler, n_workers=args.workers, serial=args.serial,
+                           arch=args.arch, rebin=args.rebin, plots=not args.no_plots, overwrite=args.overwrite)
     if args.json:
         json.dump(_jsonable(s), sys.stdout)
         sys.stdout.write("\n")
