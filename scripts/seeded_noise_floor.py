@@ -49,14 +49,17 @@ def main(argv=None):
     out["helical"].update(n_sites=n_s, predicted_mean_abs_A=fl["mean_abs"], p0=fl["p0"],
                           predicted_a_rms_relative=math.sqrt((1 - fl["p0"]) * a.bins / n))
     out["poisson"] = {"mean_abs_A": fl["poisson_mean_abs"], "a_rms_relative": an.poisson_a_rms(n, a.bins, relative=True)}
-    seeded = []
+    seeded, comp = [], []
     for s in range(1, a.seeds + 1):
         cfg = base.replace(**{"initial.arrangement": "helical", "initial.seed": s,
                               "initial.modulation.amplitude": a.amplitude, "initial.modulation.mode": 1})
         z = initial_state(cfg)["position"][:, 2]
         prof = an.axial_profile(z, L, a.bins, periodic=base.tube.periodic)
         seeded.append(an.mode_amplitude(prof, L, 2 * math.pi / L, relative=True))
+        comp.append(2 * np.mean(np.exp(-2j * math.pi * z / L)))  # unbinned complex amplitude
+    comp = np.array(comp)
     out["seeded_mode1"] = {"a": a.amplitude, "mean": float(np.mean(seeded)), "std": float(np.std(seeded, ddof=1)),
+                           "std_re": float(np.std(comp.real, ddof=1)), "std_im": float(np.std(comp.imag, ddof=1)),
                            "predicted_std": fl["component"]}
     if a.json:
         json.dump(out, sys.stdout, indent=1)
