@@ -174,3 +174,18 @@ def test_cli_bad_input_exit_2_one_line(tmp_path, args, needle):
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
     assert needle in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_shipped_configs_bead_counts():
+    """The shipped sections hold the bead counts their comments state (the package's own count:
+    85 % of hexagonal close packing on the wall), and their seeded layers fit the wall."""
+    from dem_drum.dem.initial import bead_count
+    from dem_drum.dem.seeding import check_fits
+
+    for name, n, length in (("dispersion_section.yaml", 36264, 0.0422), ("ring_section.yaml", 72700, 0.0846)):
+        cfg = load_config(ROOT / "configs" / name)
+        assert cfg.tube.periodic and cfg.tube.length == length
+        assert bead_count(cfg) == n
+        check_fits(cfg)
+    cfg = load_config(ROOT / "configs" / "dispersion_section.yaml")
+    assert cfg.initial.modulation.q(cfg.tube.length) == pytest.approx(148.9, abs=0.1)  # the seed's q_low

@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import os
 import sys
 
 log = logging.getLogger(__name__)
@@ -53,6 +55,27 @@ def register(sub) -> None:
     p.set_defaults(func=_dispersion)
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send stdout (Python's and file descriptor 1, inherited by child processes) to stderr."""
+    saved = None
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+        saved = os.dup(fd)
+        os.dup2(sys.stderr.fileno(), fd)
+    except (OSError, ValueError, AttributeError):  # no real descriptor (an embedding, a test capture)
+        fd = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            sys.stdout.flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+
+
 def _dispersion(args) -> int:
     from ..cli import load_from_args
     from ..dispersion import format_table, run_dispersion
@@ -67,10 +90,9 @@ def _dispersion(args) -> int:
         require_dask()
     if args.verbose < 2:
         logging.getLogger("distributed").setLevel(logging.WARNING)
-    import contextlib
-
-    # libraries that print banners (Taichi) must not spoil the --json object on stdout
-    with contextlib.redirect_stdout(sys.stderr):
+    # libraries that print banners (Taichi, also in the Dask worker processes, which inherit the
+    # file descriptor) must not spoil the --json object on stdout
+    with _stdout_to_stderr():
         s = run_dispersion(cfg, args.frequencies, args.qs, args.outdir, fluids=args.fluids, q_unit=args.q_unit,
                            duration=args.duration, amplitude=args.amplitude, transient=args.transient,
                            run_fn=run_fn, scheduler=args.scheduler, n_workers=args.workers, serial=args.serial,
