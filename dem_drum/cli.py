@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "dem_drum.commands.analyze",
     "dem_drum.commands.sweep",
     "dem_drum.commands.quench",
+    "dem_drum.commands.dispersion",
 )
 
 

@@ -42,6 +42,7 @@ SECTIONS: dict[str, str] = {
     "forces": "Which terms a DEM run is composed of; the defaults are the seed's model (eqs. 4–8).",
     "rotation": "The rotation schedule f(t) of the tube (docs/running.md, Rotation schedules).",
     "initial": "The DEM's initial state (docs/running.md, Initial states).",
+    "initial.modulation": "A seeded axial mode of the initial bead density (docs/dispersion.md).",
     "time": "Time stepping of the DEM (dem_drum.dem.timestep).",
     "neighbor": "Neighbour search: cell grid and Verlet list.",
     "output": "What a DEM run writes and how often (simulated seconds; schema: docs/hdf5_schema.md).",
@@ -155,6 +156,14 @@ KEYS: dict[str, tuple[str, str]] = {
                          "(`initial.kind: file`)."),
     "initial.co_rotating": ("", "true: beads start in rigid co-rotation with the tube (v = ω₀ ẑ × x, spin ω₀ ẑ); "
                                 "false: at rest."),
+    "initial.arrangement": ("", "Monolayer only: `lattice` (rows around the circumference) or `helical` (a randomly "
+                                "oriented wall lattice whose sites all lie at different z, with random vacancies and "
+                                "jitter: no barcode in the axial profile)."),
+    "initial.modulation.amplitude": ("–", "a of the seeded axial density 1 + a·cos(qz + φ), in [0, 1); 0: off "
+                                          "(needs `arrangement: helical`)."),
+    "initial.modulation.mode": ("–", "q as the integer mode n ≥ 1, q = 2πn/L (or give `wavenumber`)."),
+    "initial.modulation.wavenumber": ("1/m", "q directly; on a periodic section one of the allowed 2πn/L."),
+    "initial.modulation.phase": ("rad", "φ of the seeded mode."),
     # time
     "time.dt": ("s", "Time step; `auto`: `time.safety`·t_c (t_c the stiffest contact's duration); a number is "
                      "used as given but refused above the stable limit."),
