@@ -117,6 +117,22 @@ def base_cfg(**over):
     return cfg.replace(**over) if over else cfg
 
 
+def test_package_reexports_every_public_name():
+    """dem_drum.protocols is a package; every public function and class of its modules (and
+    everything in ``__all__``) is importable from the package itself."""
+    import importlib
+    import inspect
+
+    for mod in ("sweep", "jobs", "quench", "writers", "plots", "cli_args"):
+        m = importlib.import_module(f"dem_drum.protocols.{mod}")
+        for name, obj in vars(m).items():
+            if not name.startswith("_") and (inspect.isfunction(obj) or inspect.isclass(obj)) \
+                    and obj.__module__ == m.__name__:
+                assert getattr(pr, name) is obj, f"dem_drum.protocols.{name}"
+    for name in pr.__all__:
+        assert hasattr(pr, name), name
+
+
 # ------------------------------------------------------------------ sweep plan
 
 
