@@ -176,6 +176,8 @@ def test_bench_json(capsys):
         assert k in res
     assert res["steps"] == 20 and res["n"] > 1000
     assert res["particle_steps_per_s"] == pytest.approx(res["n"] * res["steps"] / res["seconds"])
+    assert res["cpu_seconds"] > 0
+    assert res["cpu_ns_per_particle_step"] == pytest.approx(1e9 * res["cpu_seconds"] / (res["n"] * res["steps"]))
     assert res["engine"] == "numba" and res["threads"] >= 1      # engine: auto on the CPU in f64
     assert res["loops"] in ("c", "numba")                        # C loops where a compiler is
     rc = main(["bench", str(CONFIGS / "quickstart.yaml"), "--steps", "5", "--warmup", "1", "--json",

@@ -54,8 +54,10 @@ def register(sub) -> None:
         "bench", help="time the DEM on CONFIG's initial state: particle-steps per second after warm-up",
         description=("Build CONFIG's initial state and engine, run --warmup steps (compilation, first "
                      "neighbour lists), then time --steps steps at the schedule's initial frequency and "
-                     "report particle-steps/s.  --json prints {n, steps, seconds, particle_steps_per_s, "
-                     "arch, threads, precision, dt}."))
+                     "report particle-steps/s, and the process's CPU time per particle-step (on a shared "
+                     "machine much steadier than the wall clock) with the load average.  --json prints "
+                     "{n, steps, seconds, particle_steps_per_s, cpu_seconds, cpu_ns_per_particle_step, "
+                     "load_1min, arch, engine, loops, threads, precision, dt, warmup_steps, setup_seconds}."))
     add_config_args(b)
     b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
     b.add_argument("--warmup", type=int, default=None, metavar="W",
@@ -108,6 +110,17 @@ def _threads(arch: str, engine: str = "taichi"):
     return None
 
 
+def _load():
+    """The 1-minute load average (None where the OS has none): wall-clock speed on a shared
+    machine depends on it, CPU time per particle-step much less."""
+    try:
+        import os
+
+        return round(os.getloadavg()[0], 2)
+    except (AttributeError, OSError):
+        return None
+
+
 def _bench(args) -> int:
     from ..cli import load_from_args
     from ..config import ConfigError
@@ -140,19 +153,23 @@ def _bench(args) -> int:
     t_setup = time.perf_counter() - t0
     ww, wf = sched.step_arrays(warm, args.steps, dt)
     t1 = time.perf_counter()
+    c1 = time.process_time()
     eng.advance(ww, wf)
     eng.positions()
     sec = time.perf_counter() - t1
+    cpu = time.process_time() - c1
     eng.check_finite()
     res = dict(n=n, steps=args.steps, seconds=sec, particle_steps_per_s=n * args.steps / sec,
                arch=args.arch, engine=kind, loops=getattr(eng, "rows_kind", kind),
                threads=_threads(args.arch, kind), precision=cfg.precision, dt=dt,
-               warmup_steps=warm, setup_seconds=t_setup)
+               warmup_steps=warm, setup_seconds=t_setup, cpu_seconds=cpu,
+               cpu_ns_per_particle_step=1e9 * cpu / (n * args.steps), load_1min=_load())
     if args.json:
         print(json.dumps(res))
     else:
         print(f"{n} beads, {args.steps} steps (dt = {dt:.3g} s) in {sec:.3f} s: "
               f"{res['particle_steps_per_s']:.4g} particle-steps/s "
               f"[{args.arch}, {res['engine']} engine ({res['loops']} loops), {res['threads']} threads, {cfg.precision}; "
-              f"setup+warm-up {t_setup:.1f} s]")
+              f"setup+warm-up {t_setup:.1f} s; {res['cpu_ns_per_particle_step']:.4g} CPU ns per particle-step, "
+              f"load {res['load_1min']}]")
     return 0
