@@ -6,6 +6,7 @@ import logging
 
 log = logging.getLogger("dem_drum.protocols")
 
+
 def add_script_args(p, outdir_default: str, verbose: bool = True) -> None:
     """The command-line options that ``dem-drum sweep`` and ``dem-drum quench`` share
     (``verbose=False``: without ``-v``, which the ``dem-drum`` parser itself has)."""
