@@ -191,12 +191,17 @@ class FluidCoupling:
     the fluid's stable step).  ``self_correction``: ``stokes`` subtracts from the velocity a bead
     sees the part its own smeared force induces in steady Stokes flow, F/(6πη σ_e √π) with
     σ_e = (σ_r σ²)^{1/3} (exact for an isotropic Gaussian: Maxey & Patel, Int. J. Multiphase Flow
-    27, 1603 (2001)); ``none`` leaves it (the bead then settles faster by ≈ r/(σ_e √π))."""
+    27, 1603 (2001)); ``none`` leaves it (the bead then settles faster by ≈ r/(σ_e √π)).
+    ``wall_lubrication``: where the part of the drag that Brenner's factor adds, (λ − 1)/λ of the
+    impulse, goes — ``wall`` (the lubrication film between bead and wall carries it to the wall;
+    the water gets the Stokes share 1/λ) or ``fluid`` (all of it to the water, which near a
+    dense wall layer needs fluid steps shorter than the layer's coupling time, ≈ 0.3 ms)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
     substeps: Union[int, str] = "auto"
     self_correction: str = "stokes"
+    wall_lubrication: str = "wall"
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
@@ -209,6 +214,8 @@ class FluidCoupling:
             _require(self.substeps >= 1, f"{p}.substeps", f"must be at least 1, got {self.substeps!r}")
         _require(self.self_correction in ("stokes", "none"), f"{p}.self_correction",
                  f"must be 'stokes' or 'none', got {self.self_correction!r}")
+        _require(self.wall_lubrication in ("wall", "fluid"), f"{p}.wall_lubrication",
+                 f"must be 'wall' or 'fluid', got {self.wall_lubrication!r}")
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,8 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.coupling.kernel_width_radial": ("m", "Width across the wall (null: `kernel_width`); smaller than the "
                                                 "boundary layer lets a bead on the wall sample the layer."),
     "fluid.coupling.substeps": ("", "DEM steps per fluid step, or `auto`: as many as fit in the fluid's step."),
+    "fluid.coupling.wall_lubrication": ("", "Where the drag that Brenner's factor adds goes: `wall` (the film between "
+                                            "bead and wall; the water gets the Stokes share 1/λ) or `fluid` (all of it)."),
     "fluid.coupling.self_correction": ("", "`stokes`: remove from the velocity a bead sees the steady-Stokes "
                                            "disturbance of its own smeared force, F/(6πη σ_e √π); `none`: keep it."),
     # single particle

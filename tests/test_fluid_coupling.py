@@ -4,6 +4,7 @@ angle), the fluid receives exactly the negated drag impulses, the sub-cycling is
 how the DEM steps are chunked, and the driver's state resumes exactly."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from dem_drum.dem.numba_engine import NumbaEngine
 from dem_drum.dem.schedule import RotationSchedule
 from dem_drum.fluid.coupled import CoupledFluid
 from dem_drum.fluid.kernel import TransferGrid
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class GivenFlow:
@@ -150,15 +153,18 @@ def test_coupled_axial_momentum_balance_with_the_navier_stokes_fluid():
     fl = make_fluid(cfg, sched, eng.dt)
     assert fl.substeps == 40 and fl.flow.dt == pytest.approx(40 * eng.dt, rel=1e-15)
     m = cfg.bead.density * 4.0 / 3.0 * math.pi * cfg.bead.radius ** 3
+    assert fl.stokes_share is not None                  # Brenner's excess goes to the wall (default)
     for step in range(3):
         p0 = fl.flow.momentum()[2]
         b0 = m * eng.get_state()["velocity"][:, 2].sum()
+        w0 = fl.wall_impulse[2]
         fl.advance(eng, 40 * step, 40)
-        J = -(m * eng.get_state()["velocity"][:, 2].sum() - b0)      # what the water must have received
+        gain = m * eng.get_state()["velocity"][:, 2].sum() - b0      # the beads' (drag is all they feel axially)
+        film = fl.wall_impulse[2] - w0                              # of it, from the wall through the films
         dp = fl.flow.momentum()[2] - p0
         wall = fl.flow.wall_shear_force()[0] * fl.flow.dt
-        assert abs(J) > 1e-10
-        assert dp - wall == pytest.approx(J, rel=1e-9, abs=1e-18)
+        assert abs(gain) > 1e-10 and 0 < film / gain < 0.1       # λ ≈ 1.03–1.1 in the bulk
+        assert dp - wall == pytest.approx(-(gain - film), rel=1e-9, abs=1e-18)
         assert fl.flow.max_divergence() < 1e-8
 
 
@@ -236,3 +242,34 @@ def test_one_bead_settles_at_its_stokes_velocity():
     wall = 2.104 * 145e-6 / 0.02          # the tube's own slowing of a settling sphere (Haberman & Sayre)
     assert plain - 1.0 == pytest.approx(excess - wall, rel=0.3)
     assert abs(corrected - (1.0 - wall)) < 0.015
+
+
+@pytest.mark.parametrize("where", ["wall", "fluid"])
+def test_wall_monolayer_coupling_stays_bounded_or_fails_clearly(where):
+    """A wall monolayer (seed packing, 3.3 Hz, beads raining off the top) on a 5 mm section with a
+    0.4 ms fluid step: with Brenner's excess carried to the wall the water's motion grows smoothly
+    (sub-mm/s after 6 ms); handing it all to the water makes the explicit exchange diverge within
+    a few steps — which must stop with UnstableError naming the fluid's step, never with NaNs."""
+    from dem_drum.dem.initial import initial_state
+    from dem_drum.errors import UnstableError
+    from dem_drum.fluid.factory import make_fluid
+
+    cfg = load_config(ROOT / "configs" / "dispersion_section.yaml",
+                      {"fluid.model": "navier_stokes", "rotation.frequency": 3.3, "tube.length": 0.0053,
+                       "initial.modulation.amplitude": 0.0, "fluid.grid.nz": 8, "fluid.grid.dt": 0.0004,
+                       "fluid.coupling.wall_lubrication": where})
+    sched = RotationSchedule.from_config(cfg.rotation)
+    st = initial_state(cfg, sched)
+    eng = NumbaEngine(cfg, len(st["radius"]))
+    eng.set_state(st)
+    fl = make_fluid(cfg, sched, eng.dt)
+    N = fl.substeps
+    if where == "fluid":
+        with pytest.raises(UnstableError, match="fluid dt"):
+            for i in range(15):
+                fl.advance(eng, i * N, N)
+        return
+    for i in range(15):
+        fl.advance(eng, i * N, N)
+    u = fl.flow.velocity()
+    assert np.all(np.isfinite(u)) and 0 < np.abs(u).max() < 1e-3

@@ -38,6 +38,9 @@ def register(sub) -> None:
     mode.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5 (never done otherwise)")
     p.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar (it shows simulated time, steps/s and particle-steps/s)")
+    p.add_argument("--no-summary", dest="summary", action="store_false",
+                   help="do not print the run's summary (mode amplitude, growth so far, wall gap, the water) "
+                        "nor write OUT_plots/ (space-time picture of the axial profile, A_rms)")
     p.set_defaults(func=_run)
 
     e = sub.add_parser(
@@ -84,7 +87,41 @@ def _run(args) -> int:
     except ConfigError as e:  # raised while building the scene: name the config file too
         raise (e.with_source(args.config) if not e.source else e) from None
     print(f"wrote {path}")
+    if args.summary:
+        _summary(path)
     return 0
+
+
+def _summary(path) -> None:
+    """The few numbers that matter after a run, and its pictures (``dem-drum analyze`` does more)."""
+    import h5py
+
+    from .analyze import analyze, plot
+
+    res = analyze(path)
+    ts = res["timeseries"]
+    with h5py.File(path, "r") as f:
+        gap = f["timeseries/mean_wall_gap"][()]
+    lines = [f"summary of {path} (t = 0 … {res['t_end']:.4g} s, {int(res['n_beads'])} beads):",
+             f"  A_rms/mean {ts['a_rms_relative'][0]:.3g} -> {ts['a_rms_relative'][-1]:.3g} "
+             f"(Poisson level {res['homogeneous_level']:.3g})",
+             f"  mode q = {res['q_mode'] / 100:.3g} cm^-1: amplitude/mean {ts['mode_amplitude_relative'][0]:.3g} -> "
+             f"{ts['mode_amplitude_relative'][-1]:.3g}",
+             f"  mean wall gap {1e6 * gap[0]:.3g} -> {1e6 * gap[-1]:.3g} um"]
+    fit = res.get("quench", {}).get("fit")
+    if fit:
+        w = fit["t_end"] - fit["t_start"]
+        lines.append(f"  growth after the quench: sigma = {fit['sigma']:.3g} +- {fit['sigma_err']:.2g} 1/s over {w:.3g} s "
+                     f"({fit['sigma'] * w:+.2g} e-folds; one is needed for a verdict)")
+    if "fluid" in res:
+        fl = res["fluid"]
+        lines.append(f"  water: kinetic energy {fl['kinetic_energy_final']:.3g} J, rms u_z a bead radius from the wall "
+                     f"{1e3 * fl['wall_axial_velocity_rms_final']:.3g} mm/s")
+    outdir = path.with_name(path.stem + "_plots")
+    files = plot(res, outdir)
+    lines.append(f"  pictures: {', '.join(str(p) for p in files)}")
+    print("\n".join(lines))
+
 
 
 def _export(args) -> int:

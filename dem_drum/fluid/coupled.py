@@ -22,6 +22,17 @@ step of Δt_f = N·dt covers N DEM steps (N = ``substeps``), in this order:
    node is held at rest by the no-slip condition, so a force put there would pass to the wall
    at once (momentum leaving through it); the kernel is renormalised over the inner nodes.
 
+Where the drag goes: Brenner's factor λ (seed eqs. 6–7) is the resistance of the thin film
+between a bead and the wall; the part (λ − 1)/λ of a bead's drag impulse that it adds is carried
+by that film to the wall, and the water receives the Stokes share J_p/λ_p (λ_p at the bead's
+position at the end of the fluid step; ``wall_lubrication: wall``, the default).  Handing the
+water all of it (``fluid``) is the literal exchange; it makes the near-wall water as stiffly
+bound to a wall monolayer as the beads are to the wall (λ ≈ 150 at a 1 µm gap: the layer's
+coupling time m_water/(n c) ≈ 0.3 ms), and an explicit exchange over a fluid step longer than
+that diverges (seen: λ_adv of the water 25 → 5400 s⁻¹ within two 0.4 ms steps).  The wall's share
+is accumulated in :attr:`CoupledFluid.wall_impulse` (lab frame, as received by the beads) so that
+beads + water + walls balance.
+
 Self-interaction: the velocity I[u] at a bead contains the disturbance of the bead's own force,
 smeared by the kernel.  With ``self_correction: stokes`` its steady-Stokes value is removed,
 u_p ← u_p − F_p/(6πη a_k), F_p = −J_p/Δt_f the bead's force on the water in the previous fluid
@@ -67,7 +78,7 @@ class CoupledFluid:
     model = "navier_stokes"
 
     def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
-                 self_mobility: float = 0.0):
+                 self_mobility: float = 0.0, stokes_share=None):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -80,6 +91,11 @@ class CoupledFluid:
         #: 1/(6πη a_k) [s/kg] of the self-interaction correction (0: none)
         self.self_mobility = float(self_mobility)
         self._Jprev: Optional[np.ndarray] = None   # the previous fluid step's impulses
+        #: ``stokes_share(x_lab, radius)`` → 1/λ per bead (None: the water gets every impulse whole)
+        self.stokes_share = stokes_share
+        #: the impulse the beads received from the wall through the lubrication films [N s], lab
+        #: frame (the wall received its negative)
+        self.wall_impulse = np.zeros(3)
         self.fluid_seconds = 0.0               # wall time spent in the fluid (solver + transfer)
 
     # the rigid part the engines see: the water turns with the wall, u is the rest
@@ -138,10 +154,16 @@ class CoupledFluid:
                 t0 = time.perf_counter()
                 dtf = N * dt
                 tm = (k - 0.5 * N) * dt
-                f = self.forcing(eng.positions(), self._J, tm, dtf)
+                x = eng.positions()
+                Jf = self._J
+                if self.stokes_share is not None:
+                    share = self.stokes_share(x)
+                    Jf = self._J * share[:, None]
+                    self.wall_impulse += (self._J - Jf).sum(axis=0)
+                f = self.forcing(x, Jf, tm, dtf)
                 self.flow.step(float(self.schedule.omega(tm)), float(self.schedule.angular_acceleration(tm)), force=f)
                 self._u = None
-                self._Jprev = self._J
+                self._Jprev = Jf
                 self.fluid_seconds += time.perf_counter() - t0
 
     def observables(self, bead_radius: float) -> dict:
@@ -170,6 +192,7 @@ class CoupledFluid:
             st["drag_impulse"] = self._J.copy()
         if self._Jprev is not None:
             st["previous_drag_impulse"] = self._Jprev.copy()
+        st["wall_impulse"] = self.wall_impulse.copy()
         return st
 
     def set_state(self, st: dict) -> None:
@@ -178,3 +201,4 @@ class CoupledFluid:
         self._J = np.asarray(st["drag_impulse"], dtype=np.float64).copy() if "drag_impulse" in st else None
         self._Jprev = (np.asarray(st["previous_drag_impulse"], dtype=np.float64).copy()
                        if "previous_drag_impulse" in st else None)
+        self.wall_impulse = np.asarray(st.get("wall_impulse", np.zeros(3)), dtype=np.float64).copy()

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 __all__ = ["make_fluid", "substeps_for"]
 
 
@@ -55,4 +57,18 @@ def make_fluid(cfg, schedule, dem_dt: float):
         sr = c.kernel_width if c.kernel_width_radial is None else c.kernel_width_radial
         a_k = (sr * c.kernel_width ** 2) ** (1.0 / 3.0) * math.sqrt(math.pi)
         mob = 1.0 / (6.0 * math.pi * cfg.fluid.viscosity * a_k)
-    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob)
+    share = None
+    if c.wall_lubrication == "wall" and cfg.forces.drag and cfg.forces.brenner:
+        share = _stokes_share(cfg.tube.radius, cfg.tube.roughness, cfg.bead.radius)
+    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share)
+
+
+def _stokes_share(R: float, roughness: float, r: float):
+    """x_lab (N, 3) → 1/λ(d) per bead, d = max(R − |x_⊥| − r, δ) as the engines floor it."""
+    from ..brenner import brenner_factor
+
+    def share(x):
+        gap = np.maximum(R - np.hypot(x[:, 0], x[:, 1]) - r, roughness)
+        return 1.0 / brenner_factor(gap, r)
+
+    return share
