@@ -144,3 +144,35 @@ def test_seam_arrays_are_checked():
         eng.advance(w, w, fluid_velocity=np.full((eng.n, 3), np.nan))
     with pytest.raises(DemDrumError, match="drag_impulse must be"):
         eng.advance(w, w, drag_impulse=np.zeros((eng.n, 3), np.float32))
+
+
+def test_taichi_and_numba_kicks_agree_with_a_flow_field():
+    """The Taichi engine compiles the seam for a fluid that is not rigid: the same velocities and
+    impulses as the numba engine under a flow field (a bed without bead–bead contacts, so that the
+    comparison is of the kicks and the wall, not of a chaotic pile: 1e-11 relative)."""
+    pytest.importorskip("taichi")
+    from dem_drum.dem.engine import Engine
+
+    over = {"initial.kind": "bed", "initial.n_beads": 300, "rotation.frequency": 2.0, "tube.periodic": True,
+            "tube.length": 0.003, "fluid.model": "navier_stokes", "forces.contacts": False}
+    cfg = load_config(None, over)
+    st = initial_state(cfg)
+    out = []
+    for E in (NumbaEngine, Engine):
+        eng = E(cfg, len(st["radius"]))
+        eng.set_state(st)
+        u = _random_flow(eng.n, scale=0.005)
+        jd = np.zeros((eng.n, 3))
+        w = np.full(200, 4.0 * math.pi)
+        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd)
+        out.append((eng.get_state()["velocity"], jd))
+    (v1, j1), (v2, j2) = out
+    assert np.allclose(v2, v1, rtol=0, atol=1e-11 * np.abs(v1).max())
+    assert np.allclose(j2, j1, rtol=0, atol=1e-11 * np.abs(j1).max())
+    # a rigid-fluid Taichi engine refuses the arrays, naming the key
+    from dem_drum.config import ConfigError
+
+    rig = Engine(load_config(None, {k: v for k, v in over.items() if k != "fluid.model"}), len(st["radius"]))
+    rig.set_state(st)
+    with pytest.raises(ConfigError, match="fluid.model"):
+        rig.advance(w[:2], w[:2], fluid_velocity=np.zeros((rig.n, 3)))
