@@ -25,7 +25,9 @@ smallest q of the scan (:func:`zero_crossing`): a weighted polynomial fit σ(f) 
 in the seed's Fig. 5 when there are 4 or more frequencies, else a straight line) through
 :func:`dem_drum.analysis.critical_frequency_from_growth`, its root inside the scanned range
 and the uncertainty from the fit's covariance, δf_c² = J C Jᵀ, J = −(f_c^k)_k / σ'(f_c).
-No crossing is reported (null, with the reason) when σ does not change sign in the range.
+No crossing is reported (null, with the reason) when σ does not change sign in the range; a
+crossing through rates that ``fit_growth_rate`` marks not significant carries a ``note``
+saying so (a layer that merely freezes onto the wall has σ ≈ 0 without any threshold).
 
 Outputs in ``outdir``: ``<run>.h5`` (the DEM output), ``<run>.yaml`` (its resolved config, from
 the runner: any run can be repeated with ``dem-drum run <run>.yaml``), ``<run>.json`` (A(t) and
@@ -239,6 +241,12 @@ def dispersion_summary(runs: Sequence[dict]) -> dict:
         sel = sorted((r for r in rr if math.isclose(r["q_per_m"], qlow, rel_tol=1e-9)), key=lambda r: r["f_hz"])
         zc = zero_crossing([r["f_hz"] for r in sel], [r["sigma_per_s"] for r in sel],
                            [r["sigma_err_per_s"] for r in sel])
+        weak = [r["f_hz"] for r in sel if not r.get("significant")]
+        zc["note"] = None
+        if zc["f_c_hz"] is not None and weak:
+            # a crossing through rates that show less than one e-fold is no evidence of a threshold
+            zc["note"] = ("rests on growth rates marked not significant (less than one e-fold in the fit window) at "
+                          + ", ".join(f"{f:g}" for f in weak) + " Hz: not evidence of an instability threshold")
         fluids[fl] = {"q_low_per_m": qlow, **zc}
     return fluids
 
@@ -306,7 +314,8 @@ def format_table(summary: dict) -> str:
     for fl, fc in summary["fluids"].items():
         if fc.get("f_c_hz") is not None:
             lines.append(f"{fl}: f_c = {fc['f_c_hz']:.4g} +- {fc['f_c_err_hz']:.2g} Hz "
-                         f"(zero crossing of sigma(q = {fc['q_low_per_m']:.4g} 1/m, f), degree {fc['degree']})")
+                         f"(zero crossing of sigma(q = {fc['q_low_per_m']:.4g} 1/m, f), degree {fc['degree']})"
+                         + (f"; {fc['note']}" if fc.get("note") else ""))
         else:
             lines.append(f"{fl}: f_c = null ({fc.get('reason')})")
     return "\n".join(lines)

@@ -62,6 +62,21 @@ def test_zero_crossing_exact_line_and_no_sign_change():
     assert one["f_c_hz"] is None and "at least 2" in one["reason"]
 
 
+def test_summary_notes_a_crossing_through_insignificant_rates():
+    runs = [{"fluid": "rigid", "f_hz": 3.3, "q_per_m": 148.9, "sigma_per_s": -0.2, "sigma_err_per_s": 0.01,
+             "significant": True},
+            {"fluid": "rigid", "f_hz": 3.9, "q_per_m": 148.9, "sigma_per_s": 0.001, "sigma_err_per_s": 0.0001,
+             "significant": False},
+            {"fluid": "rigid", "f_hz": 3.6, "q_per_m": 297.8, "sigma_per_s": 0.5, "sigma_err_per_s": 0.01,
+             "significant": True}]
+    s = dp.dispersion_summary(runs)["rigid"]
+    assert s["q_low_per_m"] == 148.9 and s["degree"] == 1
+    assert s["f_c_hz"] == pytest.approx(3.3 + 0.6 * 0.2 / 0.201, rel=1e-9)
+    assert "3.9 Hz" in s["note"]
+    runs[1]["significant"] = True
+    assert dp.dispersion_summary(runs)["rigid"]["note"] is None
+
+
 # ---------------------------------------------------------------------------- jobs
 
 def test_jobs_configs(tmp_path):
