@@ -33,8 +33,11 @@ factor.
 
 **Occupation.**  N beads on N_s sites: site j is occupied with probability
 π_j = p₀·(1 + a·cos(q z_j + φ)), p₀ = N/N_s (independent Bernoulli trials; the count is then
-made exactly N by emptying or filling randomly chosen sites, a change of O(√N) sites that
-leaves the mode unchanged within its sampling error).  The axial density is then
+made exactly N by emptying or filling randomly chosen sites, k ~ √(N(1 − p₀)) of them).
+Emptying random occupied sites leaves the expected relative amplitude unchanged; filling random
+empty sites, which are anti-modulated, lowers it by a·k/(N_s − N) on average: on the 42.2 mm
+section a bias of about −0.5 % of a, a fifth of one layer's sampling error (measured over 80
+seeds: Â = 0.0992 ± 0.0003 for a = 0.1).  The axial density is then
 N/L·(1 + a cos(q z + φ)) and the mean packing is unchanged.  The peak occupation p₀(1 + a)
 must not exceed 1 (ConfigError on ``initial.modulation.amplitude`` otherwise): with the seed's
 85 % of close packing that allows a ≤ 0.14.
