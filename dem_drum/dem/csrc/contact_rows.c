@@ -58,33 +58,38 @@ static inline cvel contact_velocity(double n0, double n1, double n2, double dv0,
     return c;
 }
 
-static inline void tangential(double *x, double t0, double t1, double t2, double d0, double d1, double d2,
-                              double n0, double n1, double n2, double kt, double ct, double fn_max, double dt,
-                              int64_t update, double *f) {
-    double x0 = x[0], x1 = x[1], x2 = x[2];
-    if (update) { x0 = x0 + t0 * dt; x1 = x1 + t1 * dt; x2 = x2 + t2 * dt; }
-    double p2 = x0 * x0 + x1 * x1 + x2 * x2;
-    if (update) {
-        double xn = x0 * n0 + x1 * n1 + x2 * n2;
+/* The tangential law, one copy for the pair lanes (law_block) and the wall/plugs (boundary_law):
+ * nb_kernels.tangential_history (LAMMPS gran/hooke/history) written branch-free — both sides of
+ * the Coulomb test are computed and one is selected, which gives the values of the branches (a
+ * rescale only when sliding with a non-zero spring and k_t > 0; a zero force when sliding with a
+ * zero spring).  Spring x (in/out), half-step contact velocity u, dashpot velocity e, normal n. */
+typedef struct { double x0, x1, x2, f0, f1, f2; } tang_t;
+static inline __attribute__((always_inline)) tang_t tangential_law(double x0, double x1, double x2,
+        double u0, double u1, double u2, double e0, double e1, double e2, double n0, double n1, double n2,
+        double kt, double ct, double fn_max, double dt, int upd) {
+    tang_t t;
+    if (upd) { x0 = x0 + u0 * dt; x1 = x1 + u1 * dt; x2 = x2 + u2 * dt; }
+    const double p2 = x0 * x0 + x1 * x1 + x2 * x2;
+    if (upd) {
+        const double xn = x0 * n0 + x1 * n1 + x2 * n2;
         x0 = x0 - xn * n0; x1 = x1 - xn * n1; x2 = x2 - xn * n2;
     }
-    double f0 = -(kt * x0 + ct * d0), f1 = -(kt * x1 + ct * d1), f2 = -(kt * x2 + ct * d2);
-    double fsm2 = f0 * f0 + f1 * f1 + f2 * f2;
-    if (fsm2 > fn_max * fn_max) {
-        double fsm = sqrt(fsm2);
-        if (p2 != 0.0) {
-            if (kt > 0.0) {
-                double a = ct / kt, s = fn_max / fsm;
-                x0 = s * (x0 + a * d0) - a * d0;
-                x1 = s * (x1 + a * d1) - a * d1;
-                x2 = s * (x2 + a * d2) - a * d2;
-            }
-            double s = fn_max / fsm;
-            f0 = f0 * s; f1 = f1 * s; f2 = f2 * s;
-        } else { f0 = 0.0; f1 = 0.0; f2 = 0.0; }
-    }
-    x[0] = x0; x[1] = x1; x[2] = x2;
-    f[0] = f0; f[1] = f1; f[2] = f2;
+    double f0 = -(kt * x0 + ct * e0), f1 = -(kt * x1 + ct * e1), f2 = -(kt * x2 + ct * e2);
+    const double fsm2 = f0 * f0 + f1 * f1 + f2 * f2;
+    const int slide = fsm2 > fn_max * fn_max;
+    const double fsm = sqrt(fsm2);
+    const double s = fn_max / fsm;
+    const double a = ct / kt;
+    const int resc = slide & (p2 != 0.0) & (kt > 0.0);
+    const double y0 = s * (x0 + a * e0) - a * e0;
+    const double y1 = s * (x1 + a * e1) - a * e1;
+    const double y2 = s * (x2 + a * e2) - a * e2;
+    t.x0 = resc ? y0 : x0; t.x1 = resc ? y1 : x1; t.x2 = resc ? y2 : x2;
+    const int nz = p2 != 0.0;
+    t.f0 = slide ? (nz ? f0 * s : 0.0) : f0;
+    t.f1 = slide ? (nz ? f1 * s : 0.0) : f1;
+    t.f2 = slide ? (nz ? f2 * s : 0.0) : f2;
+    return t;
 }
 
 static inline void normal_law(double ov, double vn, double meff, double rstar, double gn, double zeta,
@@ -120,8 +125,10 @@ static inline void boundary_law(int64_t i, double n0, double n1, double n2, doub
     normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], &fn, &kt, &ct);
     if (!FL[F_HERTZ]) ct = m * P[P_GTW];
     if (!FL[F_WALLSPRING]) kt = 0.0;
-    double f[3];
-    tangential(h, c.t0, c.t1, c.t2, d0, d1, d2, n0, n1, n2, kt, ct, P[P_MUW] * fabs(fn), dt, upd, f);
+    const tang_t tl = tangential_law(h[0], h[1], h[2], c.t0, c.t1, c.t2, d0, d1, d2, n0, n1, n2, kt, ct,
+                                     P[P_MUW] * fabs(fn), dt, (int)upd);
+    const double f[3] = {tl.f0, tl.f1, tl.f2};
+    h[0] = tl.x0; h[1] = tl.x1; h[2] = tl.x2;
     if (!FL[F_WALLSPRING]) { h[0] = 0.0; h[1] = 0.0; h[2] = 0.0; }
     out[0] = fn * n0 + f[0]; out[1] = fn * n1 + f[1]; out[2] = fn * n2 + f[2];
     out[3] = -r * (n1 * f[2] - n2 * f[1]);
@@ -183,30 +190,10 @@ static inline void law_block(int64_t nc, const double *restrict D0, const double
             kt = KT;
             ct = meff * GT;
         }
-        const double fn_max = MU * fabs(fn);
-        double x0 = H0[q], x1 = H1[q], x2 = H2[q];
-        if (upd) { x0 = x0 + u0 * dt; x1 = x1 + u1 * dt; x2 = x2 + u2 * dt; }
-        const double p2 = x0 * x0 + x1 * x1 + x2 * x2;
-        if (upd) {
-            const double xn = x0 * n0 + x1 * n1 + x2 * n2;
-            x0 = x0 - xn * n0; x1 = x1 - xn * n1; x2 = x2 - xn * n2;
-        }
-        double f0 = -(kt * x0 + ct * e0), f1 = -(kt * x1 + ct * e1), f2 = -(kt * x2 + ct * e2);
-        const double fsm2 = f0 * f0 + f1 * f1 + f2 * f2;
-        const int slide = fsm2 > fn_max * fn_max;
-        const double fsm = sqrt(fsm2);
-        const double s = fn_max / fsm;
-        const double a = ct / kt;
-        const int resc = slide & (p2 != 0.0) & (kt > 0.0);
-        const double y0 = s * (x0 + a * e0) - a * e0;
-        const double y1 = s * (x1 + a * e1) - a * e1;
-        const double y2 = s * (x2 + a * e2) - a * e2;
-        x0 = resc ? y0 : x0; x1 = resc ? y1 : x1; x2 = resc ? y2 : x2;
-        const int nz = p2 != 0.0;
-        f0 = slide ? (nz ? f0 * s : 0.0) : f0;
-        f1 = slide ? (nz ? f1 * s : 0.0) : f1;
-        f2 = slide ? (nz ? f2 * s : 0.0) : f2;
-        H0[q] = x0; H1[q] = x1; H2[q] = x2;
+        const tang_t tl = tangential_law(H0[q], H1[q], H2[q], u0, u1, u2, e0, e1, e2, n0, n1, n2, kt, ct,
+                                         MU * fabs(fn), dt, upd);
+        const double f0 = tl.f0, f1 = tl.f1, f2 = tl.f2;
+        H0[q] = tl.x0; H1[q] = tl.x1; H2[q] = tl.x2;
         G0[q] = fn * n0 + f0; G1[q] = fn * n1 + f1; G2[q] = fn * n2 + f2;
         C0[q] = n1 * f2 - n2 * f1; C1[q] = n2 * f0 - n0 * f2; C2[q] = n0 * f1 - n1 * f0;
     }
