@@ -32,6 +32,10 @@ class GivenFlow:
         self.dt = dt
         self.forces = []
         self.steps = 0
+        self.last_lambda = 0.0
+
+    def change_dt(self, dt):
+        self.dt = dt
 
     def velocity(self):
         return self.u
@@ -273,3 +277,41 @@ def test_wall_monolayer_coupling_stays_bounded_or_fails_clearly(where):
         fl.advance(eng, i * N, N)
     u = fl.flow.velocity()
     assert np.all(np.isfinite(u)) and 0 < np.abs(u).max() < 1e-3
+
+
+def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
+    """The step rule: a swirl with λ_adv Δt_f near the stability limit (q > 0.6) halves the fluid
+    step at once; as the swirl decays the step doubles back to the CFL rule's."""
+    from dem_drum.fluid.factory import make_fluid
+
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "rotation.frequency": 0.5,
+                             "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 16,
+                             "fluid.grid.nz": 4, "fluid.coupling.substeps": 64, "fluid.viscosity": 0.2,
+                             "fluid.density": 1000.0})
+    _, eng0 = _scene(0.5)
+    eng = NumbaEngine(cfg, eng0.n)
+    eng.set_state({k: v for k, v in eng0.get_state().items() if k in ("position", "velocity", "angular_velocity",
+                                                                       "radius")})
+    fl = make_fluid(cfg, RotationSchedule.from_config(cfg.rotation), eng.dt)
+    M = fl.flow.M
+    dtf = 64 * eng.dt
+    U = 0.75 * 1.7320508 / dtf * cfg.tube.radius / M          # u_θ M/r = 0.75 √3/Δt_f at every r
+    u = np.zeros((3, fl.flow.nr, fl.flow.ntheta, fl.flow.nz))
+    rr = fl.flow.r[:, None, None] / cfg.tube.radius
+    u[1] = U * rr * (1.0 - rr ** 2)                          # no-slip swirl
+    fl.flow.set_velocity(u)
+    fl.advance(eng, 0, 64)
+    assert fl.substeps == 32 and fl.flow.dt == pytest.approx(32 * eng.dt, rel=1e-15)
+    k = 64
+    lam = []
+    for _ in range(400):                                     # ν = 2e-4 m²/s: the swirl decays at ≈ 13 1/s
+        lam.append(fl.flow.last_lambda)
+        fl.advance(eng, k, fl.substeps)
+        k += fl.substeps
+        if fl.substeps == 64:
+            break
+    assert fl.substeps == 64 and np.all(np.isfinite(fl.flow.velocity()))
+    # it came back when q at the halved step fell below 0.2, not before
+    two_omega = 2.0 * 2.0 * math.pi * 0.5
+    assert (two_omega + fl.flow.last_lambda) * 32 * eng.dt / 1.7320508 < 0.2
+    assert (two_omega + lam[-2]) * 32 * eng.dt / 1.7320508 >= 0.2

@@ -41,6 +41,12 @@ step and a_k = σ_e√π the force-coupling radius of a Gaussian of width σ_e =
 unbounded Stokes flow; an approximation for the anisotropic kernel, near walls, in unsteady or
 rotating flow — the settling test in tests/test_fluid_coupling.py states what it achieves).
 
+The step: N starts at the largest whole number of DEM steps within the fluid's CFL step
+(:mod:`.factory`); after every fluid step it is halved when the explicit terms come within 0.6 of
+their stability limit, q = (2|Ω| + λ_adv)Δt_f/√3 > 0.6 (the beads' rain stirs the water), and
+doubled back when q < 0.2 (:meth:`CoupledFluid._adapt`); the solver's operators are rebuilt for
+the new step.  The decision uses the state only (chunk- and resume-independent).
+
 The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
 and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
 inside a fluid step: the impulses so far and the velocities at the beads are part of the state
@@ -49,11 +55,14 @@ inside a fluid step: the impulses so far and the velocities at the beads are par
 
 from __future__ import annotations
 
+import logging
 from typing import Optional
 
 import numpy as np
 
 from .frames import rotation_matrix
+
+log = logging.getLogger(__name__)
 from .kernel import TransferGrid, interpolate, spread, spread_scalar
 
 __all__ = ["CoupledFluid"]
@@ -83,6 +92,8 @@ class CoupledFluid:
         self.schedule = schedule
         self.grid = grid
         self.substeps = int(substeps)
+        #: the largest N the step rule may return to (the CFL rule's, at construction)
+        self.max_substeps = int(substeps)
         self.rho = float(fluid_density)
         if self.substeps < 1:
             raise ValueError("substeps must be >= 1")
@@ -97,6 +108,8 @@ class CoupledFluid:
         #: frame (the wall received its negative)
         self.wall_impulse = np.zeros(3)
         self.fluid_seconds = 0.0               # wall time spent in the fluid (solver + transfer)
+        self._k0: Optional[int] = None         # the DEM step at which the current fluid step began
+        self._dtf_prev = 0.0                   # the previous fluid step's length [s]
 
     # the rigid part the engines see: the water turns with the wall, u is the rest
     def omega(self, t):
@@ -133,24 +146,28 @@ class CoupledFluid:
     def _advance(self, eng, step0: int, nsteps: int) -> None:
         import time
 
-        dt, N = eng.dt, self.substeps
+        dt = eng.dt
         k, end = int(step0), int(step0) + int(nsteps)
         n = eng.n
+        if self._k0 is None:
+            self._k0 = k                     # the first fluid step starts here
         while k < end:
-            if k % N == 0 or self._u is None:
+            N = self.substeps
+            if k == self._k0 or self._u is None:
                 t0 = time.perf_counter()
                 self._u = self.bead_velocity(eng.positions(), k * dt)
                 if self.self_mobility and self._Jprev is not None:
                     # the bead's own disturbance: its force on the water was −J/Δt_f
-                    self._u += self.self_mobility * self._Jprev / (N * dt)
-                if k % N == 0 or self._J is None:
+                    self._u += self.self_mobility * self._Jprev / self._dtf_prev
+                if k == self._k0 or self._J is None:
                     self._J = np.zeros((n, 3))
                 self.fluid_seconds += time.perf_counter() - t0
-            m = min(end, (k // N + 1) * N) - k
+            kb = self._k0 + N                # the end of this fluid step
+            m = min(end, kb) - k
             ww, wf = self.step_arrays(k, m, dt)
             eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J)
             k += m
-            if k % N == 0:
+            if k == kb:
                 t0 = time.perf_counter()
                 dtf = N * dt
                 tm = (k - 0.5 * N) * dt
@@ -161,10 +178,33 @@ class CoupledFluid:
                     Jf = self._J * share[:, None]
                     self.wall_impulse += (self._J - Jf).sum(axis=0)
                 f = self.forcing(x, Jf, tm, dtf)
-                self.flow.step(float(self.schedule.omega(tm)), float(self.schedule.angular_acceleration(tm)), force=f)
+                om = float(self.schedule.omega(tm))
+                self.flow.step(om, float(self.schedule.angular_acceleration(tm)), force=f)
                 self._u = None
                 self._Jprev = Jf
+                self._dtf_prev = dtf
+                self._k0 = k
+                self._adapt(om, dt)
                 self.fluid_seconds += time.perf_counter() - t0
+
+    def _adapt(self, omega: float, dt: float) -> None:
+        """The step rule of the sub-cycling, after every fluid step: with q = (2|Ω| + λ_adv)Δt_f/√3
+        (λ_adv of the field at the step's start; q = 1 is the explicit terms' stability limit),
+        halve N when q > 0.6, double it (up to its initial value, the CFL rule's) when q < 0.2.
+        Decided from the state alone, so chunking and resuming do not change it."""
+        from .solver import RK3_SQRT3
+
+        N = self.substeps
+        q = (2.0 * abs(omega) + self.flow.last_lambda) * N * dt / RK3_SQRT3
+        new = N
+        if q > 0.6 and N > 1:
+            new = max(1, N // 2)
+        elif q < 0.2 and 2 * N <= self.max_substeps:
+            new = 2 * N
+        if new != N:
+            log.info("fluid step %d -> %d DEM steps (%.3g s) at q = %.2f", N, new, new * dt, q)
+            self.substeps = new
+            self.flow.change_dt(new * dt)
 
     def observables(self, bead_radius: float) -> dict:
         """The water's kinetic energy relative to rigid rotation [J], the rms over θ and z of u_z
@@ -193,6 +233,9 @@ class CoupledFluid:
         if self._Jprev is not None:
             st["previous_drag_impulse"] = self._Jprev.copy()
         st["wall_impulse"] = self.wall_impulse.copy()
+        st["substeps"] = np.int64(self.substeps)
+        st["fluid_step_start"] = np.int64(-1 if self._k0 is None else self._k0)
+        st["previous_fluid_dt"] = np.float64(self._dtf_prev)
         return st
 
     def set_state(self, st: dict) -> None:
@@ -202,3 +245,7 @@ class CoupledFluid:
         self._Jprev = (np.asarray(st["previous_drag_impulse"], dtype=np.float64).copy()
                        if "previous_drag_impulse" in st else None)
         self.wall_impulse = np.asarray(st.get("wall_impulse", np.zeros(3)), dtype=np.float64).copy()
+        self.substeps = int(st["substeps"])
+        k0 = int(st["fluid_step_start"])
+        self._k0 = None if k0 < 0 else k0
+        self._dtf_prev = float(st["previous_fluid_dt"])

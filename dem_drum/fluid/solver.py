@@ -163,6 +163,8 @@ class TubeFlow:
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._last_wall = (0.0, 0.0)
         self._lap_cache = (None, None)
+        #: λ_adv of the field at the start of the last step [1/s] (the advective part of the bound)
+        self.last_lambda = 0.0
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -343,6 +345,7 @@ class TubeFlow:
                                + np.abs(uz) * (2.0 * np.pi * self.K / self.length)))
             if not math.isfinite(lam):
                 raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
+            self.last_lambda = lam
             if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
                 raise UnstableError(
                     f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
@@ -491,6 +494,16 @@ class TubeFlow:
         round-off for axisymmetric flows (where advection carries no net momentum)."""
         return self._last_wall
 
+    def change_dt(self, dt: float) -> None:
+        """A new time step [s]: the stored per-mode operators are rebuilt (a set-up's cost)."""
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"fluid: dt must be a positive finite number, got {dt!r}")
+        if dt != self.dt:
+            self.dt = dt
+            self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
+            self._lap_cache = (None, None)
+
     def get_state(self) -> dict:
         """Plain dict of numpy arrays; :meth:`set_state` resumes bit-identically."""
         return {"uh": self.uh.copy(), "time": np.array(self.time), "nstep": np.array(self.nstep),
@@ -500,8 +513,9 @@ class TubeFlow:
     def set_state(self, d: dict) -> None:
         g = np.asarray(d["grid"], dtype=float)
         mine = np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta, self.nz, self.dt])
-        if g.shape != mine.shape or not np.array_equal(g, mine):
-            raise InputError("fluid state was saved with another grid, fluid or time step")
+        if g.shape != mine.shape or not np.array_equal(g[:7], mine[:7]):
+            raise InputError("fluid state was saved with another grid or fluid")
+        self.change_dt(float(g[7]))                 # the step it was saved with (it may have adapted)
         self.uh = np.array(d["uh"], dtype=complex).copy()
         self.time = float(d["time"])
         self.nstep = int(d["nstep"])
