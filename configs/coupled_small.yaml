@@ -30,6 +30,7 @@ rotation:
 initial:
   kind: monolayer
   packing_fraction: 0.85
+  arrangement: helical
   seed: 1
 time:
   duration: 0.4

@@ -24,6 +24,7 @@ rotation:
 initial:
   kind: monolayer
   packing_fraction: 0.85  # the seed's 85 % of hexagonal close packing
+  arrangement: helical    # a randomly oriented wall lattice: no rows across the axis, no barcode in the profile
   seed: 1
 time:
   duration: 0.4

@@ -191,7 +191,9 @@ class FluidCoupling:
     the fluid's stable step).  ``self_correction``: ``stokes`` subtracts from the velocity a bead
     sees the part its own smeared force induces in steady Stokes flow, F/(6πη σ_e √π) with
     σ_e = (σ_r σ²)^{1/3} (exact for an isotropic Gaussian: Maxey & Patel, Int. J. Multiphase Flow
-    27, 1603 (2001)); ``none`` leaves it (the bead then settles faster by ≈ r/(σ_e √π)).
+    27, 1603 (2001)); ``none`` (default) leaves it (a bead settling steadily in the bulk then
+    goes faster by ≈ r/(σ_e √π); near the wall, where the beads are, and over the short flights
+    of the ring runs the steady estimate over-corrects: docs/fluid.md §9).
     ``wall_lubrication``: where the part of the drag that Brenner's factor adds, (λ − 1)/λ of the
     impulse, goes — ``wall`` (the lubrication film between bead and wall carries it to the wall;
     the water gets the Stokes share 1/λ) or ``fluid`` (all of it to the water, which near a
@@ -200,7 +202,7 @@ class FluidCoupling:
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
     substeps: Union[int, str] = "auto"
-    self_correction: str = "stokes"
+    self_correction: str = "none"
     wall_lubrication: str = "wall"
 
     def validate(self, p: str) -> None:

@@ -98,7 +98,8 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.coupling.wall_lubrication": ("", "Where the drag that Brenner's factor adds goes: `wall` (the film between "
                                             "bead and wall; the water gets the Stokes share 1/λ) or `fluid` (all of it)."),
     "fluid.coupling.self_correction": ("", "`stokes`: remove from the velocity a bead sees the steady-Stokes "
-                                           "disturbance of its own smeared force, F/(6πη σ_e √π); `none`: keep it."),
+                                           "disturbance of its own smeared force, F/(6πη σ_e √π) (for steady settling "
+                                           "in the bulk); `none` (default): keep it (docs/fluid.md §9)."),
     # single particle
     "single_particle.f_min": ("Hz", "Lowest frequency of the d_max(f) scan that brackets f_c."),
     "single_particle.f_max": ("Hz", "Highest frequency of the scan."),

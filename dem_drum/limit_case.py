@@ -67,15 +67,19 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
     eng = make_engine(cfg, 1)
     eng.set_state(dict(position=x0, velocity=v0, angular_velocity=np.array([[0.0, 0.0, w]]),
                        radius=np.array([cfg.bead.radius])))
+    from .dem.schedule import RotationSchedule
+    from .fluid.factory import make_fluid
+
+    # the water of the config: rigid rotation (the model's assumption), or the coupled fluid
+    water = make_fluid(cfg, RotationSchedule.from_config(cfg.rotation), eng.dt)
     R, r, delta = cfg.tube.radius, cfg.bead.radius, cfg.tube.roughness
     t0 = time.perf_counter()
     c0 = time.process_time()
-    om = np.full(SAMPLE_EVERY, w)
     dmax, steps, t_land = 0.0, 0, None
     risen = False
     max_steps = int(10.0 * max(fl.t_end, 1e-3) / eng.dt) + 1000
     while steps < max_steps:
-        eng.advance(om, om)
+        water.advance(eng, steps, SAMPLE_EVERY)
         steps += SAMPLE_EVERY
         x = eng.positions()[0]
         d = R - r - math.hypot(x[0], x[1])
@@ -91,6 +95,7 @@ def limit_case(f_hz: float = 3.5, cfg=None, safety=None, dt=None, method="dopri5
     return {
         "f_hz": float(f_hz),
         "engine": resolve_engine(cfg, "cpu"),
+        "fluid": cfg.fluid.model,
         "dmax_dem_m": float(dmax),
         "dmax_model_m": float(fl.d_max),
         "rel_error": float(abs(dmax - fl.d_max) / fl.d_max),

@@ -247,4 +247,7 @@ def test_quickstart_scene_end_to_end(tmp_path):
     assert ts["mean_wall_gap"][-1] > 20 * ts["mean_wall_gap"][0]
     assert ts["contact_count"][-1] > 100
     assert np.all(ts["max_overlap"] < 0.05 * 2 * 145e-6)
+    # the run ends with its summary and pictures
+    assert "summary of" in r.stdout and "mean wall gap" in r.stdout and "mode q" in r.stdout
+    assert (tmp_path / "quickstart_plots" / "spacetime.png").exists()
 

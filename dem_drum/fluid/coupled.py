@@ -34,7 +34,8 @@ is accumulated in :attr:`CoupledFluid.wall_impulse` (lab frame, as received by t
 beads + water + walls balance.
 
 Self-interaction: the velocity I[u] at a bead contains the disturbance of the bead's own force,
-smeared by the kernel.  With ``self_correction: stokes`` its steady-Stokes value is removed,
+smeared by the kernel.  With ``self_correction: stokes`` (not the default: beside the wall and
+over short flights it over-corrects, docs/fluid.md §9) its steady-Stokes value is removed,
 u_p ← u_p − F_p/(6πη a_k), F_p = −J_p/Δt_f the bead's force on the water in the previous fluid
 step and a_k = σ_e√π the force-coupling radius of a Gaussian of width σ_e = (σ_r σ²)^{1/3}
 (Maxey & Patel, Int. J. Multiphase Flow 27, 1603 (2001): exact for an isotropic Gaussian in an
