@@ -196,8 +196,8 @@ class FluidCoupling:
     of the ring runs the steady estimate over-corrects: docs/fluid.md §9).
     ``wall_lubrication``: where the part of the drag that Brenner's factor adds, (λ − 1)/λ of the
     impulse, goes — ``wall`` (the lubrication film between bead and wall carries it to the wall;
-    the water gets the Stokes share 1/λ) or ``fluid`` (all of it to the water, which near a
-    dense wall layer needs fluid steps shorter than the layer's coupling time, ≈ 0.3 ms)."""
+    the water gets the Stokes share 1/λ) or ``fluid`` (all of it to the water: a monolayer
+    sliding on the wall then drags the near-wall water with the film's resistance)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None

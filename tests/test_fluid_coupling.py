@@ -248,35 +248,49 @@ def test_one_bead_settles_at_its_stokes_velocity():
     assert abs(corrected - (1.0 - wall)) < 0.015
 
 
-@pytest.mark.parametrize("where", ["wall", "fluid"])
-def test_wall_monolayer_coupling_stays_bounded_or_fails_clearly(where):
+def _monolayer_water(where, correction, steps=30):
     """A wall monolayer (seed packing, 3.3 Hz, beads raining off the top) on a 5 mm section with a
-    0.4 ms fluid step: with Brenner's excess carried to the wall the water's motion grows smoothly
-    (sub-mm/s after 6 ms); handing it all to the water makes the explicit exchange diverge within
-    a few steps — which must stop with UnstableError naming the fluid's step, never with NaNs."""
+    0.4 ms fluid step; returns the largest |u| of the water after ``steps`` fluid steps."""
     from dem_drum.dem.initial import initial_state
-    from dem_drum.errors import UnstableError
     from dem_drum.fluid.factory import make_fluid
 
     cfg = load_config(ROOT / "configs" / "dispersion_section.yaml",
                       {"fluid.model": "navier_stokes", "rotation.frequency": 3.3, "tube.length": 0.0053,
                        "initial.modulation.amplitude": 0.0, "fluid.grid.nz": 8, "fluid.grid.dt": 0.0004,
-                       "fluid.coupling.wall_lubrication": where})
+                       "fluid.coupling.wall_lubrication": where, "fluid.coupling.self_correction": correction})
     sched = RotationSchedule.from_config(cfg.rotation)
     st = initial_state(cfg, sched)
     eng = NumbaEngine(cfg, len(st["radius"]))
     eng.set_state(st)
     fl = make_fluid(cfg, sched, eng.dt)
-    N = fl.substeps
-    if where == "fluid":
-        with pytest.raises(UnstableError, match="fluid dt"):
-            for i in range(15):
-                fl.advance(eng, i * N, N)
-        return
-    for i in range(15):
-        fl.advance(eng, i * N, N)
+    k = 0
+    for _ in range(steps):
+        fl.advance(eng, k, fl.substeps)
+        k += fl.substeps
     u = fl.flow.velocity()
-    assert np.all(np.isfinite(u)) and 0 < np.abs(u).max() < 1e-3
+    assert np.all(np.isfinite(u))
+    return float(np.abs(u).max())
+
+
+def test_where_the_lubrication_drag_goes():
+    """Brenner's excess carried to the wall (default): the raining beads stir the water to
+    ≈ 0.1 mm/s in 12 ms.  Handed to the water instead, the monolayer sliding on the wall drags the
+    near-wall water along as if the lubrication film were water: 30× faster (measured 13 vs
+    0.13 mm/s) — that is the film's resistance, which belongs to the wall."""
+    wall = _monolayer_water("wall", "none")
+    water = _monolayer_water("fluid", "none")
+    assert 1e-5 < wall < 1e-3
+    assert water > 10 * wall
+
+
+def test_self_correction_with_the_lubrication_drag_fails_clearly():
+    """The steady-Stokes self-correction applied to the Brenner-enhanced impulses feeds back and
+    diverges within a few 0.4 ms steps: it must stop with UnstableError naming the fluid's step,
+    never with NaNs."""
+    from dem_drum.errors import UnstableError
+
+    with pytest.raises(UnstableError, match="fluid dt"):
+        _monolayer_water("fluid", "stokes")
 
 
 def test_fluid_step_halves_when_the_water_moves_fast_and_returns():

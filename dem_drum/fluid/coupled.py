@@ -26,10 +26,10 @@ Where the drag goes: Brenner's factor λ (seed eqs. 6–7) is the resistance of 
 between a bead and the wall; the part (λ − 1)/λ of a bead's drag impulse that it adds is carried
 by that film to the wall, and the water receives the Stokes share J_p/λ_p (λ_p at the bead's
 position at the end of the fluid step; ``wall_lubrication: wall``, the default).  Handing the
-water all of it (``fluid``) is the literal exchange; it makes the near-wall water as stiffly
-bound to a wall monolayer as the beads are to the wall (λ ≈ 150 at a 1 µm gap: the layer's
-coupling time m_water/(n c) ≈ 0.3 ms), and an explicit exchange over a fluid step longer than
-that diverges (seen: λ_adv of the water 25 → 5400 s⁻¹ within two 0.4 ms steps).  The wall's share
+water all of it (``fluid``) is the literal exchange; a monolayer sliding on the wall (λ ≈ 150 at
+a 1 µm gap) then drags the near-wall water along as if the film's resistance were the water's:
+30× the water's motion of the default after 12 ms at 3.3 Hz (tests/test_fluid_coupling.py), and
+with the self-correction on top the exchange diverges within a few steps.  The wall's share
 is accumulated in :attr:`CoupledFluid.wall_impulse` (lab frame, as received by the beads) so that
 beads + water + walls balance.
 
