@@ -103,16 +103,15 @@ def test_jobs_configs(tmp_path):
         dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["lattice_boltzmann"])
 
 
-def test_unbuilt_fluid_model_names_the_key(tmp_path):
-    """navier_stokes is accepted by the command; until the config knows it, the job fails as a
-    ConfigError on fluid.model (the scan itself is unchanged once it does)."""
+def test_coupled_fluid_jobs_and_a_closed_tube_refused(tmp_path):
+    """navier_stokes jobs carry the coupled fluid; on a closed tube (which the fluid solver does
+    not have) the jobs are refused as a ConfigError on fluid.model before any run."""
     cfg = load_config(TINY)
-    try:
-        jobs = dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["navier_stokes"])
-    except ConfigError as e:
-        assert e.key == "fluid.model"
-    else:
-        assert jobs[0].cfg.fluid.model == "navier_stokes"
+    jobs = dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["rigid", "navier_stokes"])
+    assert sorted(j.cfg.fluid.model for j in jobs) == ["navier_stokes", "rigid"]
+    with pytest.raises(ConfigError) as e:
+        dp.dispersion_jobs(cfg.replace(**{"tube.periodic": False}), [3.5], [1], tmp_path, fluids=["navier_stokes"])
+    assert e.value.key == "fluid.model"
 
 
 # ---------------------------------------------------------------------------- end to end
@@ -179,13 +178,11 @@ def test_cli_through_dask_workers(tmp_path):
     (["--f", "3.5", "--q", "1", "--set", "initial.modulation.phse=1"], "initial.modulation.phse"),
     (["--f", "3.5", "--q", "1", "--amplitude", "0.5", "--set", "initial.n_beads=5000"],
      "initial.modulation.amplitude"),
-    (["--f", "3.5", "--q", "1", "--fluid", "navier_stokes"], "fluid.model"),
+    (["--f", "3.5", "--q", "1", "--fluid", "navier_stokes", "--set", "tube.periodic=false"], "fluid.model"),
     (["--q", "1"], "--f"),
 ])
 def test_cli_bad_input_exit_2_one_line(tmp_path, args, needle):
     r = _cli("dispersion", str(TINY), *args, "--serial", "-o", str(tmp_path / "o"))
-    if needle == "fluid.model" and r.returncode != 2:  # the coupled fluid exists in this installation
-        pytest.skip("fluid.model navier_stokes is known here")
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
     assert needle in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
