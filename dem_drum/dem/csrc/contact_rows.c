@@ -8,7 +8,7 @@
  * -ffp-contract=off and without -ffast-math), so the forces, torques and springs are
  * bit-identical to the numba kernels (tests/test_ckernel.py).  The laws and their equations:
  * dem_drum/dem/laws.py (contacts: Hooke/Hertz-Mindlin normal force, LAMMPS gran/hooke/history
- * tangential spring with Coulomb cap) and nb_kernels.py (wall and plugs).  SI units.
+ * tangential spring with Coulomb cap) and nb_kernels/laws.py (wall and plugs).  SI units.
  *
  * What is different is the shape of the loop, so that the compiler can use SIMD:
  *   A. (scalar) for a block of whole rows: find the listed pairs that touch (no branch per
