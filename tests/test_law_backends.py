@@ -1,6 +1,6 @@
 """One law, every backend: the contact laws, the contact velocity and Brenner's factor of the
 Taichi engine (dem_drum/dem/laws.py, dem_drum/brenner.py) and of the numba engine
-(dem_drum/dem/nb_kernels.py, the same functions its C loops reproduce bit for bit —
+(dem_drum/dem/nb_kernels/laws.py, the same functions its C loops reproduce bit for bit —
 tests/test_ckernel.py) on the same random inputs.  Tolerance: 1e-12 relative (f64, the same
 formulas; only the compilers' rounding may differ)."""
 
