@@ -809,72 +809,28 @@ def read_output(path: Union[str, os.PathLike], *, snapshots: bool = True) -> dic
     """Read a DEM output file (``docs/hdf5_schema.md``, version 1) into a dict:
     ``attrs`` (root attributes, strings decoded), ``timeseries`` and ``snapshots`` (dicts of
     numpy arrays with the schema's names; ``profile_attrs`` holds the profile's bin_edges and
-    length), ``config`` (a Config rebuilt from ``config_yaml`` when it parses, else None).
-
-    Uses ``dem_drum.dem.io.read_output`` when that module exists, this reader otherwise.
-    Raises InputError (exit 2, one line) for a missing file, a file that is not HDF5 or not a
-    dem_drum output, or another schema version.  ``snapshots=False`` skips the (large)
-    position/velocity arrays.
+    length), ``config`` (the stored Config), ``fluid_series`` and ``fluid_snapshots`` (a coupled
+    fluid's groups, else empty) and ``path``.  The one reader is :func:`dem_drum.dem.io.read_output`;
+    this adds the profile's attributes in the form the analysis uses.  Raises InputError (exit 2,
+    one line) for a missing file, a file that is not HDF5 or not a dem_drum output, or another
+    schema version.  ``snapshots=False`` skips the (large) position/velocity arrays.
     """
+    from .dem.io import read_output as _read
+
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"{path}: file not found")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not an HDF5 file")
-    try:
-        from .dem.io import read_output as _dem_read_output
-    except ImportError:
-        _dem_read_output = None
-    if _dem_read_output is not None:
-        d = _dem_read_output(path, snapshots=snapshots)
-        ts = d["timeseries"]
-        edges = ts.pop("bin_edges", None)
-        pattrs = {}
-        if edges is not None and np.ndim(edges) == 1 and np.size(edges) > 1:
-            pattrs = {"bin_edges": np.asarray(edges), "length": float(np.asarray(edges)[-1] - np.asarray(edges)[0])}
-        ts["profile_attrs"] = pattrs
-        d["path"] = path
-        return d
-    import h5py
-
-    try:
-        fh = h5py.File(path, "r")
-    except OSError:
-        raise InputError(f"{path}: not an HDF5 file (or unreadable)") from None
-    with fh:
-        attrs = {k: _decode(v) for k, v in fh.attrs.items()}
-        if attrs.get("schema") != SCHEMA:
-            raise InputError(f"{path}: not a dem_drum output file (root attribute schema != {SCHEMA!r})")
-        ver = attrs.get("schema_version")
-        if ver is None or int(ver) != SCHEMA_VERSION:
-            raise InputError(f"{path}: schema_version {ver!r} is not supported (this reader: {SCHEMA_VERSION})")
-        if "timeseries" not in fh:
-            raise InputError(f"{path}: dem_drum output without /timeseries")
-        ts = {k: fh["timeseries"][k][()] for k in fh["timeseries"].keys()}
-        pattrs = {}
-        if "profile" in fh["timeseries"]:
-            pattrs = {k: _decode(v) for k, v in fh["timeseries"]["profile"].attrs.items()}
-        for need in ("t", "profile"):
-            if need not in ts:
-                raise InputError(f"{path}: /timeseries/{need} missing")
-        snaps = {}
-        if "snapshots" in fh:
-            for k in fh["snapshots"].keys():
-                if not snapshots and k in ("position", "velocity"):
-                    continue
-                snaps[k] = fh["snapshots"][k][()]
-    cfg = None
-    if isinstance(attrs.get("config_yaml"), str):
-        try:
-            import yaml
-
-            from .config import config_from_dict
-
-            cfg = config_from_dict(yaml.safe_load(attrs["config_yaml"]), path)
-        except Exception as e:  # a config from another version still lets us analyse
-            log.warning("%s: config_yaml not usable (%s)", path, e)
+    d = _read(path, snapshots=snapshots)
+    ts = d["timeseries"]
+    edges = ts.pop("bin_edges", None)
+    pattrs = {}
+    if edges is not None and np.ndim(edges) == 1 and np.size(edges) > 1:
+        pattrs = {"bin_edges": np.asarray(edges), "length": float(np.asarray(edges)[-1] - np.asarray(edges)[0])}
     ts["profile_attrs"] = pattrs
-    return {"attrs": attrs, "timeseries": ts, "snapshots": snaps, "config": cfg, "path": path}
+    d["path"] = path
+    return d
 
 
 def _decode(v):

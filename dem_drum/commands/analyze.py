@@ -85,33 +85,29 @@ def analyze(path, *, rebin: int = 1, average: float = 0.8, q_mode: float = 149.0
     if cfg is not None and cfg.rotation.kind == "quench":
         qa = pr.quench_run_analysis(data, q_mode=q_mode, rebin=rebin)
         out["quench"] = {k: v for k, v in qa.items() if k not in ("t", "A", "final_summary")}
-    fluid = _fluid_summary(path)
+    fluid = _fluid_summary(data)
     if fluid is not None:
         out["fluid"] = fluid
     out["_profiles"] = prof
+    out["_mean_wall_gap"] = np.asarray(ts["mean_wall_gap"], dtype=np.float64)
     return out
 
 
-def _fluid_summary(path):
+def _fluid_summary(data):
     """The coupled fluid's series (HDF5 ``fluid_series``), or None for a rigid-fluid run: the water's
     kinetic energy relative to rigid rotation [J], the rms axial velocity one bead radius from the
     wall [m/s] and the axial momentum [kg m/s], each at the end and as the largest over the run."""
-    import h5py
     import numpy as np
 
-    with h5py.File(path, "r") as f:
-        if "fluid_series" not in f:
-            return None
-        g = f["fluid_series"]
-        t = g["t"][()]
-        if t.size == 0:
-            return None
-        out = {"t": t.tolist()}
-        for k in ("kinetic_energy", "wall_axial_velocity_rms", "axial_momentum"):
-            v = g[k][()]
-            out[k] = v.tolist()
-            out[f"{k}_final"] = float(v[-1])
-            out[f"{k}_max"] = float(np.max(np.abs(v)))
+    g = data.get("fluid_series") or {}
+    if "t" not in g or g["t"].size == 0:
+        return None
+    out = {"t": g["t"].tolist()}
+    for k in ("kinetic_energy", "wall_axial_velocity_rms", "axial_momentum"):
+        v = np.asarray(g[k])
+        out[k] = v.tolist()
+        out[f"{k}_final"] = float(v[-1])
+        out[f"{k}_max"] = float(np.max(np.abs(v)))
     return out
 
 

@@ -94,14 +94,11 @@ def _run(args) -> int:
 
 def _summary(path) -> None:
     """The few numbers that matter after a run, and its pictures (``dem-drum analyze`` does more)."""
-    import h5py
-
     from .analyze import analyze, plot
 
     res = analyze(path)
     ts = res["timeseries"]
-    with h5py.File(path, "r") as f:
-        gap = f["timeseries/mean_wall_gap"][()]
+    gap = res["_mean_wall_gap"]
     lines = [f"summary of {path} (t = 0 … {res['t_end']:.4g} s, {int(res['n_beads'])} beads):",
              f"  A_rms/mean {ts['a_rms_relative'][0]:.3g} -> {ts['a_rms_relative'][-1]:.3g} "
              f"(Poisson level {res['homogeneous_level']:.3g})",

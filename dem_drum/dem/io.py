@@ -349,9 +349,10 @@ def _attr(v):
 
 
 def read_output(path: PathLike, snapshots: bool = True) -> dict:
-    """Read ``OUT.h5`` into ``dict(attrs, config, timeseries, snapshots)`` (numpy arrays under
-    the schema's names; ``config`` a Config).  ``snapshots=False`` skips the bead arrays
-    (only their ``t``/``step``/``radius``)."""
+    """Read ``OUT.h5`` into ``dict(attrs, config, timeseries, snapshots, fluid_series,
+    fluid_snapshots)`` (numpy arrays under the schema's names; ``config`` a Config; the fluid
+    groups empty for a rigid-fluid run).  ``snapshots=False`` skips the bead and the fluid's
+    field arrays."""
     from ..config import config_from_dict
     import yaml
 
@@ -365,12 +366,19 @@ def read_output(path: PathLike, snapshots: bool = True) -> dict:
             if k in ("position", "velocity") and not snapshots:
                 continue
             sn[k] = f["snapshots"][k][...]
+        fs = {k: f["fluid_series"][k][...] for k in f["fluid_series"]} if "fluid_series" in f else {}
+        fsn = {}
+        if "fluid_snapshots" in f:
+            for k in f["fluid_snapshots"]:
+                if k in ("velocity", "volume_fraction") and not snapshots:
+                    continue
+                fsn[k] = f["fluid_snapshots"][k][...]
     ts["bin_edges"] = np.asarray(ts_attrs.get("bin_edges"))
     try:
         cfg = config_from_dict(yaml.safe_load(attrs["config_yaml"]), f"{path}:config_yaml")
     except Exception as e:  # noqa: BLE001 - a config this version cannot read is an input error
         raise InputError(f"{path}: stored config cannot be loaded: {e}") from None
-    return dict(attrs=attrs, config=cfg, timeseries=ts, snapshots=sn)
+    return dict(attrs=attrs, config=cfg, timeseries=ts, snapshots=sn, fluid_series=fs, fluid_snapshots=fsn)
 
 
 # ------------------------------------------------------------------------------------------
