@@ -194,10 +194,12 @@ class FluidCoupling:
     27, 1603 (2001)); ``none`` (default) leaves it (a bead settling steadily in the bulk then
     goes faster by ≈ r/(σ_e √π); near the wall, where the beads are, and over the short flights
     of the ring runs the steady estimate over-corrects: docs/fluid.md §9).
-    ``wall_lubrication``: where the part of the drag that Brenner's factor adds, (λ − 1)/λ of the
-    impulse, goes — ``wall`` (the lubrication film between bead and wall carries it to the wall;
-    the water gets the Stokes share 1/λ) or ``fluid`` (all of it to the water: a monolayer
-    sliding on the wall then drags the near-wall water with the film's resistance)."""
+    ``wall_lubrication``: what the part of the drag that Brenner's factor adds resists and where
+    it goes — ``wall`` (the film between bead and wall: it resists motion relative to the wall
+    and passes its impulse to the wall, the water gets the Stokes drag against its own velocity;
+    dem_drum.fluid.coupled) or ``fluid`` (the seed's law against the water's velocity, all of it
+    to the water: a monolayer sliding on the wall then drags the near-wall water with the film's
+    resistance)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None

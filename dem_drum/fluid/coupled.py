@@ -23,9 +23,17 @@ step of Δt_f = N·dt covers N DEM steps (N = ``substeps``), in this order:
    at once (momentum leaving through it); the kernel is renormalised over the inner nodes.
 
 Where the drag goes: Brenner's factor λ (seed eqs. 6–7) is the resistance of the thin film
-between a bead and the wall; the part (λ − 1)/λ of a bead's drag impulse that it adds is carried
-by that film to the wall, and the water receives the Stokes share J_p/λ_p (λ_p at the bead's
-position at the end of the fluid step; ``wall_lubrication: wall``, the default).  Handing the
+between a bead and the wall, so with ``wall_lubrication: wall`` (the default) the drag is split
+into the Stokes drag against the water and the film's resistance against the wall:
+
+    F = −c_s (v − v_f) − c_s (λ − 1)(v − v_w) = −c_s λ (v − v_eff),
+    v_eff = v_w + (v_f − v_w)/λ,   c_s = 6πηr,
+
+with v_w = ω_w ẑ × x the wall's velocity (the engines' rigid part) and v_f = v_w + u the
+water's.  The engine is handed u/λ (λ at the bead's position at the start of the fluid step),
+its exponential kicks integrate F exactly, and of the impulse J it reports the water receives
+the Stokes part J_f = J/λ + c_s (1 − 1/λ) u Δt_f, the wall the rest.  (With Schiller–Naumann's
+factor the split is that of the Stokes law.)  Handing the
 water all of it (``fluid``) is the literal exchange; a monolayer sliding on the wall (λ ≈ 150 at
 a 1 µm gap) then drags the near-wall water along as if the film's resistance were the water's:
 30× the water's motion of the default after 12 ms at 3.3 Hz (tests/test_fluid_coupling.py), and
@@ -88,7 +96,7 @@ class CoupledFluid:
     model = "navier_stokes"
 
     def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
-                 self_mobility: float = 0.0, stokes_share=None):
+                 self_mobility: float = 0.0, stokes_share=None, viscosity: float = 0.0):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -103,8 +111,12 @@ class CoupledFluid:
         #: 1/(6πη a_k) [s/kg] of the self-interaction correction (0: none)
         self.self_mobility = float(self_mobility)
         self._Jprev: Optional[np.ndarray] = None   # the previous fluid step's impulses
-        #: ``stokes_share(x_lab, radius)`` → 1/λ per bead (None: the water gets every impulse whole)
+        #: ``stokes_share(x_lab)`` → 1/λ per bead (None: the water gets every impulse whole)
         self.stokes_share = stokes_share
+        self.viscosity = float(viscosity)
+        self._share: Optional[np.ndarray] = None    # 1/λ of this fluid step
+        self._water: Optional[np.ndarray] = None    # the water's u at the beads, this fluid step
+        self._cs: Optional[np.ndarray] = None       # 6πηr per bead
         #: the impulse the beads received from the wall through the lubrication films [N s], lab
         #: frame (the wall received its negative)
         self.wall_impulse = np.zeros(3)
@@ -156,10 +168,17 @@ class CoupledFluid:
             N = self.substeps
             if k == self._k0 or self._u is None:
                 t0 = time.perf_counter()
-                self._u = self.bead_velocity(eng.positions(), k * dt)
+                x = eng.positions()
+                u = self.bead_velocity(x, k * dt)
                 if self.self_mobility and self._Jprev is not None:
                     # the bead's own disturbance: its force on the water was −J/Δt_f
-                    self._u += self.self_mobility * self._Jprev / self._dtf_prev
+                    u += self.self_mobility * self._Jprev / self._dtf_prev
+                self._water = u
+                if self.stokes_share is not None:
+                    self._share = self.stokes_share(x)
+                    self._u = u * self._share[:, None]        # v_eff − v_w = u/λ
+                else:
+                    self._u = u
                 if k == self._k0 or self._J is None:
                     self._J = np.zeros((n, 3))
                 self.fluid_seconds += time.perf_counter() - t0
@@ -175,8 +194,10 @@ class CoupledFluid:
                 x = eng.positions()
                 Jf = self._J
                 if self.stokes_share is not None:
-                    share = self.stokes_share(x)
-                    Jf = self._J * share[:, None]
+                    if self._cs is None:
+                        self._cs = 6.0 * np.pi * self.viscosity * np.asarray(eng.get_state()["radius"], dtype=np.float64)
+                    s_ = self._share[:, None]
+                    Jf = self._J * s_ + (self._cs[:, None] * (1.0 - s_) * dtf) * self._water
                     self.wall_impulse += (self._J - Jf).sum(axis=0)
                 f = self.forcing(x, Jf, tm, dtf)
                 om = float(self.schedule.omega(tm))
@@ -234,6 +255,10 @@ class CoupledFluid:
         if self._Jprev is not None:
             st["previous_drag_impulse"] = self._Jprev.copy()
         st["wall_impulse"] = self.wall_impulse.copy()
+        if self._water is not None:
+            st["water_velocity"] = self._water.copy()
+        if self._share is not None:
+            st["stokes_share"] = self._share.copy()
         st["substeps"] = np.int64(self.substeps)
         st["fluid_step_start"] = np.int64(-1 if self._k0 is None else self._k0)
         st["previous_fluid_dt"] = np.float64(self._dtf_prev)
@@ -246,6 +271,8 @@ class CoupledFluid:
         self._Jprev = (np.asarray(st["previous_drag_impulse"], dtype=np.float64).copy()
                        if "previous_drag_impulse" in st else None)
         self.wall_impulse = np.asarray(st.get("wall_impulse", np.zeros(3)), dtype=np.float64).copy()
+        self._water = np.asarray(st["water_velocity"], dtype=np.float64).copy() if "water_velocity" in st else None
+        self._share = np.asarray(st["stokes_share"], dtype=np.float64).copy() if "stokes_share" in st else None
         self.substeps = int(st["substeps"])
         k0 = int(st["fluid_step_start"])
         self._k0 = None if k0 < 0 else k0

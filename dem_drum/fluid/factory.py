@@ -60,7 +60,8 @@ def make_fluid(cfg, schedule, dem_dt: float):
     share = None
     if c.wall_lubrication == "wall" and cfg.forces.drag and cfg.forces.brenner:
         share = _stokes_share(cfg.tube.radius, cfg.tube.roughness, cfg.bead.radius)
-    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share)
+    return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share,
+                        viscosity=cfg.fluid.viscosity)
 
 
 def _stokes_share(R: float, roughness: float, r: float):
