@@ -251,3 +251,22 @@ def test_quickstart_scene_end_to_end(tmp_path):
     assert "summary of" in r.stdout and "mean wall gap" in r.stdout and "mode q" in r.stdout
     assert (tmp_path / "quickstart_plots" / "spacetime.png").exists()
 
+
+
+@pytest.mark.slow
+def test_coupled_quickstart_scene_end_to_end(tmp_path):
+    """The README's first command: the small coupled scene runs to the end, the beads leave the
+    wall after the quench, the water moves, and the run prints its summary and writes its pictures."""
+    from dem_drum.dem.io import read_output
+
+    out = tmp_path / "coupled_small.h5"
+    r = subprocess.run([sys.executable, "-m", "dem_drum.cli", "run", str(CONFIGS / "coupled_small.yaml"), "-o",
+                        str(out), "--no-progress"], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    d = read_output(out)
+    ts, fs = d["timeseries"], d["fluid_series"]
+    assert d["attrs"]["complete"] is True
+    assert ts["mean_wall_gap"][-1] > 50 * ts["mean_wall_gap"][0]
+    assert fs["kinetic_energy"][0] == 0.0 and fs["kinetic_energy"][-1] > 0.0
+    assert "water: kinetic energy" in r.stdout
+    assert (tmp_path / "coupled_small_plots" / "spacetime.png").exists()
