@@ -190,18 +190,20 @@ def _window(rp, tp, zp, r, nt, nz, geo, wr, jr, wt, lt, wz, nzi):
     return nrr, ntt, nzz
 
 
+@nb.njit(**_JIT)
+def _scratch(cap):
+    """The 1-D weight and index arrays of :func:`_window` for one point (cap entries each)."""
+    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.int64), np.empty(cap),
+            np.empty(cap, np.int64))
+
+
 @nb.njit(parallel=True, **_JIT)
 def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
     th = np.arange(nt) * geo[0]
     ct, st = np.cos(th), np.sin(th)
     cap = max(r.size, nt, nz) + 3
     for p in nb.prange(rp.size):
-        wr = np.empty(cap)
-        jr = np.empty(cap, np.int64)
-        wt = np.empty(cap)
-        lt = np.empty(cap, np.int64)
-        wz = np.empty(cap)
-        nzi = np.empty(cap, np.int64)
+        wr, jr, wt, lt, wz, nzi = _scratch(cap)
         a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
         s = 0.0
         ux = 0.0
@@ -234,13 +236,7 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
 @nb.njit(**_JIT)
 def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
     """Serial (points may share nodes): cart[:, j, l, n] += F_p K/S_p, Cartesian components."""
-    cap = max(r.size, nt, nz) + 3
-    wr = np.empty(cap)
-    jr = np.empty(cap, np.int64)
-    wt = np.empty(cap)
-    lt = np.empty(cap, np.int64)
-    wz = np.empty(cap)
-    nzi = np.empty(cap, np.int64)
+    wr, jr, wt, lt, wz, nzi = _scratch(max(r.size, nt, nz) + 3)
     vol = geo[0] * geo[2]
     for p in range(rp.size):
         a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
