@@ -88,9 +88,9 @@ def params_from_config(cfg, radius: Optional[float] = None, viscosity: Optional[
     if cfg.bead.density <= cfg.fluid.density:
         raise ConfigError("bead.density", f"the single-particle model needs a bead denser than the fluid "
                                           f"({cfg.bead.density!r} <= fluid.density {cfg.fluid.density!r})")
-    F = getattr(cfg, "forces", None)
-    if F is not None and not (F.gravity and F.drag and F.brenner and F.centrifugal_buoyancy
-                              and not F.schiller_naumann and not F.added_mass):
+    F = cfg.forces
+    if not (F.gravity and F.drag and F.brenner and F.centrifugal_buoyancy and not F.schiller_naumann
+            and not F.added_mass):
         log.warning("the single-particle model always uses the seed's forces (eqs. 4-8); forces.* is ignored")
     p = Params(
         R=cfg.tube.radius,
