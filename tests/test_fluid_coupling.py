@@ -204,6 +204,15 @@ def test_coupled_run_resumes_exactly(tmp_path):
         assert fa["fluid_series/kinetic_energy"][-1] > 0
         phi = fa["fluid_snapshots/volume_fraction"][-1]
         assert phi.shape == (12, 12, 6) and 0 < phi.max() < 1 and np.all(phi[-1] == 0)
+    # ParaView files of the water beside the beads'
+    import meshio
+
+    from dem_drum.dem.io import export_vtk
+
+    res = export_vtk(a, tmp_path / "vtk")
+    m = meshio.read(res["water_vtu"][-1])
+    assert m.points.shape == (12 * 12 * 6, 3) and np.all(np.isfinite(m.point_data["velocity"]))
+    assert res["water_pvd"].exists()
 
 
 def _settle(correction, t_end=0.6, sigma=2.0e-3):

@@ -126,6 +126,8 @@ def _export(args) -> int:
 
     res = export_vtk(args.h5, args.output, overwrite=args.overwrite)
     print(f"wrote {len(res['vtu'])} VTU files, {res['pvd']} and {res['xdmf']}")
+    if "water_pvd" in res:
+        print(f"wrote {len(res['water_vtu'])} VTU files of the water and {res['water_pvd']}")
     return 0
 
 

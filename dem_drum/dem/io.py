@@ -514,11 +514,58 @@ def export_vtk(h5path: PathLike, outdir: Optional[PathLike] = None, overwrite: b
         mesh = meshio.Mesh(pos, cells, point_data={"radius": radius, "velocity": vel,
                                                    "speed": np.linalg.norm(vel, axis=1)})
         mesh.write(p, file_format="vtu")
-    entries = "\n".join(f'    <DataSet timestep={quoteattr(repr(float(t)))} group="" part="0" file={quoteattr(p.name)}/>'
-                        for t, p in zip(times, names))
-    pvd.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
-                   f'  <Collection>\n{entries}\n  </Collection>\n</VTKFile>\n', encoding="utf-8")
+    _pvd(pvd, times, names)
     rel = os.path.relpath(h5path.resolve(), outdir.resolve())
     xdmf.write_text(_xdmf(rel, times, n), encoding="utf-8")
     log.info("exported %d snapshots of %d beads to %s", len(times), n, outdir)
-    return dict(vtu=names, pvd=pvd, xdmf=xdmf)
+    out = dict(vtu=names, pvd=pvd, xdmf=xdmf)
+    if data.get("fluid_snapshots", {}).get("velocity") is not None:
+        out.update(_export_water(data, outdir, stem, overwrite))
+    return out
+
+
+def _pvd(path, times, files) -> None:
+    entries = "\n".join(f'    <DataSet timestep={quoteattr(repr(float(t)))} group="" part="0" file={quoteattr(p.name)}/>'
+                        for t, p in zip(times, files))
+    path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+                    f'  <Collection>\n{entries}\n  </Collection>\n</VTKFile>\n', encoding="utf-8")
+
+
+def _export_water(data, outdir, stem, overwrite) -> dict:
+    """The coupled water at its snapshots: ``<stem>_water_NNNNN.vtu`` (the solver's nodes as points,
+    in the lab frame at the snapshot's wall angle, with ``velocity`` — the lab-frame water velocity
+    ω_w ẑ × x + Q(φ)u —, ``u_relative`` — Q(φ)u, the motion relative to rigid rotation with the
+    tube — and ``volume_fraction``) and ``<stem>_water.pvd``."""
+    import meshio
+
+    from .schedule import RotationSchedule
+
+    g = data["fluid_snapshots"]
+    times = np.asarray(g["t"])
+    names = [outdir / f"{stem}_water_{i:05d}.vtu" for i in range(len(times))]
+    pvd = outdir / f"{stem}_water.pvd"
+    if not overwrite:
+        existing = [p for p in names + [pvd] if p.exists()]
+        if existing:
+            raise InputError(f"{existing[0]}: exists (give --overwrite to replace it)")
+    sched = RotationSchedule.from_config(data["config"].rotation)
+    r, th, z = (np.asarray(g[k], dtype=np.float64) for k in ("r", "theta", "z"))
+    R3, T3, Z3 = np.meshgrid(r, th, z, indexing="ij")
+    cells = [("vertex", np.arange(R3.size, dtype=np.int64).reshape(-1, 1))]
+    for i, p in enumerate(names):
+        phi, om = float(sched.angle(times[i])), float(sched.omega(times[i]))
+        ang = T3 + phi                                     # azimuth of the node in the lab
+        u = np.asarray(g["velocity"][i], dtype=np.float64)
+        c, s_ = np.cos(ang), np.sin(ang)
+        ux = u[0] * c - u[1] * s_
+        uy = u[0] * s_ + u[1] * c
+        pts = np.column_stack([(R3 * c).ravel(), (R3 * s_).ravel(), Z3.ravel()])
+        rel = np.column_stack([ux.ravel(), uy.ravel(), u[2].ravel()])
+        lab = rel + np.column_stack([-om * pts[:, 1], om * pts[:, 0], np.zeros(len(pts))])
+        pd = {"velocity": lab, "u_relative": rel}
+        if "volume_fraction" in g:
+            pd["volume_fraction"] = np.asarray(g["volume_fraction"][i], dtype=np.float64).ravel()
+        meshio.Mesh(pts, cells, point_data=pd).write(p, file_format="vtu")
+    _pvd(pvd, times, names)
+    log.info("exported %d snapshots of the water (%d nodes) to %s", len(times), R3.size, outdir)
+    return dict(water_vtu=names, water_pvd=pvd)
