@@ -138,11 +138,15 @@ class CoupledFluid:
         u = interpolate(self.grid, _points_to_tube(x_lab, phi), self.flow.velocity()[:, :-1])
         return _vectors_to_lab(u, phi)
 
-    def forcing(self, x_lab, impulse_lab, t_mid: float, dt_fluid: float) -> np.ndarray:
+    def forcing(self, x_lab, impulse_lab, t_mid: float, dt_fluid: float, t_pos: Optional[float] = None) -> np.ndarray:
         """The body force per unit mass (3, nr, ntheta, nz) [m/s², cylindrical, tube frame] that
-        the beads' drag impulses J (N, 3) over a fluid step exert on the water."""
-        phi = float(self.schedule.angle(t_mid))
-        f = spread(self.grid, _points_to_tube(x_lab, phi), -_points_to_tube(impulse_lab, phi))
+        the beads' drag impulses J (N, 3) over a fluid step exert on the water: the beads'
+        positions (taken at ``t_pos``, default ``t_mid``) turned into the tube's frame with the
+        wall's angle at that time, the impulses (accumulated over the step) with its angle at
+        mid-step."""
+        phi_x = float(self.schedule.angle(t_mid if t_pos is None else t_pos))
+        phi_j = float(self.schedule.angle(t_mid))
+        f = spread(self.grid, _points_to_tube(x_lab, phi_x), -_points_to_tube(impulse_lab, phi_j))
         f *= 1.0 / (self.rho * dt_fluid)
         return np.concatenate([f, np.zeros((3, 1) + f.shape[2:])], axis=1)      # nothing at the wall node
 
@@ -199,7 +203,7 @@ class CoupledFluid:
                     s_ = self._share[:, None]
                     Jf = self._J * s_ + (self._cs[:, None] * (1.0 - s_) * dtf) * self._water
                     self.wall_impulse += (self._J - Jf).sum(axis=0)
-                f = self.forcing(x, Jf, tm, dtf)
+                f = self.forcing(x, Jf, tm, dtf, t_pos=k * dt)      # x: the positions at the step's end
                 om = float(self.schedule.omega(tm))
                 self.flow.step(om, float(self.schedule.angular_acceleration(tm)), force=f)
                 self._u = None
