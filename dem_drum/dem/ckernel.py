@@ -66,12 +66,13 @@ def rows_signature():
 
 def kick_signature():
     """numba signature of the C kick/drift: (b0, b1, two_kicks, 10 array addresses, n, h2, h, omf0,
-    alf0, omf, alf, cth, sth, P, FL, m12, orig, UF, JD) → int64."""
+    alf0, omf, alf, cth, sth, P, FL, m12, US, JS) → int64 (US, JS: the fluid seam's arrays in
+    slot order)."""
     from numba import types
 
     a, f = types.intp, types.float64
     return types.int64(types.int64, types.int64, types.int64, a, a, a, a, a, a, a, a, a, a, types.int64,
-                       f, f, f, f, f, f, f, f, a, a, a, a, a, a)
+                       f, f, f, f, f, f, f, f, a, a, a, a, a)
 
 
 def _cache_dir() -> Path:
@@ -154,7 +155,7 @@ def _numba_fallback_addresses() -> tuple[int, int]:
 
     @cfunc(kick_signature(), cache=True)
     def no_c_kick(b0, b1, two, x, v, w, vp, wp, rad, force, torque, xref, DR, n, h2, h, omf0, alf0, omf, alf,
-                  cth, sth, P, FL, m12, orig, UF, JD):
+                  cth, sth, P, FL, m12, US, JS):
         return -1
 
     return no_c_rows.address, no_c_kick.address

@@ -521,6 +521,8 @@ class NumbaEngine:
         clock = time.perf_counter
         IS, FA = self._IS, self._FA
         DR = np.empty((2, self.n))
+        US, JS = K.seam_scratch(self.n, UF, JD, self._FL)     # the seam's rows in slot order
+        K.seam_gather(self.orig, UF, JD, US, JS, self._FL)
         for s in range(ow.size):
             t0 = clock()
             FA[0] += ow[s] * dt
@@ -528,7 +530,7 @@ class NumbaEngine:
             two = s > 0
             m1, m2 = K.kick_drift(two, s == 0, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
-                                  of[s], al[s], cth, sth, self._P, self._FL, DR, self.orig, UF, JD)
+                                  of[s], al[s], cth, sth, self._P, self._FL, DR, US, JS)
             t1 = clock()
             t["kick_drift"] += t1 - t0
             if self.debug:
@@ -541,7 +543,12 @@ class NumbaEngine:
                 if IS[K.S_FLAG] == 3:
                     IS[K.S_FLAG] = 0
                     FA[0] = 0.0
-                    self._rebuild(sort=bool(IS[K.S_REBUILDS] % IS[K.S_SORT_EVERY] == 0))
+                    sort = bool(IS[K.S_REBUILDS] % IS[K.S_SORT_EVERY] == 0)
+                    if sort:
+                        K.seam_scatter(self.orig, JD, JS, self._FL)
+                    self._rebuild(sort=sort)
+                    if sort:
+                        K.seam_gather(self.orig, UF, JD, US, JS, self._FL)
             t2 = clock()
             t["neighbour_rebuild"] += t2 - t1
             K.forces_all(self._bounds, int(IS[K.S_NCHUNK]), self.x, self.v, self.w, self.vp, self.wp, self.rad,
@@ -551,7 +558,8 @@ class NumbaEngine:
             IS[K.S_STEP] += 1
         t3 = clock()
         K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL,
-                     self.orig, UF, JD)
+                     US, JS)
+        K.seam_scatter(self.orig, JD, JS, self._FL)
         t["final_kick"] = clock() - t3
         self.last_omega_fluid = float(of[-1])
         self.check_finite()

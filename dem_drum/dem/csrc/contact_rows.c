@@ -368,8 +368,9 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
  * of DR (computed by nb_kernels.drag_all) integrated exactly; spin explicit.
  * m12[0], m12[1]: the numbers of beads moved more than skin/2 (lab frame, turning frame).
  * The fluid seam (dem_drum/dem/api.py): with FL[F_UF] the fluid velocity at bead i is
- * omf z x x + uf[orig[i]]; with FL[F_JD] each half kick's drag impulse m*(v(h2) - v(0)) - F h2 is
- * added to jd[orig[i]] (both (N, 3) float64, original bead order; not read otherwise).
+ * omf z x x + uf[i]; with FL[F_JD] each half kick's drag impulse m*(v(h2) - v(0)) - F h2 is
+ * added to jd[i] (both (N, 3) float64 in slot order, gathered and scattered through orig by
+ * nb_kernels.run_steps, so that the loop stays vectorised; not read otherwise).
  * Returns 0, or -1 (nothing done) for Schiller-Naumann drag, which the numba loop handles. */
 static inline __attribute__((always_inline)) void kick1(double *v0, double *v1, double *v2, double *w0, double *w1, double *w2,
         double x0, double x1, double f0, double f1, double f2, double t0, double t1, double t2,
@@ -420,7 +421,7 @@ static inline __attribute__((always_inline)) void kick_drift_loop(int64_t b0, in
         int64_t n, double h2, double h, double omf0, double alf0, double omf, double alf, double cth,
         double sth, const double *restrict P, const int grav, const int cb, const int am, const int drag,
         const int periodic, const int pred, const int pairs, int64_t *restrict m12,
-        const int coupled, const int32_t *restrict orig, const double *restrict uf, double *restrict jd) {
+        const int coupled, const double *restrict uf, double *restrict jd) {
     const double L = P[P_L], HL = 0.5 * L, hs2 = P[P_HALFSKIN2];
     int64_t c1 = 0, c2 = 0;
     for (int64_t i = b0; i < b1; i++) {
@@ -431,21 +432,20 @@ static inline __attribute__((always_inline)) void kick_drift_loop(int64_t b0, in
         double v0 = v[3 * i], v1 = v[3 * i + 1], v2 = v[3 * i + 2];
         double w0 = w[3 * i], w1 = w[3 * i + 1], w2 = w[3 * i + 2];
         double a0 = v0, a1 = v1, a2 = v2, s0 = w0, s1 = w1, s2 = w2;
-        /* the fluid beyond rigid rotation, and the drag impulse (coupled: FL[F_UF] and FL[F_JD]) */
-        const int64_t o = coupled ? (int64_t)orig[i] : 0;
-        const double uf0 = (coupled & 1) ? uf[3 * o] : 0.0, uf1 = (coupled & 1) ? uf[3 * o + 1] : 0.0;
-        const double uf2 = (coupled & 1) ? uf[3 * o + 2] : 0.0;
+        /* the fluid beyond rigid rotation, and the drag impulse (coupled: FL[F_UF] or FL[F_JD]) */
+        const double uf0 = coupled ? uf[3 * i] : 0.0, uf1 = coupled ? uf[3 * i + 1] : 0.0;
+        const double uf2 = coupled ? uf[3 * i + 2] : 0.0;
         double ja0 = 0.0, ja1 = 0.0, ja2 = 0.0, jb0 = 0.0, jb1 = 0.0, jb2 = 0.0;
         kick1(&a0, &a1, &a2, &s0, &s1, &s2, x0, x1, f0, f1, f2, t0, t1, t2, r, c, ome, h2, omf0, alf0, P,
-              grav, cb, am, drag, coupled & 1, uf0, uf1, uf2, coupled & 2, &ja0, &ja1, &ja2);
+              grav, cb, am, drag, coupled, uf0, uf1, uf2, coupled, &ja0, &ja1, &ja2);
         v0 = two ? a0 : v0; v1 = two ? a1 : v1; v2 = two ? a2 : v2;
         w0 = two ? s0 : w0; w1 = two ? s1 : w1; w2 = two ? s2 : w2;
         double n0 = v0, n1 = v1, n2 = v2, o0 = w0, o1 = w1, o2 = w2;
         kick1(&n0, &n1, &n2, &o0, &o1, &o2, x0, x1, f0, f1, f2, t0, t1, t2, r, c, ome, h2, omf, alf, P,
-              grav, cb, am, drag, coupled & 1, uf0, uf1, uf2, coupled & 2, &jb0, &jb1, &jb2);
-        if (coupled & 2) {
-            if (two) { jd[3 * o] += ja0; jd[3 * o + 1] += ja1; jd[3 * o + 2] += ja2; }
-            jd[3 * o] += jb0; jd[3 * o + 1] += jb1; jd[3 * o + 2] += jb2;
+              grav, cb, am, drag, coupled, uf0, uf1, uf2, coupled, &jb0, &jb1, &jb2);
+        if (coupled) {
+            if (two) { jd[3 * i] += ja0; jd[3 * i + 1] += ja1; jd[3 * i + 2] += ja2; }
+            jd[3 * i] += jb0; jd[3 * i + 1] += jb1; jd[3 * i + 2] += jb2;
         }
         if (pred) {
             vp[3 * i] = (float)(2.0 * n0 - v0); vp[3 * i + 1] = (float)(2.0 * n1 - v1);
@@ -483,22 +483,25 @@ int64_t dem_drum_kick_drift(int64_t b0, int64_t b1, int64_t two_kicks, double *r
         double *restrict force, double *restrict torque, const float *restrict xref, const double *restrict DR,
         int64_t n, double h2, double h, double omf0, double alf0, double omf, double alf, double cth,
         double sth, const double *restrict P, const int64_t *restrict FL, int64_t *restrict m12,
-        const int32_t *restrict orig, const double *restrict uf, double *restrict jd) {
+        const double *restrict uf, double *restrict jd) {
     if (FL[F_SN] && FL[F_DRAG]) return -1;
     const int grav = FL[F_GRAV] != 0, cb = FL[F_CB] != 0, am = FL[F_AM] != 0, drag = FL[F_DRAG] != 0;
     const int periodic = FL[F_PERIODIC] != 0, two = two_kicks != 0;
-    const int coupled = (FL[F_UF] != 0) | ((FL[F_JD] != 0) << 1);
+    /* coupled (FL[F_UF] or FL[F_JD]): uf and jd are both (N, 3) rows in slot order (uf zero
+     * without F_UF, jd a scratch without F_JD: nb_kernels.seam_scratch), read and written
+     * without conditions so that the loop vectorises */
+    const int coupled = (FL[F_UF] != 0) | (FL[F_JD] != 0);
 #define KD(PRED, PAIRS, CPL) kick_drift_loop(b0, b1, two, x, v, w, vp, wp, rad, force, torque, xref, DR, n, h2, h, \
-        omf0, alf0, omf, alf, cth, sth, P, grav, cb, am, drag, periodic, PRED, PAIRS, m12, CPL, orig, uf, jd)
-    if (coupled) {                      /* a coupled fluid: one loop for any combination */
-        KD(FL[F_PRED] != 0, FL[F_PAIRS] != 0, coupled);
-        return 0;
-    }
-    switch ((FL[F_PRED] != 0) * 2 + (FL[F_PAIRS] != 0)) {
+        omf0, alf0, omf, alf, cth, sth, P, grav, cb, am, drag, periodic, PRED, PAIRS, m12, CPL, uf, jd)
+    switch (coupled * 4 + (FL[F_PRED] != 0) * 2 + (FL[F_PAIRS] != 0)) {
         case 0: KD(0, 0, 0); break;
         case 1: KD(0, 1, 0); break;
         case 2: KD(1, 0, 0); break;
-        default: KD(1, 1, 0); break;
+        case 3: KD(1, 1, 0); break;
+        case 4: KD(0, 0, 1); break;
+        case 5: KD(0, 1, 1); break;
+        case 6: KD(1, 0, 1); break;
+        default: KD(1, 1, 1); break;
     }
 #undef KD
     return 0;

@@ -35,7 +35,11 @@ of :mod:`.params`, filled by ``NumbaEngine._parameters`` (the C file repeats the
 The fluid seam (:mod:`dem_drum.dem.api`): ``UF`` (N, 3) is the fluid's velocity beyond the
 rigid rotation ω_f ẑ × x at each bead, read only when ``FL[F_UF]``; ``JD`` (N, 3) receives each
 bead's drag impulse, only when ``FL[F_JD]``; both are indexed by the bead's original id
-``orig[i]`` (so that a re-sort inside an ``advance`` call needs no permutation of them).
+``orig[i]``.  The kick loops read and write slot-ordered copies (``US``, ``JS``: row i is bead
+slot i), which :func:`run_steps` gathers at the start of a call and after each re-sort and
+scatters back before each re-sort and at the end — contiguous rows keep the kick loop
+vectorised (gathered per bead through ``orig`` it ran 2–3× slower), and each impulse is summed
+in the same order as before (the copy starts from JD's value).
 
 The modules, one job each (this package re-exports every name of them):
 
@@ -79,7 +83,7 @@ from .rebuild import (  # noqa: E402
     _find_spring, _permute, _scan_cells, cell_index, counting_sort, fill_rows, old_contacts,
     rebuild_begin, rebuild_fill)
 from .driver import (  # noqa: E402
-    observe, run_steps)
+    observe, run_steps, seam_gather, seam_scatter, seam_scratch)
 
 __all__ = [
     "FOUR_THIRDS_PI", "F_AM", "F_BRENNER", "F_CB", "F_CROWS", "F_DEBUG", "F_DRAG", "F_GRAV",
@@ -95,5 +99,5 @@ __all__ = [
     "drag_setup", "drift", "fill_rows", "final_kick", "first_outside", "forces_all",
     "forces_colour", "kick", "kick_drift", "kick_drift_beads", "kick_drift_c", "kick_signature",
     "normal_law", "observe", "old_contacts", "one_minus_exp", "plug_contact", "rebuild_begin",
-    "rebuild_fill", "rows_signature", "run_steps", "separation", "tangential_history",
+    "rebuild_fill", "rows_signature", "run_steps", "seam_gather", "seam_scatter", "seam_scratch", "separation", "tangential_history",
     "wall_contact"]

@@ -10,8 +10,8 @@ import numpy as np
 
 from .kicks import final_kick, first_outside, kick_drift
 from .laws import separation
-from .params import (F_DEBUG, F_PAIRS, F_PERIODIC, LEFT_TUBE, NEED_GROW, OK, P_L, P_RC, S_BAD, S_FLAG, S_NEED,
-                     S_NCHUNK, S_REBUILDS, S_SORTS, S_SORT_EVERY, S_STEP, _JIT)
+from .params import (F_DEBUG, F_JD, F_PAIRS, F_PERIODIC, LEFT_TUBE, NEED_GROW, OK, P_L, P_RC, S_BAD, S_FLAG, S_NEED,
+                     S_NCHUNK, S_REBUILDS, S_SORTS, S_SORT_EVERY, S_STEP, F_UF, _JIT)
 from .rebuild import rebuild_begin, rebuild_fill
 from .rows import forces_all
 
@@ -46,6 +46,45 @@ def observe(x, rad, nbr, ncnt, P, FL):
 
 
 @nb.njit(**_JIT)
+def seam_gather(orig, UF, JD, US, JS, FL):
+    """The fluid seam's arrays in slot order: US[i] = UF[orig[i]] (when FL[F_UF]),
+    JS[i] = JD[orig[i]] (when FL[F_JD]) — the kick loops' contiguous rows."""
+    if FL[F_UF]:
+        for i in range(orig.shape[0]):
+            o = orig[i]
+            US[i, 0] = UF[o, 0]
+            US[i, 1] = UF[o, 1]
+            US[i, 2] = UF[o, 2]
+    if FL[F_JD]:
+        for i in range(orig.shape[0]):
+            o = orig[i]
+            JS[i, 0] = JD[o, 0]
+            JS[i, 1] = JD[o, 1]
+            JS[i, 2] = JD[o, 2]
+
+
+@nb.njit(**_JIT)
+def seam_scatter(orig, JD, JS, FL):
+    """JD[orig[i]] = JS[i] (when FL[F_JD]): the impulses summed in slot order, back by bead id."""
+    if FL[F_JD]:
+        for i in range(orig.shape[0]):
+            o = orig[i]
+            JD[o, 0] = JS[i, 0]
+            JD[o, 1] = JS[i, 1]
+            JD[o, 2] = JS[i, 2]
+
+
+@nb.njit(**_JIT)
+def seam_scratch(n, UF, JD, FL):
+    """Slot-ordered rows for the seam's arrays: both (n, 3) when either flag is set (US zero
+    without FL[F_UF], JS a scratch without FL[F_JD]: the C loop reads and writes both without
+    conditions), else the (1, 3) placeholders."""
+    if FL[F_UF] or FL[F_JD]:
+        return np.zeros((n, 3)), np.zeros((n, 3))
+    return UF, JD
+
+
+@nb.njit(**_JIT)
 def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
               x, v, w, vp, wp, rad, orig, force, torque, hwall, hplug, xref, nbr, ncnt, hist,
               cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD):
@@ -65,22 +104,25 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
     e2 = np.empty((1, 3), np.float32)
     DR = np.empty((2, x.shape[0]))
     dr_ready = False                 # DR holds this call's drag factors
+    US, JS = seam_scratch(x.shape[0], UF, JD, FL)
+    seam_gather(orig, UF, JD, US, JS, FL)
     for s in range(start, nsteps):
         if phase == 0 or s > start:
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
                 m1, m2 = kick_drift(False, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, orig, UF, JD)
+                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, US, JS)
             else:
                 m1, m2 = kick_drift(True, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, orig, UF, JD)
+                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, US, JS)
             dr_ready = True
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
                 if b >= 0:
                     IS[S_BAD] = b
                     IS[S_STEP] += 1
+                    seam_scatter(orig, JD, JS, FL)
                     return LEFT_TUBE, s, e0, e1, e2
             if pairs:
                 if m1 > 0:
@@ -93,16 +135,21 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
                     do_sort = IS[S_REBUILDS] % IS[S_SORT_EVERY] == 0
                     if do_sort:
                         IS[S_SORTS] += 1
+                        seam_scatter(orig, JD, JS, FL)       # the slots are about to move
                     ostart, opart, oxi = rebuild_begin(do_sort, x, v, w, vp, wp, rad, orig, force, torque, hwall,
                                                        hplug, xref, nbr, ncnt, hist, cell_of, cell_start,
                                                        cell_beads, GI, GF)
                     need = rebuild_fill(x, rad, orig, xref, nbr, ncnt, hist, cell_of, cell_start, cell_beads,
                                         GI, GF, P, FL, ostart, opart, oxi, bounds, IS)
+                    if do_sort:
+                        seam_gather(orig, UF, JD, US, JS, FL)
                     if need > nbr.shape[1]:
                         IS[S_NEED] = need
+                        seam_scatter(orig, JD, JS, FL)       # the call resumes with a fresh gather
                         return NEED_GROW, s, ostart, opart, oxi
         forces_all(bounds, IS[S_NCHUNK], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                    ow[s], dt, True, False, P, FL)
         IS[S_STEP] += 1
-    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, orig, UF, JD)
+    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, US, JS)
+    seam_scatter(orig, JD, JS, FL)
     return OK, nsteps, e0, e1, e2

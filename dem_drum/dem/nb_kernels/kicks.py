@@ -33,7 +33,7 @@ def drag_all(x, rad, h2, P, FL, DR):
 
 @nb.njit(**_FAST)
 def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-               P, FL, DR, orig, UF, JD):
+               P, FL, DR, US, JS):
     """``drag_all`` (into the scratch DR, (2, N): when ``fresh``, and at every step with Brenner's
     factor, the only term by which the drag factors depend on the position), then the kicks and
     drift (C when FL[F_CROWS], else ``kick_drift_beads``); returns the skin-test counts."""
@@ -41,16 +41,16 @@ def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, 
         drag_all(x, rad, h2, P, FL, DR)
     if FL[F_CROWS]:
         m1, m2 = kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
-                              cth, sth, P, FL, DR, orig, UF, JD)
+                              cth, sth, P, FL, DR, US, JS)
         if m1 >= 0:
             return m1, m2
     return kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
-                            cth, sth, P, FL, DR, orig, UF, JD)
+                            cth, sth, P, FL, DR, US, JS)
 
 
 @nb.njit(parallel=True, **_FAST)
 def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-                 P, FL, DR, orig, UF, JD):
+                 P, FL, DR, US, JS):
     """``kick_drift_beads`` by the C function, blocks of KICK_BLOCK beads in parallel; returns
     (−1, −1) when the C function declines (Schiller–Naumann drag) and nothing was changed."""
     n = x.shape[0]
@@ -63,8 +63,7 @@ def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, om
         st[b] = c_kick_drift(b0, b1, 1 if two_kicks else 0, x.ctypes.data, v.ctypes.data, w.ctypes.data,
                              vp.ctypes.data, wp.ctypes.data, rad.ctypes.data, force.ctypes.data, torque.ctypes.data,
                              xref.ctypes.data, DR.ctypes.data, n, h2, h, omf0, alf0, omf, alf, cth, sth,
-                             P.ctypes.data, FL.ctypes.data, M[b:].ctypes.data, orig.ctypes.data, UF.ctypes.data,
-                             JD.ctypes.data)
+                             P.ctypes.data, FL.ctypes.data, M[b:].ctypes.data, US.ctypes.data, JS.ctypes.data)
     m1 = 0
     m2 = 0
     for b in range(nblk):
@@ -77,7 +76,7 @@ def kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, om
 
 @nb.njit(parallel=True, **_FAST)
 def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-                     P, FL, DR, orig, UF, JD):
+                     P, FL, DR, US, JS):
     """Per bead: [second half kick of the previous step (``two_kicks``)] + half kick + predicted
     dashpot velocities + zeroed contact forces + drift + skin test.  Returns (#beads moved > skin/2 in the lab frame,
     in the turning frame)."""
@@ -90,10 +89,10 @@ def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h
         w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
         c, ome = DR[0, i], DR[1, i]      # drag_setup at this x (both half kicks are at x_{n+1})
         if two_kicks:
-            kick(i, x, v, w, force, torque, r, h2, omf0, alf0, c, ome, P, FL, UF, JD, orig[i])
+            kick(i, x, v, w, force, torque, r, h2, omf0, alf0, c, ome, P, FL, US, JS)
             v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
             w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
-        kick(i, x, v, w, force, torque, r, h2, omf, alf, c, ome, P, FL, UF, JD, orig[i])
+        kick(i, x, v, w, force, torque, r, h2, omf, alf, c, ome, P, FL, US, JS)
         if FL[F_PRED]:
             vp[i, 0] = np.float32(2.0 * v[i, 0] - v0)
             vp[i, 1] = np.float32(2.0 * v[i, 1] - v1)
@@ -115,10 +114,10 @@ def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h
 
 
 @nb.njit(parallel=True, **_FAST)
-def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL, orig, UF, JD):
+def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL, US, JS):
     for i in nb.prange(x.shape[0]):
         c, ome = drag_setup(i, x, rad[i], h2, P, FL)
-        kick(i, x, v, w, force, torque, rad[i], h2, omf, alf, c, ome, P, FL, UF, JD, orig[i])
+        kick(i, x, v, w, force, torque, rad[i], h2, omf, alf, c, ome, P, FL, US, JS)
 
 
 @nb.njit(**_JIT)

@@ -206,12 +206,12 @@ def drag_setup(i, x, r, h2, P, FL):
 
 
 @nb.njit(inline="always", **_JIT)
-def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL, UF, JD, o):
+def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL, US, JS):
     """Half kick over h2 (engine.kick): drag integrated exactly (terms.exponential_kick),
     gravity less buoyancy (eq. 4), centrifugal buoyancy (eq. 8), added mass; spin explicit.
-    The fluid velocity is ω_f ẑ × x [+ UF[o] when FL[F_UF]]; with FL[F_JD] the drag impulse of
+    The fluid velocity is ω_f ẑ × x [+ US[i] when FL[F_UF]]; with FL[F_JD] the drag impulse of
     this half kick, m*(v(h2) − v(0)) − F h2 (the exact solution's ∫c(v_f − v)dt), is added to
-    JD[o] (o: the bead's original id)."""
+    JS[i] (US, JS: the seam's arrays in slot order, ``run_steps``)."""
     RHOP, RHOF = P[P_RHOP], P[P_RHOF]
     vol = bead_volume(r)
     m = RHOP * vol
@@ -238,9 +238,9 @@ def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL, UF, JD, o)
         vf1 = omf * x0
         vf2 = 0.0
         if FL[F_UF]:
-            vf0 += UF[o, 0]
-            vf1 += UF[o, 1]
-            vf2 = UF[o, 2]
+            vf0 += US[i, 0]
+            vf1 += US[i, 1]
+            vf2 = US[i, 2]
         c, ome = c0, ome0
         if FL[F_SN]:
             u0, u1, u2 = v0 - vf0, v1 - vf1, v2 - vf2
@@ -255,9 +255,9 @@ def kick(i, x, v, w, force, torque, r, h2, omf, alf, c0, ome0, P, FL, UF, JD, o)
         v[i, 1] = n1
         v[i, 2] = n2
         if FL[F_JD]:
-            JD[o, 0] += minert * (n0 - v0) - fb0 * h2
-            JD[o, 1] += minert * (n1 - v1) - fb1 * h2
-            JD[o, 2] += minert * (n2 - v2) - fb2 * h2
+            JS[i, 0] += minert * (n0 - v0) - fb0 * h2
+            JS[i, 1] += minert * (n1 - v1) - fb1 * h2
+            JS[i, 2] += minert * (n2 - v2) - fb2 * h2
     else:
         q = h2 / minert
         v[i, 0] = v0 + fb0 * q
