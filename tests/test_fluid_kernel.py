@@ -106,3 +106,23 @@ def test_scalar_spreading_keeps_the_total():
     c = spread_scalar(grid, x, q)
     assert c.shape == grid.shape and c.min() >= 0
     assert (c * grid.volumes()).sum() == pytest.approx(q.sum(), rel=1e-12)
+
+
+def test_spreading_and_interpolation_do_not_depend_on_the_thread_count():
+    """The points are spread in fixed chunks summed in a fixed order (kernel.SPREAD_CHUNKS), and
+    interpolation is per point: bit-identical results on 1 and on all threads."""
+    import numba
+
+    g = _grid()
+    x = _points(500, 0.01, 0.02, seed=3)
+    F = np.random.default_rng(4).standard_normal(x.shape)
+    u = np.random.default_rng(5).standard_normal((3,) + g.shape)
+    nt = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        f1, u1 = spread(g, x, F), interpolate(g, x, u)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        fn, un = spread(g, x, F), interpolate(g, x, u)
+    finally:
+        numba.set_num_threads(nt)
+    assert np.array_equal(f1, fn) and np.array_equal(u1, un)

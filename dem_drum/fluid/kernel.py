@@ -197,15 +197,32 @@ def _scratch(cap):
             np.empty(cap, np.int64))
 
 
+@nb.njit(inline="always", **_JIT)
+def _norm(a, b, c, wr, jr, w_r, wt, wz):
+    """S_p / (Δθ Δz) = (Σ_j K_r w_j)(Σ_l K_θ)(Σ_n K_z): the kernel is separable."""
+    sr = 0.0
+    for ia in range(a):
+        sr += wr[ia] * w_r[jr[ia]]
+    st = 0.0
+    for ib in range(b):
+        st += wt[ib]
+    sz = 0.0
+    for ic in range(c):
+        sz += wz[ic]
+    return sr * st * sz
+
+
 @nb.njit(parallel=True, **_JIT)
 def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
+    """u_p = Σ K V u / S_p; the axial sums first (per radial and azimuthal node), then the turn
+    of (u_r, u_θ) into Cartesian components at that azimuth."""
     th = np.arange(nt) * geo[0]
     ct, st = np.cos(th), np.sin(th)
     cap = max(r.size, nt, nz) + 3
     for p in nb.prange(rp.size):
         wr, jr, wt, lt, wz, nzi = _scratch(cap)
         a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-        s = 0.0
+        s = _norm(a, b, c, wr, jr, w_r, wt, wz)
         ux = 0.0
         uy = 0.0
         uz = 0.0
@@ -214,15 +231,19 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
             wj = wr[ia] * w_r[j]
             for ib in range(b):
                 l = lt[ib]
-                wjl = wj * wt[ib]
+                sr = 0.0
+                sq = 0.0
+                sz = 0.0
                 for ic in range(c):
                     n = nzi[ic]
-                    k = wjl * wz[ic]
-                    ur, ut = u[0, j, l, n], u[1, j, l, n]
-                    ux += k * (ur * ct[l] - ut * st[l])
-                    uy += k * (ur * st[l] + ut * ct[l])
-                    uz += k * u[2, j, l, n]
-                    s += k
+                    k = wz[ic]
+                    sr += k * u[0, j, l, n]
+                    sq += k * u[1, j, l, n]
+                    sz += k * u[2, j, l, n]
+                wjl = wj * wt[ib]
+                ux += wjl * (sr * ct[l] - sq * st[l])
+                uy += wjl * (sr * st[l] + sq * ct[l])
+                uz += wjl * sz
         if s > 0.0:
             out[p, 0] = ux / s
             out[p, 1] = uy / s
@@ -233,32 +254,45 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
             out[p, 2] = 0.0
 
 
-@nb.njit(**_JIT)
+#: the points are spread in this many fixed chunks, each onto a grid of its own, summed in
+#: chunk order: the result does not depend on the number of threads
+SPREAD_CHUNKS = 4
+
+
+@nb.njit(parallel=True, **_JIT)
 def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
-    """Serial (points may share nodes): cart[:, j, l, n] += F_p K/S_p, Cartesian components."""
-    wr, jr, wt, lt, wz, nzi = _scratch(max(r.size, nt, nz) + 3)
+    """cart[:, j, l, n] += F_p K/S_p, Cartesian components: SPREAD_CHUNKS contiguous ranges of
+    points in parallel (points may share nodes), each onto its own grid, then the grids summed in
+    a fixed order."""
+    npt = rp.size
+    nch = SPREAD_CHUNKS if npt >= 4 * SPREAD_CHUNKS else 1
+    part = np.zeros((nch,) + cart.shape)
+    cap = max(r.size, nt, nz) + 3
     vol = geo[0] * geo[2]
-    for p in range(rp.size):
-        a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-        s = 0.0
-        for ia in range(a):
-            wj = wr[ia] * w_r[jr[ia]]
-            for ib in range(b):
-                for ic in range(c):
-                    s += wj * wt[ib] * wz[ic]
-        if s <= 0.0:
-            continue
-        # f V summed over the nodes is F_p: f = F_p K / (S_p) with S_p = Σ K V (V = w_r Δθ Δz)
-        q = 1.0 / (s * vol)
-        for ia in range(a):
-            j = jr[ia]
-            kj = wr[ia] * q
-            for ib in range(b):
-                l = lt[ib]
-                kjl = kj * wt[ib]
-                for ic in range(c):
-                    n = nzi[ic]
-                    k = kjl * wz[ic]
-                    cart[0, j, l, n] += F[p, 0] * k
-                    cart[1, j, l, n] += F[p, 1] * k
-                    cart[2, j, l, n] += F[p, 2] * k
+    for ch in nb.prange(nch):
+        wr, jr, wt, lt, wz, nzi = _scratch(cap)
+        g = part[ch]
+        p0 = (npt * ch) // nch
+        p1 = (npt * (ch + 1)) // nch
+        for p in range(p0, p1):
+            a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
+            s = _norm(a, b, c, wr, jr, w_r, wt, wz)
+            if s <= 0.0:
+                continue
+            # f V summed over the nodes is F_p: f = F_p K / (S_p) with S_p = Σ K V (V = w_r Δθ Δz)
+            q = 1.0 / (s * vol)
+            f0, f1, f2 = F[p, 0], F[p, 1], F[p, 2]
+            for ia in range(a):
+                j = jr[ia]
+                kj = wr[ia] * q
+                for ib in range(b):
+                    l = lt[ib]
+                    kjl = kj * wt[ib]
+                    for ic in range(c):
+                        n = nzi[ic]
+                        k = kjl * wz[ic]
+                        g[0, j, l, n] += f0 * k
+                        g[1, j, l, n] += f1 * k
+                        g[2, j, l, n] += f2 * k
+    for ch in range(nch):
+        cart += part[ch]
