@@ -295,6 +295,10 @@ class SingleParticle:
             _nonneg(f, f"{p}.plot_frequencies")
 
 
+#: the values of ``contact.model``
+CONTACT_MODELS = ("hooke", "hooke_clamped", "hertz")
+
+
 @dataclass(frozen=True)
 class Contact:
     """Contact law for bead–bead and bead–wall contacts.
@@ -302,6 +306,9 @@ class Contact:
     ``model: hooke`` — linear spring–dashpot with tangential history spring and Coulomb limit
     (LAMMPS ``gran/hooke/history``): k_n = ``stiffness`` [N/m], k_t = ``tangential_ratio``·k_n,
     γ_n from the ``restitution`` e, γ_t = ``tangential_damping_ratio``·γ_n.
+    ``model: hooke_clamped`` — the same with the normal force clamped at zero,
+    F_n = max(0, k_n δ − m* γ_n δ̇) (never attractive; Schwager & Pöschel, Granular Matter 9, 465
+    (2007)), γ_n recalibrated so that impacts still rebound with e (dem_drum.dem.timestep).
     ``model: hertz`` — Hertz–Mindlin with ``youngs_modulus`` E and ``poisson_ratio`` ν.
     The default restitution 0.1 models wet impacts at St ≈ 3 (< St_c ≈ 10, Joseph et al. 2001,
     Gondret et al. 2002: nearly no rebound).
@@ -329,7 +336,8 @@ class Contact:
     wall_tangential_spring: bool = True
 
     def validate(self, p: str) -> None:
-        _require(self.model in ("hooke", "hertz"), f"{p}.model", f"unknown contact model {self.model!r} (known: hooke, hertz)")
+        _require(self.model in CONTACT_MODELS, f"{p}.model",
+                 f"unknown contact model {self.model!r} (known: {', '.join(CONTACT_MODELS)})")
         _positive(self.stiffness, f"{p}.stiffness")
         _nonneg(self.tangential_ratio, f"{p}.tangential_ratio")
         _nonneg(self.tangential_damping_ratio, f"{p}.tangential_damping_ratio")

@@ -112,7 +112,9 @@ KEYS: dict[str, tuple[str, str]] = {
     "single_particle.max_time": ("s", "Longest flight integrated."),
     # contact
     "contact.model": ("", "`hooke`: linear spring–dashpot with tangential history and Coulomb limit (LAMMPS "
-                          "`gran/hooke/history`); `hertz`: Hertz–Mindlin."),
+                          "`gran/hooke/history`); `hooke_clamped`: the same with the normal force clamped at "
+                          "zero (never attractive; Schwager & Pöschel 2007), γ_n recalibrated to rebound with "
+                          "e; `hertz`: Hertz–Mindlin."),
     "contact.stiffness": ("N/m", "Normal stiffness k_n of the Hooke law (soft: sets the contact time t_c)."),
     "contact.tangential_ratio": ("–", "k_t / k_n (2/7)."),
     "contact.tangential_damping_ratio": ("–", "γ_t / γ_n."),

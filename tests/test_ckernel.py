@@ -1,6 +1,6 @@
 """The C contact rows (dem_drum/dem/csrc/contact_rows.c) against the numba rows they replace:
 the same forces, torques and springs to the last bit, for every combination of contact law,
-dashpot velocity, wall spring, periodic axis and end plugs; the numba rows take over when the
+dashpot velocity, wall spring, periodic axis and end plugs (Hooke, clamped Hooke, Hertz); the numba rows take over when the
 C rows are disabled, cannot be built, or a row is longer than the C block."""
 
 import ctypes
@@ -25,6 +25,8 @@ SCENES = {
     # the peer benchmark's laws: Hooke, half-step dashpots, no wall spring, periodic section
     "hooke_periodic": {"tube.periodic": True, "tube.length": 0.003, "contact.half_step_damping": True,
                        "contact.wall_tangential_spring": False, "contact.restitution": 0.9},
+    # clamped Hooke (never attractive), predicted-velocity dashpots, wall spring, end plugs, e = 0.1
+    "hooke_clamped_plugs": {"tube.length": 0.003, "contact.model": "hooke_clamped"},
     # Hertz-Mindlin, predicted-velocity dashpots, wall spring, a closed tube with end plugs
     "hertz_plugs": {"tube.length": 0.003, "contact.model": "hertz", "contact.restitution": 0.5,
                     "contact.youngs_modulus": 1.0e5},

@@ -51,9 +51,9 @@ def _nb_velocity(n, dv, w, out):
 
 
 @nb.njit
-def _nb_normal(ov, vn, meff, rstar, gn, zeta, P, hertz, out):
+def _nb_normal(ov, vn, meff, rstar, gn, zeta, P, hertz, clamp, out):
     for i in range(ov.shape[0]):
-        r = K.normal_law(ov[i], vn[i], meff[i], rstar[i], gn, zeta, P, hertz)
+        r = K.normal_law(ov[i], vn[i], meff[i], rstar[i], gn, zeta, P, hertz, clamp)
         for k in range(3):
             out[i, k] = r[k]
 
@@ -121,13 +121,14 @@ def test_contact_velocity(taichi_cpu):
     _close(got, ref)
 
 
-@pytest.mark.parametrize("hertz", [False, True])
-def test_normal_laws(taichi_cpu, hertz):
+@pytest.mark.parametrize("model", ["hooke", "hooke_clamped", "hertz"])
+def test_normal_laws(taichi_cpu, model):
     from dem_drum.config import load_config
     from dem_drum.dem import laws
     from dem_drum.dem.numba_engine import NumbaEngine
 
-    cfg = load_config(None, {"contact.model": "hertz" if hertz else "hooke"})
+    hertz, clamp = model == "hertz", model == "hooke_clamped"
+    cfg = load_config(None, {"contact.model": model})
     P = NumbaEngine(cfg, 1, _compile=False)._P
     p = NumbaEngine(cfg, 1, _compile=False).params
     g = np.random.default_rng(9)
@@ -135,7 +136,7 @@ def test_normal_laws(taichi_cpu, hertz):
     vn = g.normal(scale=0.05, size=N)
     meff, rstar = g.uniform(1e-8, 4e-8, N), g.uniform(7e-5, 1.5e-4, N)
     ref = np.empty((N, 3))
-    _nb_normal(ov, vn, meff, rstar, p.gamma_n, p.zeta, P, hertz, ref)
+    _nb_normal(ov, vn, meff, rstar, p.gamma_n, p.zeta, P, hertz, clamp, ref)
     KN, ES, GS, ZETA, GN, KT, GT = p.kn, p.e_star, p.g_star, p.zeta, p.gamma_n, p.kt, p.gamma_t
 
     @ti.kernel
@@ -146,6 +147,10 @@ def test_normal_laws(taichi_cpu, hertz):
                 fn, sn = laws.hertz_normal(ov[i], vn[i], ES, rstar[i], meff[i], ZETA)
                 kt = laws.hertz_tangential_stiffness(ov[i], GS, rstar[i])
                 out[i, 0], out[i, 1], out[i, 2] = fn, kt, laws.hertz_damping(kt, meff[i], ZETA)
+            elif ti.static(clamp):
+                out[i, 0] = laws.hooke_clamped_normal(ov[i], vn[i], KN, meff[i] * GN)
+                out[i, 1] = KT
+                out[i, 2] = meff[i] * GT
             else:
                 out[i, 0] = laws.hooke_normal(ov[i], vn[i], KN, meff[i] * GN)
                 out[i, 1] = KT
@@ -156,6 +161,11 @@ def test_normal_laws(taichi_cpu, hertz):
     # (Hooke's c_t = m* γ_t is the callers' in the numba engine: normal_law returns 0 there)
     for q in range(3 if hertz else 2):
         _close(got[:, q], ref[:, q])
+    if clamp:      # the clamp acts on a good part of the inputs, and only there
+        f = KN * ov - meff * GN * vn
+        assert 0.2 < (f < 0).mean() < 0.8
+        assert np.all(ref[f < 0, 0] == 0.0) and np.all(ref[:, 0] >= 0.0)
+        np.testing.assert_array_equal(ref[f >= 0, 0], f[f >= 0])
 
 
 def test_brenner_factor_on_every_backend(taichi_cpu):

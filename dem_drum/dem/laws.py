@@ -20,6 +20,29 @@ Silbert et al. PRE 64, 051302 (2001) for the history spring):
 
 with LAMMPS' convention that γ_n, γ_t are *per unit effective mass* [1/s].  With
 γ_n = 2ζ√(k_n/m_eff), ζ = −ln e/√(π² + ln² e) the normal restitution coefficient is e.
+This law pulls the surfaces together at the end of each impact (F_n < 0 while the dashpot
+outweighs the spring): over an impact ∫|F_n|dt is 1.28× the net normal impulse m*(1 + e)v_n at
+e = 0.1 (1.07× at e = 0.5), and the Coulomb limit μ|F_n| takes that much more tangential
+momentum from a sliding contact.
+
+Clamped Hooke (``contact.model: hooke_clamped``; Schwager & Pöschel, Granular Matter 9, 465
+(2007)):
+
+.. math::  F_n = \max(0,\; k_n δ - m_{eff} γ_n v_n) ,
+
+never attractive, with the same tangential law (its Coulomb limit μF_n uses this F_n).  The
+contact then ends when F_n reaches zero, at t_f before the overlap does, and the restitution of
+the dashpot changes: with ω₀² = k_n/m_eff and β = γ_n/2 (b = β/ω₀)
+
+.. math::  e = \exp\Big(-\frac{2β}{ω}\arctan\frac{ω}{β}\Big),\quad ω = \sqrt{ω_0^2 - β^2}
+           \quad (b < 1);\qquad e = \exp\Big(-\frac{2β}{Ω}\,\mathrm{artanh}\frac{Ω}{β}\Big),
+           \quad Ω = \sqrt{β^2 - ω_0^2}\quad (b > 1),
+
+(e⁻² at b = 1; derivation in :func:`dem_drum.dem.timestep.clamped_restitution`).  γ_n is found
+from e by inverting e(b) once per config (:func:`hooke_clamped_gamma_n`); e(b) falls
+monotonically from 1 to 0, so every e ∈ (0, 1] is reached, those below e⁻² ≈ 0.135 (the wet
+default 0.1) with an overdamped dashpot.  Assumptions: a constant k_n and γ_n over the contact,
+a head-on (central) impact from δ = 0, no other force during the contact.
 
 Hertz–Mindlin (Hertz 1882; Mindlin 1949; damping of Tsuji et al., Powder Technol. 71, 239
 (1992) in the form of Antypov & Elliott, EPL 94, 50004 (2011)):
@@ -45,6 +68,8 @@ __all__ = [
     "damping_ratio",
     "hooke_gamma_n",
     "hooke_normal",
+    "hooke_clamped_normal",
+    "hooke_clamped_gamma_n",
     "hertz_normal",
     "hertz_tangential_stiffness",
     "hertz_damping",
@@ -67,6 +92,24 @@ def damping_ratio(restitution: float) -> float:
 def hooke_gamma_n(stiffness: float, m_eff: float, restitution: float) -> float:
     """LAMMPS' γ_n [1/s] (per unit effective mass): 2ζ√(k_n/m_eff)."""
     return 2.0 * damping_ratio(restitution) * math.sqrt(stiffness / m_eff)
+
+
+def hooke_clamped_gamma_n(stiffness: float, m_eff: float, restitution: float) -> float:
+    """γ_n [1/s] (per unit effective mass) of the clamped law with restitution e: 2b(e)√(k_n/m_eff),
+    b(e) = :func:`dem_drum.dem.timestep.clamped_damping_ratio`."""
+    from .timestep import clamped_damping_ratio
+
+    return 2.0 * clamped_damping_ratio(restitution) * math.sqrt(stiffness / m_eff)
+
+
+@ti.func
+def hooke_clamped_normal(overlap, vn, kn, cn):
+    """Clamped linear spring–dashpot normal force on i along n [N]: max(0, k_n δ − c_n v_n),
+    c_n = m_eff γ_n [kg/s] (never attractive; Schwager & Pöschel 2007, module docstring)."""
+    fn = kn * overlap - cn * vn
+    if fn < 0.0:
+        fn = 0.0
+    return fn
 
 
 @ti.func

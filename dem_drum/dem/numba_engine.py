@@ -248,6 +248,7 @@ class NumbaEngine:
         FL = np.zeros(K.N_FL, np.int64)
         FL[K.F_PERIODIC] = fm.periodic
         FL[K.F_HERTZ] = p.model == "hertz"
+        FL[K.F_CLAMP] = p.model == "hooke_clamped"
         FL[K.F_DRAG] = fm.drag
         FL[K.F_BRENNER] = fm.brenner
         FL[K.F_GRAV] = fm.gravity

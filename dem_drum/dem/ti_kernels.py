@@ -30,6 +30,7 @@ def kernel_constants(eng) -> SimpleNamespace:
     CC_PER_PAIR = 2 if HALF else 1     # a listed contact counts for both beads
     PERIODIC = eng.periodic
     HERTZ = p.model == "hertz"
+    CLAMP = p.model == "hooke_clamped"
     DRAG, BRENNER = fm.drag, fm.brenner
     GRAV, CB = fm.gravity, fm.centrifugal_buoyancy
     SN, AM = fm.schiller_naumann, fm.added_mass
@@ -78,13 +79,13 @@ def contact_functions(cst):
 
     from . import laws, terms
 
-    (CC_PER_PAIR, ES, GN, GNW, GS, GT, GTW, HALF,
+    (CC_PER_PAIR, CLAMP, ES, GN, GNW, GS, GT, GTW, HALF,
      HALF_L, HERTZ, KN, KT, L, MU, MUW, PAIRS,
      PERIODIC, PRED, RC, RHO_P, SER, WALL_SPRING, ZETA, ZETAW,
      angv, force, hist, hplug, hwall, n, nbr, ncnt,
      obs_contacts, obs_overlap, pos, rad, real, torque, vel, vpred,
      wpred) = (
-        cst.CC_PER_PAIR, cst.ES, cst.GN, cst.GNW, cst.GS, cst.GT, cst.GTW, cst.HALF,
+        cst.CC_PER_PAIR, cst.CLAMP, cst.ES, cst.GN, cst.GNW, cst.GS, cst.GT, cst.GTW, cst.HALF,
         cst.HALF_L, cst.HERTZ, cst.KN, cst.KT, cst.L, cst.MU, cst.MUW, cst.PAIRS,
         cst.PERIODIC, cst.PRED, cst.RC, cst.RHO_P, cst.SER, cst.WALL_SPRING, cst.ZETA, cst.ZETAW,
         cst.angv, cst.force, cst.hist, cst.hplug, cst.hwall, cst.n, cst.nbr, cst.ncnt,
@@ -108,6 +109,10 @@ def contact_functions(cst):
             fn, sn = laws.hertz_normal(ov, vn, ES, rstar, meff, zeta)
             kt = laws.hertz_tangential_stiffness(ov, GS, rstar)
             ct = laws.hertz_damping(kt, meff, zeta)
+        elif ti.static(CLAMP):
+            fn = laws.hooke_clamped_normal(ov, vn, KN, meff * gn)
+            kt = KT + ov * 0.0
+            ct = meff * gt
         else:
             fn = laws.hooke_normal(ov, vn, KN, meff * gn)
             kt = KT + ov * 0.0

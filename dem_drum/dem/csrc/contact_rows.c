@@ -7,7 +7,7 @@
  * floating-point operations (no FMA contraction, no reassociation: build with
  * -ffp-contract=off and without -ffast-math), so the forces, torques and springs are
  * bit-identical to the numba kernels (tests/test_ckernel.py).  The laws and their equations:
- * dem_drum/dem/laws.py (contacts: Hooke/Hertz-Mindlin normal force, LAMMPS gran/hooke/history
+ * dem_drum/dem/laws.py (contacts: Hooke, clamped Hooke or Hertz-Mindlin normal force, LAMMPS gran/hooke/history
  * tangential spring with Coulomb cap) and nb_kernels/laws.py (wall and plugs).  SI units.
  *
  * What is different is the shape of the loop, so that the compiler can use SIMD:
@@ -35,7 +35,7 @@
 enum {P_KN, P_KT, P_GN, P_GT, P_GNW, P_GTW, P_MU, P_MUW, P_ZETA, P_ZETAW, P_ES, P_GS,
       P_R, P_DELTA, P_RC, P_L, P_RHOP, P_RHOF, P_ETA, P_G, P_CM, P_HALFSKIN2, P_TOL, P_SKIN};
 enum {F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING, F_PAIRS, F_DEBUG,
-      F_CROWS, F_UF, F_JD};
+      F_CROWS, F_UF, F_JD, F_CLAMP};
 
 static inline double vol(double r) { return FOUR_THIRDS_PI * r * r * r; }
 
@@ -93,7 +93,8 @@ static inline __attribute__((always_inline)) tang_t tangential_law(double x0, do
 }
 
 static inline void normal_law(double ov, double vn, double meff, double rstar, double gn, double zeta,
-                              const double *P, int64_t hertz, double *fn, double *kt, double *ct) {
+                              const double *P, int64_t hertz, int64_t clamp, double *fn, double *kt,
+                              double *ct) {
     if (hertz) {
         const double HD = 2.0 * sqrt(5.0 / 6.0);
         double sn = 2.0 * P[P_ES] * sqrt(rstar * ov);
@@ -101,7 +102,8 @@ static inline void normal_law(double ov, double vn, double meff, double rstar, d
         *kt = 8.0 * P[P_GS] * sqrt(rstar * ov);
         *ct = HD * zeta * sqrt(*kt * meff);
     } else {
-        *fn = P[P_KN] * ov - meff * gn * vn;
+        const double f = P[P_KN] * ov - meff * gn * vn;
+        *fn = (clamp && f < 0.0) ? 0.0 : f;              /* hooke_clamped: never attractive */
         *kt = P[P_KT];
         *ct = 0.0;
     }
@@ -122,7 +124,7 @@ static inline void boundary_law(int64_t i, double n0, double n1, double n2, doub
         vn = e.vn; d0 = e.t0; d1 = e.t1; d2 = e.t2;
     }
     double fn, kt, ct;
-    normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], &fn, &kt, &ct);
+    normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], FL[F_CLAMP], &fn, &kt, &ct);
     if (!FL[F_HERTZ]) ct = m * P[P_GTW];
     if (!FL[F_WALLSPRING]) kt = 0.0;
     const tang_t tl = tangential_law(h[0], h[1], h[2], c.t0, c.t1, c.t2, d0, d1, d2, n0, n1, n2, kt, ct,
@@ -151,7 +153,8 @@ static inline void law_block(int64_t nc, const double *restrict D0, const double
         double *restrict H0, double *restrict H1, double *restrict H2,
         double *restrict G0, double *restrict G1, double *restrict G2,
         double *restrict C0, double *restrict C1, double *restrict C2,
-        const double *restrict P, const int hertz, const int pred, const int upd, const double dt) {
+        const double *restrict P, const int hertz, const int clamp, const int pred, const int upd,
+        const double dt) {
     const double KN = P[P_KN], KT = P[P_KT], GN = P[P_GN], GT = P[P_GT], ZETA = P[P_ZETA], MU = P[P_MU];
     const double ES = P[P_ES], GS = P[P_GS], RHOP = P[P_RHOP];
     const double HD = 2.0 * sqrt(5.0 / 6.0);
@@ -186,7 +189,8 @@ static inline void law_block(int64_t nc, const double *restrict D0, const double
             kt = 8.0 * GS * sqrt(rstar * ov);
             ct = HD * ZETA * sqrt(kt * meff);
         } else {
-            fn = KN * ov - meff * GN * vn;
+            const double f = KN * ov - meff * GN * vn;
+            fn = (clamp & (f < 0.0)) ? 0.0 : f;           /* hooke_clamped (a select: vectorises) */
             kt = KT;
             ct = meff * GT;
         }
@@ -251,10 +255,11 @@ static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t 
         double *restrict force, double *restrict torque, double *restrict hwall, double *restrict hplug,
         float *restrict hist, double omw, double dt, int64_t upd, const double *restrict P,
         const int64_t *restrict FL) {
-    const int hertz = (int)FL[F_HERTZ], pred = (int)FL[F_PRED], up = (int)(upd != 0);
+    const int hertz = (int)FL[F_HERTZ], clamp = (int)(FL[F_CLAMP] != 0), pred = (int)FL[F_PRED];
+    const int up = (int)(upd != 0);
 #define LAW(HZ, PR, UP) law_block(nc, B->D0, B->D1, B->D2, B->RI, B->RJ, B->DV0, B->DV1, \
         B->DV2, B->W0, B->W1, B->W2, B->DP0, B->DP1, B->DP2, B->WP0, B->WP1, B->WP2, B->H0, B->H1, B->H2, \
-        B->G0, B->G1, B->G2, B->C0, B->C1, B->C2, P, HZ, PR, UP, dt)
+        B->G0, B->G1, B->G2, B->C0, B->C1, B->C2, P, HZ, clamp, PR, UP, dt)
     switch (hertz * 4 + pred * 2 + up) {
         case 0: LAW(0, 0, 0); break;
         case 1: LAW(0, 0, 1); break;

@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from ...brenner import brenner_factor_nb as brenner_factor
-from .params import (F_AM, F_BRENNER, F_CB, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
+from .params import (F_AM, F_BRENNER, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
                      F_UF, F_WALLSPRING, P_CM, P_DELTA, P_ES, P_ETA, P_G, P_GNW, P_GS, P_GTW, P_HALFSKIN2, P_KN,
                      P_KT, P_L, P_MUW, P_R, P_RC, P_RHOF, P_RHOP, P_ZETAW, _JIT)
 
@@ -86,15 +86,19 @@ def tangential_history(x0, x1, x2, t0, t1, t2, d0, d1, d2, n0, n1, n2, kt, ct, f
 
 
 @nb.njit(inline="always", **_JIT)
-def normal_law(ov, vn, meff, rstar, gn, zeta, P, hertz):
-    """(F_n, k_t, c_t): Hooke (laws.hooke_normal, k_t = K_T, c_t = m* γ_t) or Hertz–Mindlin
-    (laws.hertz_normal / hertz_tangential_stiffness / hertz_damping)."""
+def normal_law(ov, vn, meff, rstar, gn, zeta, P, hertz, clamp):
+    """(F_n, k_t, c_t): Hooke (laws.hooke_normal, k_t = K_T, c_t = m* γ_t; with ``clamp`` the
+    force is clamped at zero, laws.hooke_clamped_normal) or Hertz–Mindlin (laws.hertz_normal /
+    hertz_tangential_stiffness / hertz_damping)."""
     if hertz:
         sn = 2.0 * P[P_ES] * math.sqrt(rstar * ov)
         fn = (2.0 / 3.0) * sn * ov - HERTZ_DAMPING_FACTOR * zeta * math.sqrt(sn * meff) * vn
         kt = 8.0 * P[P_GS] * math.sqrt(rstar * ov)
         return fn, kt, HERTZ_DAMPING_FACTOR * zeta * math.sqrt(kt * meff)
-    return P[P_KN] * ov - meff * gn * vn, P[P_KT], 0.0
+    fn = P[P_KN] * ov - meff * gn * vn
+    if clamp and fn < 0.0:
+        fn = 0.0
+    return fn, P[P_KT], 0.0
 
 
 # ---------------------------------------------------------------------------- wall and plugs
@@ -111,7 +115,7 @@ def _boundary_law(i, n0, n1, n2, vw0, vw1, ov, h0, h1, h2, v, w, vp, wp, r, m, d
         vn, d0, d1, d2 = contact_velocity(n0, n1, n2, np.float64(vp[i, 0]) - vw0, np.float64(vp[i, 1]) - vw1,
                                           np.float64(vp[i, 2]) - 0.0, r * np.float64(wp[i, 0]),
                                           r * np.float64(wp[i, 1]), r * np.float64(wp[i, 2]))
-    fn, kt, ct = normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ])
+    fn, kt, ct = normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], FL[F_CLAMP])
     if not FL[F_HERTZ]:
         ct = m * P[P_GTW]
     if not FL[F_WALLSPRING]:

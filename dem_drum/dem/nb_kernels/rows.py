@@ -11,7 +11,7 @@ import numpy as np
 
 from ..ckernel import SYMBOL as _C_ROWS_SYMBOL, rows_signature
 from .laws import bead_volume, contact_velocity, normal_law, plug_contact, separation, tangential_history, wall_contact
-from .params import F_CROWS, F_HERTZ, F_PERIODIC, F_PRED, P_GN, P_GT, P_L, P_MU, P_RHOP, P_ZETA, _FAST, _JIT
+from .params import F_CLAMP, F_CROWS, F_HERTZ, F_PERIODIC, F_PRED, P_GN, P_GT, P_L, P_MU, P_RHOP, P_ZETA, _FAST, _JIT
 
 #: the C contact rows (csrc/contact_rows.c, registered by ckernel.load_rows before any kernel
 #: is compiled): bit-identical to :func:`_row`; it returns −1 when not available
@@ -27,6 +27,7 @@ def _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, 
     periodic = FL[F_PERIODIC]
     pred = FL[F_PRED]
     hertz = FL[F_HERTZ]
+    clamp = FL[F_CLAMP]
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
     r = rad[i]
@@ -64,7 +65,7 @@ def _row(i, x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist, 
                     r * np.float64(wp[i, 0]) + rj * np.float64(wp[j, 0]),
                     r * np.float64(wp[i, 1]) + rj * np.float64(wp[j, 1]),
                     r * np.float64(wp[i, 2]) + rj * np.float64(wp[j, 2]))
-            fn, kt, ct = normal_law(ov, vn, meff, r * rj / rsum, P[P_GN], P[P_ZETA], P, hertz)
+            fn, kt, ct = normal_law(ov, vn, meff, r * rj / rsum, P[P_GN], P[P_ZETA], P, hertz, clamp)
             if not hertz:
                 ct = meff * P[P_GT]
             s0, s1, s2, h0, h1, h2 = tangential_history(
