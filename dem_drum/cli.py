@@ -67,7 +67,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def quiet_taichi() -> None:
+    """Keep Taichi's import banner off stdout (it would precede a command's --json object);
+    an explicit ENABLE_TAICHI_HEADER_PRINT in the environment wins."""
+    import os
+
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
+
+
 def main(argv=None) -> int:
+    quiet_taichi()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
