@@ -1,9 +1,12 @@
 """CPU time per particle-step of the DEM engine on a config's initial state (for before/after
 comparisons of two checkouts on a shared machine: CPU time is steadier than wall time there).
 
-    PYTHONPATH=<checkout> NUMBA_NUM_THREADS=1 python scripts/cpu_per_particle_step.py CONFIG STEPS
+    PYTHONPATH=<checkout> NUMBA_NUM_THREADS=1 python scripts/cpu_per_particle_step.py CONFIG STEPS [--coupled]
 
 prints one JSON object: n, cpu_ns_per_pstep, wall_pstep_per_s (after 100 steps of warm-up).
+``--coupled``: the engine is handed a water velocity at each bead (random, 1 mm/s rms, fixed
+seed) and returns the drag impulses, as a coupled fluid's sub-steps do (the fluid solver itself
+is not run).
 Run it alternately in the two checkouts (e.g. `git worktree add ../old <commit>`), several times.
 """
 
@@ -21,20 +24,26 @@ from dem_drum.dem.initial import initial_state
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else argv
+    coupled = "--coupled" in args
+    args = [a for a in args if a != "--coupled"]
     if len(args) != 2:
-        print("usage: cpu_per_particle_step.py CONFIG STEPS", file=sys.stderr)
+        print("usage: cpu_per_particle_step.py CONFIG STEPS [--coupled]", file=sys.stderr)
         return 2
     cfg, steps = load_config(args[0]), int(args[1])
     st = initial_state(cfg)
     eng = make_engine(cfg, len(st["radius"]))
     eng.set_state(st)
     w = 2.0 * math.pi * cfg.rotation.frequency
-    eng.advance(np.full(100, w), np.full(100, w))
+    kw = {}
+    if coupled:
+        kw = dict(fluid_velocity=1e-3 * np.random.default_rng(0).standard_normal((eng.n, 3)),
+                  drag_impulse=np.zeros((eng.n, 3)))
+    eng.advance(np.full(100, w), np.full(100, w), **kw)
     ws = np.full(steps, w)
     c, t = time.process_time(), time.perf_counter()
-    eng.advance(ws, ws)
+    eng.advance(ws, ws, **kw)
     c, t = time.process_time() - c, time.perf_counter() - t
-    print(json.dumps({"n": eng.n, "cpu_ns_per_pstep": 1e9 * c / (eng.n * steps), "wall_pstep_per_s": eng.n * steps / t}))
+    print(json.dumps({"n": eng.n, "coupled": coupled, "cpu_ns_per_pstep": 1e9 * c / (eng.n * steps), "wall_pstep_per_s": eng.n * steps / t}))
     return 0
 
 

@@ -14,6 +14,30 @@ profile is fitted over the last three quarters of ``time.duration``: ω from the
 the decay rate σ from the slope of ln|a|.  Compared with the inviscid ω and with the viscous
 complex frequency of :func:`dem_drum.fluid.theory.kelvin_viscous` (side-wall Stokes layer +
 interior damping, both O(E^{1/2}) and O(E)).
+
+``cloud``: the two-way coupling on a spherical cloud of N beads settling at low Reynolds number
+on the axis of a wide, still tube (:func:`cloud`).  A cloud of N point forces F spread
+uniformly over a ball of radius R_c settles like a drop of the same viscosity (Hadamard–
+Rybczynski; Nitsche & Batchelor, J. Fluid Mech. 340, 161 (1997)):
+
+    U = U_s + (6/5)·N F/(6πη R_c),        U_s = F/(6πη a) the single bead's Stokes velocity.
+
+The coupled DEM adds three things the formula does not hold: each bead's own smeared
+disturbance (+F/(6πη σ√π) for a Gaussian kernel of width σ used to spread and to interpolate:
+Maxey & Patel, Int. J. Multiphase Flow 27, 1603 (2001)), the tube wall's reflection of the
+total force N F (−k N F/(6πη R_t) to first order in R_c/R_t) and the unsteady approach to
+Stokes flow (the far field of a started force lags as r/√(πνt)).  All three are, to first
+order, the same for two clouds of the same N beads in the same tube at the same time, whatever
+their radius; the interaction term scales as 1/R_c.  So the check is the *difference* of the
+settling velocities of two clouds, the same random unit-ball configuration scaled to radii
+R₁ < R₂, against the exact difference for that configuration in unbounded steady Stokes flow
+with the coupling's kernel,
+
+    ΔU_ref = (1/N) Σ_i Σ_{j≠i} [G_s(x_i − x_j; R₁) − G_s(x_i − x_j; R₂)]·F,
+
+G_s the Stokeslet regularised by a Gaussian of variance 2σ² (spreading and interpolation each
+contribute σ²; :func:`regularized_stokeslet`), and against the continuum value
+(6/5)·N F/(6πη)·(1/R₁ − 1/R₂).
 """
 
 from __future__ import annotations
@@ -28,7 +52,7 @@ from ..config import Config
 from .solver import TubeFlow
 from .theory import kelvin_boundary_layer_decay, kelvin_mode, kelvin_retrograde, kelvin_viscous, spinup_profile
 
-__all__ = ["spinup", "kelvin", "kelvin_initial_field"]
+__all__ = ["spinup", "kelvin", "kelvin_initial_field", "cloud", "regularized_stokeslet", "cloud_positions"]
 
 
 def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict:
@@ -152,4 +176,137 @@ def kelvin(cfg: Config, amplitude: float = 1e-4, nr_list: Sequence[int] = (), wo
         "convergence": conv,
         "max_divergence_1_s": fl.max_divergence(), "wall_s": wall,
         "ms_per_step": 1e3 * wall / max(fl.nstep, 1),
+    }
+
+
+# ------------------------------------------------------------------------------------ cloud
+def regularized_stokeslet(dx: np.ndarray, force: np.ndarray, mu: float, s: float) -> np.ndarray:
+    """Velocity (…, 3) [m/s] at separations dx (…, 3) [m] of the steady Stokes flow of a force
+    ``force`` (3,) [N] spread as a Gaussian of standard deviation ``s`` per axis, in unbounded
+    fluid of viscosity ``mu`` [Pa s] (Maxey & Patel 2001, the FCM monopole):
+
+        u = F/(8πμr)·{[(1 + s²/r²) erf(r/s√2) − √(2/π)(s/r)e^{−r²/2s²}] I
+                       + [(1 − 3s²/r²) erf(r/s√2) + 3√(2/π)(s/r)e^{−r²/2s²}] r̂r̂}·F,
+
+    the Stokeslet F(I + r̂r̂)/(8πμr) for r ≫ s and F/(6πμ s√(π/2)) at r = 0."""
+    from scipy.special import erf
+
+    dx = np.asarray(dx, dtype=np.float64)
+    F = np.asarray(force, dtype=np.float64)
+    r = np.linalg.norm(dx, axis=-1)
+    out = np.empty(dx.shape)
+    small = r < 1e-3 * s
+    rr = np.where(small, s, r)
+    e = erf(rr / (s * math.sqrt(2.0)))
+    g = math.sqrt(2.0 / math.pi) * (s / rr) * np.exp(-rr * rr / (2.0 * s * s))
+    a = ((1.0 + s * s / rr ** 2) * e - g) / (8.0 * math.pi * mu * rr)
+    b = ((1.0 - 3.0 * s * s / rr ** 2) * e + 3.0 * g) / (8.0 * math.pi * mu * rr)
+    rh = dx / rr[..., None]
+    out[...] = a[..., None] * F + b[..., None] * rh * (rh @ F)[..., None]
+    out[small] = F / (6.0 * math.pi * mu * s * math.sqrt(0.5 * math.pi))
+    return out
+
+
+def cloud_positions(n: int, min_separation: float, seed: int) -> np.ndarray:
+    """n points uniform in the unit ball, no two closer than ``min_separation`` (random
+    sequential addition; ``seed``)."""
+    rng = np.random.default_rng(seed)
+    pts = np.empty((0, 3))
+    tries = 0
+    while pts.shape[0] < n:
+        tries += 1
+        if tries > 200 * n:
+            raise ValueError(f"cloud: cannot place {n} points {min_separation} apart in the unit ball")
+        p = rng.uniform(-1.0, 1.0, 3)
+        if p @ p > 1.0:
+            continue
+        if pts.shape[0] and np.min(np.sum((pts - p) ** 2, axis=1)) < min_separation ** 2:
+            continue
+        pts = np.vstack([pts, p])
+    return pts
+
+
+def _cloud_run(cfg: Config, unit: np.ndarray, Rc: float, t_avg: float) -> dict:
+    """One cloud of radius Rc (the unit-ball points scaled) on the tube's axis at mid-length:
+    the beads' mean v_y over t ≥ t_avg (sampled once per fluid step)."""
+    from ..dem.factory import make_engine
+    from ..dem.schedule import RotationSchedule
+    from .factory import make_fluid
+
+    n = unit.shape[0]
+    r = cfg.bead.radius
+    x = unit * Rc
+    x[:, 2] += 0.5 * cfg.tube.length
+    eng = make_engine(cfg, n)
+    eng.set_state(dict(position=x, velocity=np.zeros((n, 3)), angular_velocity=np.zeros((n, 3)),
+                       radius=np.full(n, r)))
+    fl = make_fluid(cfg, RotationSchedule.from_config(cfg.rotation), eng.dt)
+    t0 = time.perf_counter()
+    k = 0
+    nsteps = int(round(cfg.time.duration / eng.dt))
+    vs, ts = [], []
+    while k < nsteps:
+        m = min(fl.substeps, nsteps - k)
+        fl.advance(eng, k, m)
+        k += m
+        if k * eng.dt >= t_avg:
+            st = eng.get_state()
+            vs.append(float(np.mean(st["velocity"][:, 1])))
+            ts.append(k * eng.dt)
+    xe = eng.get_state()["position"]
+    return {"R_c_m": Rc, "v_y_m_s": float(np.mean(vs)), "v_y_first_m_s": vs[0], "v_y_last_m_s": vs[-1],
+            "samples": len(vs), "drift_m": float(np.mean(xe[:, 1] - x[:, 1])), "wall_s": time.perf_counter() - t0,
+            "fluid_dt_s": fl.flow.dt, "dem_dt_s": eng.dt, "fluid_steps": fl.flow.nstep}
+
+
+def cloud(cfg: Config, n_beads: int = 200, radii: Sequence[float] = (3.0e-3, 4.5e-3), t_avg: Optional[float] = None,
+          seed: int = 1) -> dict:
+    """The cloud-settling check (module docstring): two clouds of ``n_beads`` beads, radii
+    ``radii`` (the same unit-ball configuration, no two beads closer than 4 bead radii in the
+    smaller cloud), settling for ``time.duration``; velocities averaged over t ≥ ``t_avg``
+    (default: the last fifth).  Returns the measured and the reference velocities."""
+    if len(radii) != 2 or not (0 < radii[0] < radii[1]):
+        raise ValueError("cloud: two radii R1 < R2 are needed")
+    R_t = cfg.tube.radius
+    if radii[1] > 0.5 * R_t:
+        raise ValueError(f"cloud: the cloud radius {radii[1]} m must stay below half the tube radius {R_t} m")
+    a = cfg.bead.radius
+    mu = cfg.fluid.viscosity
+    g = cfg.gravity
+    F = (cfg.bead.density - cfg.fluid.density) * g * 4.0 / 3.0 * math.pi * a ** 3
+    Us = F / (6.0 * math.pi * mu * a)
+    sig = cfg.fluid.coupling.kernel_width
+    t_avg = 0.8 * cfg.time.duration if t_avg is None else float(t_avg)
+    unit = cloud_positions(n_beads, 4.0 * a / radii[0], seed)
+    Fv = np.array([0.0, -F, 0.0])
+    runs, ref = [], []
+    s2 = sig * math.sqrt(2.0)
+    dx_unit = unit[:, None, :] - unit[None, :, :]
+    off = ~np.eye(n_beads, dtype=bool)
+    for Rc in radii:
+        res = _cloud_run(cfg, unit, Rc, t_avg)
+        u = regularized_stokeslet(dx_unit[off] * Rc, Fv, mu, s2)
+        inter = float(np.sum(u[:, 1])) / n_beads          # (1/N) Σ_i Σ_{j≠i} G_s·F, the y component
+        res["U_over_Us"] = -res["v_y_m_s"] / Us
+        res["interaction_ref_over_Us"] = -inter / Us
+        res["nitsche_batchelor_over_Us"] = 1.0 + 1.2 * n_beads * a / Rc
+        ref.append(inter)
+        runs.append(res)
+    dU = -(runs[0]["v_y_m_s"] - runs[1]["v_y_m_s"]) / Us
+    dref = -(ref[0] - ref[1]) / Us
+    dnb = 1.2 * n_beads * a * (1.0 / radii[0] - 1.0 / radii[1])
+    self_term = a / (sig * math.sqrt(math.pi))
+    rest = [r["U_over_Us"] - 1.0 - r["interaction_ref_over_Us"] - self_term for r in runs]
+    return {
+        "case": "cloud", "n_beads": n_beads, "bead_radius_m": a, "tube_radius_m": R_t, "length_m": cfg.tube.length,
+        "viscosity_pa_s": mu, "kernel_width_m": sig, "U_stokes_m_s": Us,
+        "reynolds_cloud": Us * runs[0]["U_over_Us"] * radii[0] * cfg.fluid.density / mu,
+        "nr": cfg.fluid.grid.nr, "ntheta": cfg.fluid.grid.ntheta, "nz": cfg.fluid.grid.nz,
+        "runs": runs,
+        "delta_U_over_Us": dU, "delta_U_ref_over_Us": dref, "delta_U_nitsche_batchelor_over_Us": dnb,
+        "rel_error_vs_ref": (dU - dref) / dref, "rel_error_vs_nitsche_batchelor": (dU - dnb) / dnb,
+        "self_interaction_over_Us": self_term,
+        "wall_and_unsteady_over_Us": rest,
+        "wall_first_order_estimate_over_Us": -n_beads * a / R_t,
+        "wall_s": sum(r["wall_s"] for r in runs),
     }
