@@ -1,9 +1,11 @@
 """Seeded-mode runs side by side: the same scene with the water in rigid rotation and with the
 coupled Navier–Stokes water, on the same time window.
 
-    python scripts/compare_fluids.py RIGID.h5 COUPLED.h5 [--q-mode 1] [--t-max T] [--transient 0.3] -o DIR
+    python scripts/compare_fluids.py RIGID COUPLED [--q-mode 1] [--t-max T] [--transient 0.3] -o DIR
 
-Writes DIR/comparison.json (per run: the seeded mode's A(t), the fit of eq. (1) on
+RIGID and COUPLED are each a run's HDF5 output or the run's result JSON that ``dem-drum
+dispersion`` keeps (its ``analysis`` holds t and A(t) of the seeded mode; such a run contributes
+its A(t) and fit, without the wall gap and the water).  Writes DIR/comparison.json (per run: the seeded mode's A(t), the fit of eq. (1) on
 [transient, t_max] with dem_drum.dispersion.run_analysis, mean wall gap, and the coupled water's
 kinetic energy and rms u_z beside the wall) and DIR/comparison.png.
 """
@@ -30,13 +32,35 @@ def main(argv=None) -> int:
     ap.add_argument("--transient", type=float, default=0.3)
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
-    runs = {}
-    for name, path in (("rigid", a.rigid), ("navier_stokes", a.coupled)):
-        d = an.read_output(path, snapshots=False)
-        runs[name] = d
-    t_end = min(float(d["timeseries"]["t"][-1]) for d in runs.values())
+    runs, kept = {}, {}
+    paths = {"rigid": a.rigid, "navier_stokes": a.coupled}
+    for name, path in paths.items():
+        if path.endswith(".json"):
+            with open(path) as fh:
+                kept[name] = json.load(fh)
+            if "analysis" not in kept[name] or "t" not in kept[name]["analysis"]:
+                print(f"compare_fluids.py: error: {path}: no 'analysis' with t and A (a dispersion run's JSON)",
+                      file=sys.stderr)
+                return 2
+        else:
+            runs[name] = an.read_output(path, snapshots=False)
+    ends = [float(d["timeseries"]["t"][-1]) for d in runs.values()] + [float(k["analysis"]["t"][-1]) for k in kept.values()]
+    t_end = min(ends)
     t_max = t_end if a.t_max is None else min(a.t_max, t_end)
     out = {"t_max_s": t_max, "transient_s": a.transient, "runs": {}}
+    for name, k in kept.items():
+        t = np.asarray(k["analysis"]["t"], dtype=np.float64)
+        A = np.asarray(k["analysis"]["A"], dtype=np.float64)
+        keep = t <= t_max + 1e-9
+        t, A = t[keep], A[keep]
+        r = {"t": t.tolist(), "A": A.tolist(), "A_start": float(A[0]), "fit": None, "fit_error": None,
+             "source": os.path.basename(paths[name])}
+        sel = t >= a.transient - 1e-9
+        try:
+            r["fit"] = an.fit_growth_rate(t[sel], A[sel]).to_dict()
+        except ValueError as e:
+            r["fit_error"] = str(e)
+        out["runs"][name] = r
     for name, d in runs.items():
         ts = d["timeseries"]
         keep = np.asarray(ts["t"]) <= t_max + 1e-9
@@ -64,7 +88,8 @@ def main(argv=None) -> int:
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     for name, r in out["runs"].items():
         ax[0].plot(r["t"], r["A"], label=name)
-        ax[1].plot(r["t"], 1e6 * np.asarray(r["mean_wall_gap_m"]), label=name)
+        if "mean_wall_gap_m" in r:
+            ax[1].plot(r["t"], 1e6 * np.asarray(r["mean_wall_gap_m"]), label=name)
         if "water" in r:
             ax[2].plot(r["water"]["t"], 1e3 * np.asarray(r["water"]["wall_axial_velocity_rms"]), label="rms u_z beside the wall")
     ax[0].set(xlabel="t [s]", ylabel="seeded mode amplitude / mean", title=f"mode {a.q_mode}")

@@ -188,7 +188,8 @@ def regularized_stokeslet(dx: np.ndarray, force: np.ndarray, mu: float, s: float
         u = F/(8πμr)·{[(1 + s²/r²) erf(r/s√2) − √(2/π)(s/r)e^{−r²/2s²}] I
                        + [(1 − 3s²/r²) erf(r/s√2) + 3√(2/π)(s/r)e^{−r²/2s²}] r̂r̂}·F,
 
-    the Stokeslet F(I + r̂r̂)/(8πμr) for r ≫ s and F/(6πμ s√(π/2)) at r = 0."""
+    for r ≫ s the Stokeslet F(I + r̂r̂)/(8πμr) plus (s²/2)∇² of it, s²(I − 3r̂r̂)F/(8πμr³), and
+    F/(6πμ s√(π/2)) at r = 0."""
     from scipy.special import erf
 
     dx = np.asarray(dx, dtype=np.float64)
