@@ -4,9 +4,10 @@ comparisons of two checkouts on a shared machine: CPU time is steadier than wall
     PYTHONPATH=<checkout> NUMBA_NUM_THREADS=1 python scripts/cpu_per_particle_step.py CONFIG STEPS [--coupled]
 
 prints one JSON object: n, cpu_ns_per_pstep, wall_pstep_per_s (after 100 steps of warm-up).
-``--coupled``: the engine is handed a water velocity at each bead (random, 1 mm/s rms, fixed
-seed) and returns the drag impulses, as a coupled fluid's sub-steps do (the fluid solver itself
-is not run).
+``--coupled``: the engine is handed the water's velocity at each bead (here zero beyond the
+rigid rotation, so that the beads move exactly as without it and only the seam's own cost is
+measured) and returns the drag impulses, as a coupled fluid's sub-steps do (the fluid solver
+itself is not run).
 Run it alternately in the two checkouts (e.g. `git worktree add ../old <commit>`), several times.
 """
 
@@ -36,8 +37,7 @@ def main(argv=None) -> int:
     w = 2.0 * math.pi * cfg.rotation.frequency
     kw = {}
     if coupled:
-        kw = dict(fluid_velocity=1e-3 * np.random.default_rng(0).standard_normal((eng.n, 3)),
-                  drag_impulse=np.zeros((eng.n, 3)))
+        kw = dict(fluid_velocity=np.zeros((eng.n, 3)), drag_impulse=np.zeros((eng.n, 3)))
     eng.advance(np.full(100, w), np.full(100, w), **kw)
     ws = np.full(steps, w)
     c, t = time.process_time(), time.perf_counter()
