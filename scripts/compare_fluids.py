@@ -30,6 +30,8 @@ def main(argv=None) -> int:
     ap.add_argument("--q-mode", type=int, default=1)
     ap.add_argument("--t-max", type=float, default=None, help="end of the common window [s] (default: the shorter run)")
     ap.add_argument("--transient", type=float, default=0.3)
+    ap.add_argument("--own-windows", action="store_true",
+                    help="fit and draw each run over its whole length instead of the common window")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
     runs, kept = {}, {}
@@ -47,7 +49,9 @@ def main(argv=None) -> int:
     ends = [float(d["timeseries"]["t"][-1]) for d in runs.values()] + [float(k["analysis"]["t"][-1]) for k in kept.values()]
     t_end = min(ends)
     t_max = t_end if a.t_max is None else min(a.t_max, t_end)
-    out = {"t_max_s": t_max, "transient_s": a.transient, "runs": {}}
+    out = {"t_max_s": None if a.own_windows else t_max, "transient_s": a.transient, "runs": {}}
+    if a.own_windows:
+        t_max = math.inf
     for name, k in kept.items():
         t = np.asarray(k["analysis"]["t"], dtype=np.float64)
         A = np.asarray(k["analysis"]["A"], dtype=np.float64)
