@@ -45,22 +45,24 @@ def observe(x, rad, nbr, ncnt, P, FL):
 
 
 
+@nb.njit(inline="always", **_JIT)
+def _rows_by_slot(orig, src, dst):
+    """dst[i] = src[orig[i]] for every slot i."""
+    for i in range(orig.shape[0]):
+        o = orig[i]
+        dst[i, 0] = src[o, 0]
+        dst[i, 1] = src[o, 1]
+        dst[i, 2] = src[o, 2]
+
+
 @nb.njit(**_JIT)
 def seam_gather(orig, UF, JD, US, JS, FL):
     """The fluid seam's arrays in slot order: US[i] = UF[orig[i]] (when FL[F_UF]),
     JS[i] = JD[orig[i]] (when FL[F_JD]) — the kick loops' contiguous rows."""
     if FL[F_UF]:
-        for i in range(orig.shape[0]):
-            o = orig[i]
-            US[i, 0] = UF[o, 0]
-            US[i, 1] = UF[o, 1]
-            US[i, 2] = UF[o, 2]
+        _rows_by_slot(orig, UF, US)
     if FL[F_JD]:
-        for i in range(orig.shape[0]):
-            o = orig[i]
-            JS[i, 0] = JD[o, 0]
-            JS[i, 1] = JD[o, 1]
-            JS[i, 2] = JD[o, 2]
+        _rows_by_slot(orig, JD, JS)
 
 
 @nb.njit(**_JIT)
