@@ -245,7 +245,7 @@ def _cloud_run(cfg: Config, unit: np.ndarray, Rc: float, t_avg: float) -> dict:
     t0 = time.perf_counter()
     k = 0
     nsteps = int(round(cfg.time.duration / eng.dt))
-    vs, ts = [], []
+    vs = []
     while k < nsteps:
         m = min(fl.substeps, nsteps - k)
         fl.advance(eng, k, m)
@@ -253,7 +253,6 @@ def _cloud_run(cfg: Config, unit: np.ndarray, Rc: float, t_avg: float) -> dict:
         if k * eng.dt >= t_avg:
             st = eng.get_state()
             vs.append(float(np.mean(st["velocity"][:, 1])))
-            ts.append(k * eng.dt)
     xe = eng.get_state()["position"]
     return {"R_c_m": Rc, "v_y_m_s": float(np.mean(vs)), "v_y_first_m_s": vs[0], "v_y_last_m_s": vs[-1],
             "samples": len(vs), "drift_m": float(np.mean(xe[:, 1] - x[:, 1])), "wall_s": time.perf_counter() - t0,
