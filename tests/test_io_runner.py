@@ -348,3 +348,30 @@ def test_axial_profile():
     assert list(p) == [3, 1, 1, 1]  # 1.0 -> 0.0, 1.5 -> 0.5
     p = dio.axial_profile(z, 1.0, 4, periodic=False)
     assert list(p) == [2, 1, 0, 3]
+
+
+def test_run_jobs_extends_a_finished_run_exactly(tmp_path):
+    """A complete output asked for a longer time.duration is continued from its final
+    checkpoint (protocols.run_jobs, as `dem-drum dispersion --duration` uses it), and the
+    result equals one uninterrupted run; a shorter one is refused, not overwritten."""
+    import functools
+
+    from dem_drum import protocols as pr
+
+    run_fn = functools.partial(run, engine_factory=fake)
+    full = run(scene(duration=0.02), tmp_path / "full.h5", engine_factory=fake)
+    path = str(tmp_path / "job.h5")
+    short = pr.Job("job", scene(duration=0.01), path)
+    assert pr.run_jobs([short], run_fn, serial=True)[0].status == "done"
+    long = pr.Job("job", scene(duration=0.02), path)
+    assert pr.extendable(long) and not pr.extendable(short)
+    r = pr.run_jobs([long], run_fn, serial=True)[0]
+    assert r.status == "done"
+    d2, ck2 = _final(path)
+    assert d2["attrs"]["complete"] is True
+    _assert_same(*_final(full), d2, ck2)
+    assert pr.run_jobs([long], run_fn, serial=True)[0].status == "skipped"
+    before = pathlib.Path(path).read_bytes()
+    r = pr.run_jobs([short], run_fn, serial=True)[0]
+    assert r.status == "failed" and "no more simulated time" in r.error and "time.duration" in r.error
+    assert pathlib.Path(path).read_bytes() == before

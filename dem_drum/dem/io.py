@@ -200,6 +200,10 @@ class OutputWriter:
         elif mode == "append":
             self.f = _open_checked(self.path, "r+", SCHEMA, SCHEMA_VERSION)
             self.f.attrs["complete"] = False
+            if cfg is not None:  # a resume may change RESUME_MUTABLE keys (a longer duration): store what runs now
+                from ..config import dump_config
+
+                self.f.attrs["config_yaml"] = dump_config(cfg)
             if truncate_step is not None:
                 self.truncate_after(truncate_step)
         else:

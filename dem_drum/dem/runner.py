@@ -164,7 +164,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         fluid = make_fluid(cfg, schedule, dt)
         if fluid_state is not None:
             fluid.set_state(fluid_state)
-        writer = OutputWriter(out, mode="append", truncate_step=step0)
+        writer = OutputWriter(out, cfg, mode="append", truncate_step=step0)
         # rows that only existed because the previous run ended off-cadence
         n_out, n_snap = _steps(cfg.output.cadence, dt), _steps(cfg.output.snapshot_cadence, dt)
         if step0 % n_out:

@@ -40,7 +40,7 @@ from ..errors import DemDrumError, InputError
 # ones other modules of dem_drum use)
 from .cli_args import add_script_args, configure_script_logging  # noqa: F401
 from .jobs import (  # noqa: F401
-    _NOT_DEM, Job, JobResult, _execute, _flatten, _reusable, default_run_fn, is_complete, load_run_fn, mark_complete,
+    _NOT_DEM, Job, JobResult, _execute, _flatten, _reusable, default_run_fn, extendable, is_complete, load_run_fn, mark_complete,
     parameter_jobs, quench_jobs, require_dask, run_jobs, stored_config_differences)
 from .plots import _agg, plot_quench, plot_sweep  # noqa: F401
 from .quench import quench_run_analysis, quench_summary
@@ -63,6 +63,7 @@ __all__ = [
     "quench_jobs",
     "parameter_jobs",
     "is_complete",
+    "extendable",
     "mark_complete",
     "stored_config_differences",
     "run_jobs",

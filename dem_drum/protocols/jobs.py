@@ -157,12 +157,52 @@ def stored_config_differences(path, cfg: Config) -> Optional[list]:
 _NOT_DEM = ("single_particle.",)
 
 
+def _mutable(key: str) -> bool:
+    """A dotted key that a resume may change (:data:`dem_drum.dem.runner.RESUME_MUTABLE`)."""
+    from ..dem.runner import RESUME_MUTABLE
+
+    return any(key == m or key.startswith(m + ".") for m in RESUME_MUTABLE)
+
+
+def extendable(job: "Job") -> bool:
+    """A complete output that the job continues rather than repeats: its stored config differs
+    from the job's only in keys a resume may change (a longer ``time.duration``, the output
+    cadences), the job asks for more simulated time than is stored, and the final checkpoint is
+    there.  The runner then resumes from that checkpoint and appends, exactly as an
+    uninterrupted longer run would have written."""
+    diff = stored_config_differences(job.out_path, job.cfg)
+    if not diff or not all(_mutable(k) for k in diff):
+        return False
+    try:
+        from ..dem.io import checkpoint_path
+
+        if not os.path.exists(checkpoint_path(job.out_path)):
+            return False
+        import h5py
+        import yaml
+
+        from ..config import config_from_dict
+
+        with h5py.File(os.fspath(job.out_path), "r") as fh:
+            old = config_from_dict(yaml.safe_load(an._decode(fh.attrs.get("config_yaml"))))
+    except Exception:  # noqa: BLE001 - unreadable: not extendable, reported as differing
+        return False
+    return job.cfg.time.duration > old.time.duration
+
+
 def _reusable(job: "Job", overwrite: bool) -> Optional[str]:
     """For a complete output: None if it can be reused (same config), else the reason it
     cannot (raises nothing); with ``overwrite`` a differing output is simply rerun."""
     diff = stored_config_differences(job.out_path, job.cfg)
     if diff == []:
         return None
+    if diff and all(_mutable(k) for k in diff):
+        from ..dem.io import checkpoint_path
+
+        why = ("has no checkpoint to extend it from" if not os.path.exists(checkpoint_path(job.out_path))
+               else "asks for no more simulated time than it holds")
+        return (f"{job.out_path} exists from another run (differs in: {', '.join(diff)}) and {why}; "
+                "give --overwrite or another -o")
     shown = "unreadable stored config" if diff is None else "differs in: " + ", ".join(diff[:5]) + (
         " …" if len(diff) > 5 else "")
     return f"{job.out_path} exists from another run ({shown}); give --overwrite or another -o"
@@ -230,12 +270,16 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
     Dask.  A job whose run raises (or whose worker dies: on a LocalCluster it is not retried)
     is reported ``failed`` with a one-line reason; the others go on.  ``on_result`` is called with each JobResult as it
     arrives.  An incomplete earlier output is resumed when its checkpoint exists, otherwise
-    overwritten.
+    overwritten; a complete one that the job only lengthens (:func:`extendable`: a longer
+    ``time.duration``) is resumed from its final checkpoint and extended.
     """
     results: dict = {}
     todo = []
     for j in jobs:
-        if is_complete(j.out_path):
+        if is_complete(j.out_path) and not overwrite and extendable(j):
+            log.info("%s: complete; extending it to t = %g s from its checkpoint", j.name, j.cfg.time.duration)
+            todo.append(j)
+        elif is_complete(j.out_path):
             why = _reusable(j, overwrite)
             if why is None:
                 r = JobResult(j.name, j.out_path, "skipped", None, 0.0, dict(j.meta))
