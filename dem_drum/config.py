@@ -199,13 +199,21 @@ class FluidCoupling:
     and passes its impulse to the wall, the water gets the Stokes drag against its own velocity;
     dem_drum.fluid.coupled) or ``fluid`` (the seed's law against the water's velocity, all of it
     to the water: a monolayer sliding on the wall then drags the near-wall water with the film's
-    resistance)."""
+    resistance).
+    ``hindered_settling``: ``richardson_zaki`` multiplies the Stokes part of each bead's drag by
+    χ = (1 − φ)^{−n}, φ the beads' local volume fraction smoothed by the transfer kernel (capped
+    at 0.6), so that a homogeneous suspension settles at Richardson & Zaki's U_t(1 − φ)^n
+    (dem_drum.fluid.hindered); ``none`` (default) leaves the single-bead drag.  ``hindered_exponent``:
+    n (null: Garside & Al-Dibouni's n(Re_t) at the single bead's terminal Reynolds number with
+    the run's drag law, ≈ 3.7 for the seed's beads in Stokes drag)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
     substeps: Union[int, str] = "auto"
     self_correction: str = "none"
     wall_lubrication: str = "wall"
+    hindered_settling: str = "none"
+    hindered_exponent: Optional[float] = None
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
@@ -220,6 +228,12 @@ class FluidCoupling:
                  f"must be 'stokes' or 'none', got {self.self_correction!r}")
         _require(self.wall_lubrication in ("wall", "fluid"), f"{p}.wall_lubrication",
                  f"must be 'wall' or 'fluid', got {self.wall_lubrication!r}")
+        _require(self.hindered_settling in ("none", "richardson_zaki"), f"{p}.hindered_settling",
+                 f"must be 'none' or 'richardson_zaki', got {self.hindered_settling!r}")
+        if self.hindered_exponent is not None:
+            _require(isinstance(self.hindered_exponent, (int, float)) and math.isfinite(self.hindered_exponent)
+                     and 0 < self.hindered_exponent <= 10, f"{p}.hindered_exponent",
+                     f"must be a number in (0, 10] or null, got {self.hindered_exponent!r}")
 
 
 @dataclass(frozen=True)

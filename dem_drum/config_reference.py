@@ -100,6 +100,12 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.coupling.self_correction": ("", "`stokes`: remove from the velocity a bead sees the steady-Stokes "
                                            "disturbance of its own smeared force, F/(6πη σ_e √π) (for steady settling "
                                            "in the bulk); `none` (default): keep it (docs/fluid.md §9)."),
+    "fluid.coupling.hindered_settling": ("", "`richardson_zaki`: the Stokes part of each bead's drag times "
+                                             "(1 − φ)^−n, φ the kernel-smoothed volume fraction at the bead (capped "
+                                             "at 0.6), so that a homogeneous suspension settles at U_t(1 − φ)^n; "
+                                             "`none` (default): the single-bead drag (docs/fluid.md §10)."),
+    "fluid.coupling.hindered_exponent": ("", "Richardson–Zaki's n; null: Garside & Al-Dibouni's n(Re_t) at the "
+                                             "single bead's terminal Reynolds number with the run's drag law."),
     # single particle
     "single_particle.f_min": ("Hz", "Lowest frequency of the d_max(f) scan that brackets f_c."),
     "single_particle.f_max": ("Hz", "Highest frequency of the scan."),

@@ -172,21 +172,25 @@ def test_coupled_axial_momentum_balance_with_the_navier_stokes_fluid():
         assert fl.flow.max_divergence() < 1e-8
 
 
-def test_coupled_run_resumes_exactly(tmp_path):
+@pytest.mark.parametrize("hindered", ["none", "richardson_zaki"])
+def test_coupled_run_resumes_exactly(tmp_path, hindered):
     """dem-drum's run loop with the coupled fluid: a run stopped at a checkpoint that falls inside a
-    fluid step and resumed ends bit-identical to the uninterrupted run (beads and water)."""
+    fluid step and resumed ends bit-identical to the uninterrupted run (beads and water), with and
+    without the hindered-settling correction (its χ of the fluid step is part of the state)."""
     from dem_drum.dem.io import read_checkpoint
     from dem_drum.dem.runner import run
 
     over = {"tube.periodic": True, "tube.length": 0.003, "rotation.frequency": 3.0, "initial.kind": "bed",
             "initial.n_beads": 150, "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 12,
             "fluid.grid.nz": 6, "fluid.coupling.substeps": 30, "output.cadence": 0.001,
-            "output.snapshot_cadence": 0.004, "output.checkpoint_cadence": 0.0035, "time.duration": 0.006}
+            "output.snapshot_cadence": 0.004, "output.checkpoint_cadence": 0.0035, "time.duration": 0.006,
+            "fluid.coupling.hindered_settling": hindered}
     cfg = load_config(None, over)
     a = run(cfg, tmp_path / "a.h5")
     run(cfg.replace(**{"time.duration": 0.0035}), tmp_path / "b.h5")
     ck = read_checkpoint(tmp_path / "b.ckpt.h5")
     assert ck["step"] % 30 != 0 and "fluid" in ck["state"]         # inside a fluid step
+    assert ("hindrance" in ck["state"]["fluid"]) == (hindered != "none")
     b = run(cfg, tmp_path / "b.h5", resume=True)
     ca, cb = read_checkpoint(tmp_path / "a.ckpt.h5"), read_checkpoint(b.with_name("b.ckpt.h5"))
     assert ca["step"] == cb["step"]

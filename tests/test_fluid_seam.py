@@ -53,18 +53,21 @@ def test_zero_flow_arrays_give_the_bits_of_rigid_rotation(crows):
 
 
 @needs_c
-def test_coupled_kicks_c_and_numba_agree_to_the_bit():
-    """A flow field at the beads and the drag impulses, through 600 steps with rebuilds and
-    re-sorts (the arrays are indexed by bead id, so a re-sort must not scramble them)."""
+@pytest.mark.parametrize("resist", [False, True])
+def test_coupled_kicks_c_and_numba_agree_to_the_bit(resist):
+    """A flow field at the beads and the drag impulses [and an extra resistance per bead],
+    through 600 steps with rebuilds and re-sorts (the arrays are indexed by bead id, so a re-sort
+    must not scramble them)."""
     out = []
     for crows in (1, 0):
         eng = _bed(**{"neighbor.sort_every": 1})
         eng._FL[K.F_CROWS] = crows
         u = _random_flow(eng.n)
         jd = np.zeros((eng.n, 3))
+        b = np.random.default_rng(5).uniform(0.0, 3.0, eng.n) if resist else None
         w = np.full(300, 4.0 * math.pi)
-        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd)
-        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd)
+        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd, drag_resistance=b)
+        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd, drag_resistance=b)
         assert eng.vlist.sorts > 1
         out.append((eng.get_state(), jd))
     for k, v in out[0][0].items():
@@ -109,10 +112,12 @@ def test_drag_impulses_close_the_momentum_balance(sn):
     assert np.hypot(st["position"][:, 0], st["position"][:, 1]).max() < cfg.tube.radius - 5 * r
 
 
-@pytest.mark.parametrize("u", [(0.01, -0.02, 0.03), (-0.05, 0.0, 0.002)])
-def test_one_bead_follows_a_uniform_flow_exactly(u):
+@pytest.mark.parametrize("u,beta", [((0.01, -0.02, 0.03), None), ((-0.05, 0.0, 0.002), None),
+                                    ((0.01, -0.02, 0.03), 2.5), ((-0.05, 0.0, 0.002), 0.37)])
+def test_one_bead_follows_a_uniform_flow_exactly(u, beta):
     """One bead on the axis, drag only (no gravity, no wall factor, no rotation): v(t) = U + (v0 −
-    U) e^{−6πηr t/m}, and the drag impulse is m (v(t) − v0)."""
+    U) e^{−c t/m}, c = 6πηr(1 + β) with the extra resistance β (none: 0), and the drag impulse is
+    m (v(t) − v0)."""
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "forces.gravity": False,
                              "forces.brenner": False, "forces.centrifugal_buoyancy": False, "rotation.frequency": 0.0})
     r = cfg.bead.radius
@@ -123,10 +128,11 @@ def test_one_bead_follows_a_uniform_flow_exactly(u):
     U = np.array([u])
     jd = np.zeros((1, 3))
     n = 500
-    eng.advance(np.zeros(n), np.zeros(n), fluid_velocity=U, drag_impulse=jd)
+    eng.advance(np.zeros(n), np.zeros(n), fluid_velocity=U, drag_impulse=jd,
+                drag_resistance=None if beta is None else np.array([beta]))
     m = cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
     t = n * eng.dt
-    v_exact = U + (v0 - U) * math.exp(-6.0 * math.pi * cfg.fluid.viscosity * r * t / m)
+    v_exact = U + (v0 - U) * math.exp(-6.0 * math.pi * cfg.fluid.viscosity * r * (1.0 + (beta or 0.0)) * t / m)
     v = eng.get_state()["velocity"]
     assert np.allclose(v, v_exact, rtol=0, atol=1e-12)
     assert np.allclose(jd, m * (v_exact - v0), rtol=1e-9, atol=0)
@@ -144,6 +150,25 @@ def test_seam_arrays_are_checked():
         eng.advance(w, w, fluid_velocity=np.full((eng.n, 3), np.nan))
     with pytest.raises(DemDrumError, match="drag_impulse must be"):
         eng.advance(w, w, drag_impulse=np.zeros((eng.n, 3), np.float32))
+    with pytest.raises(DemDrumError, match="drag_resistance has shape"):
+        eng.advance(w, w, drag_resistance=np.zeros((eng.n, 1)))
+    with pytest.raises(DemDrumError, match="drag_resistance must be finite and >= 0"):
+        eng.advance(w, w, drag_resistance=np.full(eng.n, -0.1))
+
+
+@pytest.mark.parametrize("brenner", [True, False])
+def test_zero_resistance_gives_the_bits_of_none(brenner):
+    """β = 0 handed through the seam changes nothing (c = 6πηr(λ + 0)), with and without
+    Brenner's factor, through rebuilds and re-sorts."""
+    states = []
+    for b in (None, 0.0):
+        eng = _bed(**{"neighbor.sort_every": 1, "forces.brenner": brenner})
+        w = np.full(300, 4.0 * math.pi)
+        u = _random_flow(eng.n)
+        eng.advance(w, w, fluid_velocity=u, drag_resistance=None if b is None else np.zeros(eng.n))
+        states.append(eng.get_state())
+    for k, v in states[0].items():
+        assert np.array_equal(np.asarray(v), np.asarray(states[1][k])), k
 
 
 def test_taichi_and_numba_kicks_agree_with_a_flow_field():
@@ -165,6 +190,8 @@ def test_taichi_and_numba_kicks_agree_with_a_flow_field():
         jd = np.zeros((eng.n, 3))
         w = np.full(200, 4.0 * math.pi)
         eng.advance(w, w, fluid_velocity=u, drag_impulse=jd)
+        b = np.random.default_rng(8).uniform(0.0, 2.0, eng.n)      # and with an extra resistance
+        eng.advance(w, w, fluid_velocity=u, drag_impulse=jd, drag_resistance=b)
         out.append((eng.get_state()["velocity"], jd))
     (v1, j1), (v2, j2) = out
     assert np.allclose(v2, v1, rtol=0, atol=1e-11 * np.abs(v1).max())
@@ -176,3 +203,34 @@ def test_taichi_and_numba_kicks_agree_with_a_flow_field():
     rig.set_state(st)
     with pytest.raises(ConfigError, match="fluid.model"):
         rig.advance(w[:2], w[:2], fluid_velocity=np.zeros((rig.n, 3)))
+
+
+@pytest.mark.parametrize("crows", [1, 0])
+def test_each_bead_keeps_its_resistance_through_re_sorts(crows):
+    """Beads far apart carried along the axis by a uniform flow, each with its own extra
+    resistance β_i, no wall factor (so the drag factors are not recomputed at every step): every
+    re-sort moves the beads to other slots, and each bead still follows its own exact solution
+    v = U + (v0 − U) e^{−6πηr(1 + β_i)t/m}."""
+    if crows and load_rows() != "c":
+        pytest.skip("no C compiler")
+    cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "forces.gravity": False,
+                             "forces.brenner": False, "forces.centrifugal_buoyancy": False, "rotation.frequency": 0.0,
+                             "neighbor.sort_every": 1})
+    r = cfg.bead.radius
+    g = np.random.default_rng(4)
+    xy = np.array([(i, j) for i in range(-3, 4) for j in range(-3, 4)], float) * 1.2e-3
+    n = len(xy)
+    x = np.column_stack([xy, g.uniform(0.0, 0.004, n)])
+    eng = NumbaEngine(cfg, n)
+    eng._FL[K.F_CROWS] = crows
+    v0 = g.normal(scale=0.01, size=(n, 3))
+    eng.set_state(dict(position=x, velocity=v0, angular_velocity=np.zeros((n, 3)), radius=np.full(n, r)))
+    U = np.tile([0.0, 0.0, 0.08], (n, 1))
+    beta = g.uniform(0.0, 4.0, n)
+    steps = 800
+    eng.advance(np.zeros(steps), np.zeros(steps), fluid_velocity=U, drag_resistance=beta)
+    assert eng.vlist.sorts > 1
+    m = cfg.bead.density * 4.0 / 3.0 * math.pi * r ** 3
+    c = 6.0 * math.pi * cfg.fluid.viscosity * r * (1.0 + beta)
+    v_exact = U + (v0 - U) * np.exp(-c * steps * eng.dt / m)[:, None]
+    assert np.allclose(eng.get_state()["velocity"], v_exact, rtol=0, atol=1e-12)

@@ -18,7 +18,12 @@ The fluid enters through one narrow seam, the arguments of :meth:`DemEngine.adva
   kicks applied (Brenner's factor, Schiller–Naumann included), computed per half kick h as
   m*(v(h) − v(0)) − F h with F the non-drag force and m* the inertia (bead mass + added mass),
   which is the exact solution's drag integral.  A two-way coupling hands the negated impulse to
-  the fluid, so momentum is exchanged exactly (to round-off).
+  the fluid, so momentum is exchanged exactly (to round-off);
+* ``drag_resistance`` — optional (N,) array β ≥ 0, original bead order: an extra resistance of
+  each bead in units of its Stokes drag, held over the call: the drag coefficient becomes
+  c = 6πηr(λ(x) + β) (λ Brenner's factor, recomputed at every step; Schiller–Naumann's factor,
+  when on, multiplies the whole).  A coupled fluid's hindered-settling correction hands it
+  (:mod:`dem_drum.fluid.coupled`); ``None``: β = 0, and no array is read.
 
 Rigid rotation with the tube (or relaxing towards it) is :class:`dem_drum.fluid.rigid.RigidRotation`:
 it supplies ``omega_fluid`` and leaves both arrays ``None``.
@@ -65,7 +70,7 @@ class DemEngine(Protocol):
         """The full state (:data:`STATE_KEYS` and the engine's own keys) as numpy arrays."""
 
     def advance(self, omega_wall, omega_fluid, fluid_velocity: Optional[np.ndarray] = None,
-                drag_impulse: Optional[np.ndarray] = None) -> None:
+                drag_impulse: Optional[np.ndarray] = None, drag_resistance: Optional[np.ndarray] = None) -> None:
         """len(omega_wall) steps of ``dt``: ``omega_wall[s]``, ``omega_fluid[s]`` [rad/s] during
         step s; the fluid seam as in the module docstring."""
 
@@ -86,10 +91,11 @@ class DemEngine(Protocol):
         """Release the engine's memory."""
 
 
-def checked_exchange(n: int, fluid_velocity, drag_impulse):
-    """The fluid seam's arrays of ``advance`` (module docstring) as C-contiguous float64 (N, 3)
-    arrays or None; a one-line DemDrumError for a wrong shape, dtype or a non-finite velocity.
-    ``drag_impulse`` must be the caller's own float64 array (it is written in place)."""
+def checked_exchange(n: int, fluid_velocity, drag_impulse, drag_resistance=None):
+    """The fluid seam's arrays of ``advance`` (module docstring) as C-contiguous float64 arrays
+    ((N, 3), (N, 3), (N,)) or None; a one-line DemDrumError for a wrong shape, dtype, a
+    non-finite velocity or a resistance that is negative or not finite.  ``drag_impulse`` must
+    be the caller's own float64 array (it is written in place).  Returns (u, j, β)."""
     u = None
     if fluid_velocity is not None:
         u = np.ascontiguousarray(fluid_velocity, dtype=np.float64)
@@ -102,7 +108,14 @@ def checked_exchange(n: int, fluid_velocity, drag_impulse):
         j = drag_impulse
         if not (isinstance(j, np.ndarray) and j.dtype == np.float64 and j.shape == (n, 3) and j.flags.c_contiguous):
             raise DemDrumError(f"advance: drag_impulse must be a C-contiguous float64 array of shape {(n, 3)}")
-    return u, j
+    if drag_resistance is None:
+        return u, j, None
+    b = np.ascontiguousarray(drag_resistance, dtype=np.float64)
+    if b.shape != (n,):
+        raise DemDrumError(f"advance: drag_resistance has shape {b.shape}, expected {(n,)}")
+    if not np.all(np.isfinite(b) & (b >= 0.0)):
+        raise DemDrumError("advance: drag_resistance must be finite and >= 0")
+    return u, j, b
 
 
 def checked_state(state: dict, n: int):

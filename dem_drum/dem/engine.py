@@ -117,7 +117,8 @@ class Engine:
         if self.coupled:
             self.ufluid = ti.Vector.field(3, real)
             self.jdrag = ti.Vector.field(3, ti.f64)
-            fb.dense(ti.i, n).place(self.ufluid, self.jdrag)
+            self.bresist = ti.field(real)     # the extra drag resistance β per bead (0: none)
+            fb.dense(ti.i, n).place(self.ufluid, self.jdrag, self.bresist)
         self._tree = fb.finalize()
 
     def _setup_neighbors(self, radius: np.ndarray):
@@ -302,7 +303,7 @@ class Engine:
             raise DemDrumError("the engine has no state yet: call set_state first")
 
     # ------------------------------------------------------------------ stepping
-    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> None:
+    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None, drag_resistance=None) -> None:
         """Advance len(omega_wall) steps of ``self.dt``; ``omega_wall[s]``, ``omega_fluid[s]``
         [rad/s] are the tube's and the fluid's angular velocities during step s.
 
@@ -327,26 +328,31 @@ class Engine:
         (ω_f[s] − ω_f[s−1])/dt.  No host–device copies of bead data happen inside the loop;
         per step the host reads one integer (the rebuild flag).
 
-        The fluid seam (``fluid_velocity``, ``drag_impulse``: :mod:`dem_drum.dem.api`) is
-        compiled only when ``fluid.model`` is not ``rigid``; the two arrays are copied to and from
-        the device once per call."""
+        The fluid seam (``fluid_velocity``, ``drag_impulse``, ``drag_resistance``:
+        :mod:`dem_drum.dem.api`) is compiled only when ``fluid.model`` is not ``rigid``; the
+        arrays are copied to and from the device once per call."""
         import taichi as ti  # noqa: F401
 
         self._need_state()
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
-        u, j = checked_exchange(self.n, fluid_velocity, drag_impulse)
-        if not self.coupled and (u is not None or j is not None):
+        u, j, b = checked_exchange(self.n, fluid_velocity, drag_impulse, drag_resistance)
+        if not self.coupled and (u is not None or j is not None or b is not None):
             from ..config import ConfigError
 
             raise ConfigError("fluid.model", "the Taichi engine compiles the fluid seam only for a fluid that is "
-                                             "not rigid: fluid_velocity/drag_impulse need fluid.model other than rigid")
+                                             "not rigid: fluid_velocity/drag_impulse/drag_resistance need fluid.model other "
+                                             "than rigid")
         self._ensure_kernels()
         if self.coupled:
             ua = np.zeros((self.n, 3)) if u is None else u
             self.ufluid.from_numpy(ua.astype(np.float32 if self.cfg.precision == "f32" else np.float64))
             self.jdrag.fill(0.0)
+            if b is None:
+                self.bresist.fill(0.0)
+            else:
+                self.bresist.from_numpy(b.astype(np.float32 if self.cfg.precision == "f32" else np.float64))
         dt = self.dt
         h2 = 0.5 * dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid

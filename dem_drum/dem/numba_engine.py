@@ -192,6 +192,7 @@ class NumbaEngine:
         self._P, self._FL = self._parameters()
         self._UF0 = np.zeros((1, 3))    # the fluid seam's arrays when no coupled fluid is given
         self._JD0 = np.zeros((1, 3))
+        self._BR0 = np.zeros(1)
         self.vlist = _ListInfo(self) if self.pair_contacts else None
         if _compile:
             compile_kernels()
@@ -455,27 +456,28 @@ class NumbaEngine:
             raise DemDrumError("the engine has no state yet: call set_state first")
 
     # ------------------------------------------------------------------ stepping
-    def _exchange(self, fluid_velocity, drag_impulse):
+    def _exchange(self, fluid_velocity, drag_impulse, drag_resistance=None):
         """The fluid seam's arrays for the kernels (:mod:`dem_drum.dem.api`), and its flags set."""
-        u, j = checked_exchange(self.n, fluid_velocity, drag_impulse)
+        u, j, b = checked_exchange(self.n, fluid_velocity, drag_impulse, drag_resistance)
         self._FL[K.F_UF] = u is not None
         self._FL[K.F_JD] = j is not None
-        return (self._UF0 if u is None else u), (self._JD0 if j is None else j)
+        self._FL[K.F_BR] = b is not None
+        return (self._UF0 if u is None else u), (self._JD0 if j is None else j), (self._BR0 if b is None else b)
 
-    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> None:
+    def advance(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None, drag_resistance=None) -> None:
         """Advance len(omega_wall) steps of ``self.dt`` (the order of one step:
         :meth:`dem_drum.dem.engine.Engine.advance`; the fluid seam: :mod:`dem_drum.dem.api`)."""
         self._need_state()
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             return
-        UF, JD = self._exchange(fluid_velocity, drag_impulse)
+        UF, JD, BR = self._exchange(fluid_velocity, drag_impulse, drag_resistance)
         try:
-            self._advance(ow, of, UF, JD)
+            self._advance(ow, of, UF, JD, BR)
         finally:
-            self._FL[K.F_UF] = self._FL[K.F_JD] = 0
+            self._FL[K.F_UF] = self._FL[K.F_JD] = self._FL[K.F_BR] = 0
 
-    def _advance(self, ow, of, UF, JD) -> None:
+    def _advance(self, ow, of, UF, JD, BR) -> None:
         dt = self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         alpha = np.diff(np.concatenate(([prev], of))) / dt
@@ -483,7 +485,7 @@ class NumbaEngine:
         while True:
             status, s, ostart, opart, oxi = K.run_steps(
                 start, phase, ow, of, alpha, dt, self._FA, self._IS, self._bounds, *self._arrays(),
-                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL, UF, JD)
+                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL, UF, JD, BR)
             if status == K.OK:
                 break
             if status == K.NEED_GROW:
@@ -495,7 +497,8 @@ class NumbaEngine:
         self.last_omega_fluid = float(of[-1])
         self.check_finite()
 
-    def advance_profiled(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None) -> dict:
+    def advance_profiled(self, omega_wall, omega_fluid, fluid_velocity=None, drag_impulse=None,
+                         drag_resistance=None) -> dict:
         """:meth:`advance` step by step from Python, timing each phase: the same kernels in
         the same order (bit-identical results, tested), plus a few µs of Python per call.
         Returns seconds per phase: ``kick_drift`` (kicks, drag, body forces, drift, skin test),
@@ -505,13 +508,13 @@ class NumbaEngine:
         ow, of = checked_omegas(omega_wall, omega_fluid)
         if ow.size == 0:
             raise DemDrumError("advance_profiled: no steps")
-        UF, JD = self._exchange(fluid_velocity, drag_impulse)
+        UF, JD, BR = self._exchange(fluid_velocity, drag_impulse, drag_resistance)
         try:
-            return self._advance_profiled(ow, of, UF, JD)
+            return self._advance_profiled(ow, of, UF, JD, BR)
         finally:
-            self._FL[K.F_UF] = self._FL[K.F_JD] = 0
+            self._FL[K.F_UF] = self._FL[K.F_JD] = self._FL[K.F_BR] = 0
 
-    def _advance_profiled(self, ow, of, UF, JD) -> dict:
+    def _advance_profiled(self, ow, of, UF, JD, BR) -> dict:
         import time
 
         dt, h2 = self.dt, 0.5 * self.dt
@@ -523,15 +526,18 @@ class NumbaEngine:
         IS, FA = self._IS, self._FA
         DR = np.empty((2, self.n))
         US, JS = K.seam_scratch(self.n, UF, JD, self._FL)     # the seam's rows in slot order
-        K.seam_gather(self.orig, UF, JD, US, JS, self._FL)
+        BS = K.seam_scratch_resistance(self.n, BR, self._FL)
+        K.seam_gather(self.orig, UF, JD, US, JS, self._FL, BR, BS)
+        fresh = True
         for s in range(ow.size):
             t0 = clock()
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             two = s > 0
-            m1, m2 = K.kick_drift(two, s == 0, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
+            m1, m2 = K.kick_drift(two, fresh, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
-                                  of[s], al[s], cth, sth, self._P, self._FL, DR, US, JS)
+                                  of[s], al[s], cth, sth, self._P, self._FL, DR, US, JS, BS)
+            fresh = False
             t1 = clock()
             t["kick_drift"] += t1 - t0
             if self.debug:
@@ -549,7 +555,8 @@ class NumbaEngine:
                         K.seam_scatter(self.orig, JD, JS, self._FL)
                     self._rebuild(sort=sort)
                     if sort:
-                        K.seam_gather(self.orig, UF, JD, US, JS, self._FL)
+                        K.seam_gather(self.orig, UF, JD, US, JS, self._FL, BR, BS)
+                        fresh = True         # the drag factors are per slot, and the beads moved
             t2 = clock()
             t["neighbour_rebuild"] += t2 - t1
             K.forces_all(self._bounds, int(IS[K.S_NCHUNK]), self.x, self.v, self.w, self.vp, self.wp, self.rad,
@@ -559,7 +566,7 @@ class NumbaEngine:
             IS[K.S_STEP] += 1
         t3 = clock()
         K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL,
-                     US, JS)
+                     US, JS, BS)
         K.seam_scatter(self.orig, JD, JS, self._FL)
         t["final_kick"] = clock() - t3
         self.last_omega_fluid = float(of[-1])

@@ -37,6 +37,7 @@ def kernel_constants(eng) -> SimpleNamespace:
     COUPLED = eng.coupled
     ufluid = eng.ufluid if COUPLED else None
     jdrag = eng.jdrag if COUPLED else None
+    bresist = eng.bresist if COUPLED else None
     DEBUG = eng.debug
     R = fm.tube_radius
     DELTA = fm.roughness
@@ -279,12 +280,12 @@ def motion_functions(cst, contact):
 
     from . import terms
 
-    (AM, BRENNER, CB, CM, COUPLED, DEBUG, DELTA, DRAG,
+    (AM, BRENNER, CB, CM, COUPLED, DEBUG, DELTA, DRAG, bresist,
      ETA, G, GRAV, L, PAIRS, PERIODIC, PRED, R,
      RHO_F, RHO_P, SN, TOL, angv, bad_bead, brenner_factor_ti, force,
      half_skin2, jdrag, orig, pos, rad, real, rebuild_flag, torque,
      ufluid, vel, vpred, wpred, xref) = (
-        cst.AM, cst.BRENNER, cst.CB, cst.CM, cst.COUPLED, cst.DEBUG, cst.DELTA, cst.DRAG,
+        cst.AM, cst.BRENNER, cst.CB, cst.CM, cst.COUPLED, cst.DEBUG, cst.DELTA, cst.DRAG, cst.bresist,
         cst.ETA, cst.G, cst.GRAV, cst.L, cst.PAIRS, cst.PERIODIC, cst.PRED, cst.R,
         cst.RHO_F, cst.RHO_P, cst.SN, cst.TOL, cst.angv, cst.bad_bead, cst.brenner_factor_ti, cst.force,
         cst.half_skin2, cst.jdrag, cst.orig, cst.pos, cst.rad, cst.real, cst.rebuild_flag, cst.torque,
@@ -293,8 +294,9 @@ def motion_functions(cst, contact):
 
     @ti.func
     def drag_setup(i, h2):
-        """Position-dependent part of the half kick: c = 6πηrλ(x) (seed eq. 5, λ Brenner's
-        factor) and ome = 1 − e^{−h2·c/m*}.  Both half kicks between two drifts are at the
+        """Position-dependent part of the half kick: c = 6πηr(λ(x) + β) (seed eq. 5, λ
+        Brenner's factor, β the seam's extra resistance of the bead when coupled, else 0) and
+        ome = 1 − e^{−h2·c/m*}.  Both half kicks between two drifts are at the
         same x, so the fused kernel evaluates this once per bead (the log/series of λ and
         the exponential are ~15 % of a monolayer step); every kernel uses this same
         function, so chunked and unchunked advancing stay bit-identical."""
@@ -309,6 +311,8 @@ def motion_functions(cst, contact):
             lam = 1.0 + r * 0.0
             if ti.static(BRENNER):
                 lam = brenner_factor_ti(terms.wall_gap(x, r, R, DELTA), r)
+            if ti.static(COUPLED):
+                lam += bresist[orig[i]]
             c = terms.stokes_drag_coefficient(r, ETA, lam)
             if ti.static(not SN):
                 ome = terms.one_minus_exp(h2 * c / minert)

@@ -41,6 +41,16 @@ with the self-correction on top the exchange diverges within a few steps.  The w
 is accumulated in :attr:`CoupledFluid.wall_impulse` (lab frame, as received by the beads) so that
 beads + water + walls balance.
 
+Hindered settling (``hindered_settling: richardson_zaki``, :mod:`.hindered`): at the start of
+each fluid step the beads' volume fraction is spread onto the grid with the kernel and
+interpolated back to the beads, φ_p = I[S[V_b]](x_p), and each bead's Stokes drag is multiplied
+by χ_p = (1 − φ_p)^{−n}: the engine gets the extra resistance β_p = χ_p − 1 (its drag
+coefficient c = c_s(λ + β)), held over the fluid step.  With the film split above the force is
+F = −c_s χ(v − v_f) − c_s(λ − 1)(v − v_w) = −c_s λ'(v − v_eff), λ' = λ + χ − 1,
+v_eff = v_w + s u, s = χ/λ', and the water receives J_f = s J + c_s χ (1 − s) u Δt_f (which is
+the formula above at χ = 1; that case keeps the χ-free arithmetic, so runs without the option
+are unchanged bit for bit).
+
 Self-interaction: the velocity I[u] at a bead contains the disturbance of the bead's own force,
 smeared by the kernel.  With ``self_correction: stokes`` (not the default: beside the wall and
 over short flights it over-corrects, docs/fluid.md §9) its steady-Stokes value is removed,
@@ -72,7 +82,7 @@ import numpy as np
 from .frames import rotation_matrix
 
 log = logging.getLogger(__name__)
-from .kernel import TransferGrid, interpolate, spread, spread_scalar
+from .kernel import TransferGrid, interpolate, interpolate_scalar, spread, spread_scalar
 
 __all__ = ["CoupledFluid"]
 
@@ -96,7 +106,8 @@ class CoupledFluid:
     model = "navier_stokes"
 
     def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
-                 self_mobility: float = 0.0, stokes_share=None, viscosity: float = 0.0):
+                 self_mobility: float = 0.0, stokes_share=None, viscosity: float = 0.0,
+                 hindered_exponent: Optional[float] = None):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -117,6 +128,11 @@ class CoupledFluid:
         self._share: Optional[np.ndarray] = None    # 1/λ of this fluid step
         self._water: Optional[np.ndarray] = None    # the water's u at the beads, this fluid step
         self._cs: Optional[np.ndarray] = None       # 6πηr per bead
+        #: Richardson–Zaki's n of the hindered-settling correction (None: no correction)
+        self.hindered_exponent = None if hindered_exponent is None else float(hindered_exponent)
+        self._chi: Optional[np.ndarray] = None      # the hindrance χ per bead, this fluid step
+        self._beta: Optional[np.ndarray] = None     # χ − 1: the engine's extra resistance
+        self._radius: Optional[np.ndarray] = None
         #: the impulse the beads received from the wall through the lubrication films [N s], lab
         #: frame (the wall received its negative)
         self.wall_impulse = np.zeros(3)
@@ -178,9 +194,14 @@ class CoupledFluid:
                     # the bead's own disturbance: its force on the water was −J/Δt_f
                     u += self.self_mobility * self._Jprev / self._dtf_prev
                 self._water = u
+                if self.hindered_exponent is not None:
+                    self._chi = self.hindrance(eng, x, k * dt)
+                    self._beta = self._chi - 1.0
                 if self.stokes_share is not None:
                     self._share = self.stokes_share(x)
-                    self._u = u * self._share[:, None]        # v_eff − v_w = u/λ
+                    if self._chi is not None:                 # s = χ/(λ + χ − 1), λ = 1/share
+                        self._share = self._chi / (1.0 / self._share + self._beta)
+                    self._u = u * self._share[:, None]        # v_eff − v_w = s u (s = 1/λ at χ = 1)
                 else:
                     self._u = u
                 if k == self._k0 or self._J is None:
@@ -189,7 +210,10 @@ class CoupledFluid:
             kb = self._k0 + N                # the end of this fluid step
             m = min(end, kb) - k
             ww, wf = self.step_arrays(k, m, dt)
-            eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J)
+            if self._beta is None:
+                eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J)
+            else:
+                eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J, drag_resistance=self._beta)
             k += m
             if k == kb:
                 t0 = time.perf_counter()
@@ -201,7 +225,10 @@ class CoupledFluid:
                     if self._cs is None:
                         self._cs = 6.0 * np.pi * self.viscosity * np.asarray(eng.get_state()["radius"], dtype=np.float64)
                     s_ = self._share[:, None]
-                    Jf = self._J * s_ + (self._cs[:, None] * (1.0 - s_) * dtf) * self._water
+                    if self._chi is None:
+                        Jf = self._J * s_ + (self._cs[:, None] * (1.0 - s_) * dtf) * self._water
+                    else:
+                        Jf = self._J * s_ + ((self._cs * self._chi)[:, None] * (1.0 - s_) * dtf) * self._water
                     self.wall_impulse += (self._J - Jf).sum(axis=0)
                 f = self.forcing(x, Jf, tm, dtf, t_pos=k * dt)      # x: the positions at the step's end
                 om = float(self.schedule.omega(tm))
@@ -242,6 +269,23 @@ class CoupledFluid:
                     wall_axial_velocity_rms=float(np.sqrt(np.mean(u[2, j] ** 2))),
                     axial_momentum=float(self.flow.momentum()[2]))
 
+    def hindrance(self, eng, x_lab, t: float) -> np.ndarray:
+        """χ_p = (1 − φ_p)^{−n} per bead (:mod:`.hindered`), φ_p the kernel-smoothed volume
+        fraction at the bead (:meth:`bead_volume_fraction`) at time t."""
+        from .hindered import hindrance
+
+        if self._radius is None:
+            self._radius = np.asarray(eng.get_state()["radius"], dtype=np.float64)
+        return hindrance(self.bead_volume_fraction(x_lab, self._radius, t), self.hindered_exponent)
+
+    def bead_volume_fraction(self, x_lab, radius, t: float) -> np.ndarray:
+        """φ at each bead (N,): the beads' volume fraction spread onto the grid with the coupling
+        kernel and interpolated back with it (the bead's own volume included)."""
+        phi = float(self.schedule.angle(t))
+        xt = _points_to_tube(x_lab, phi)
+        vol = 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=np.float64) ** 3
+        return interpolate_scalar(self.grid, xt, spread_scalar(self.grid, xt, vol))
+
     def volume_fraction(self, x_lab, radius, t: float) -> np.ndarray:
         """The beads' volume fraction on the flow's grid (nr, ntheta, nz), spread with the coupling
         kernel (zero on the wall node)."""
@@ -263,6 +307,8 @@ class CoupledFluid:
             st["water_velocity"] = self._water.copy()
         if self._share is not None:
             st["stokes_share"] = self._share.copy()
+        if self._chi is not None:
+            st["hindrance"] = self._chi.copy()
         st["substeps"] = np.int64(self.substeps)
         st["fluid_step_start"] = np.int64(-1 if self._k0 is None else self._k0)
         st["previous_fluid_dt"] = np.float64(self._dtf_prev)
@@ -277,6 +323,8 @@ class CoupledFluid:
         self.wall_impulse = np.asarray(st.get("wall_impulse", np.zeros(3)), dtype=np.float64).copy()
         self._water = np.asarray(st["water_velocity"], dtype=np.float64).copy() if "water_velocity" in st else None
         self._share = np.asarray(st["stokes_share"], dtype=np.float64).copy() if "stokes_share" in st else None
+        self._chi = np.asarray(st["hindrance"], dtype=np.float64).copy() if "hindrance" in st else None
+        self._beta = None if self._chi is None else self._chi - 1.0
         self.substeps = int(st["substeps"])
         k0 = int(st["fluid_step_start"])
         self._k0 = None if k0 < 0 else k0

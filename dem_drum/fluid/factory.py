@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-__all__ = ["make_fluid", "substeps_for"]
+__all__ = ["make_fluid", "substeps_for", "hindered_exponent"]
 
 
 def substeps_for(cfg, dem_dt: float) -> int:
@@ -61,7 +61,23 @@ def make_fluid(cfg, schedule, dem_dt: float):
     if c.wall_lubrication == "wall" and cfg.forces.drag and cfg.forces.brenner:
         share = _stokes_share(cfg.tube.radius, cfg.tube.roughness, cfg.bead.radius)
     return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share,
-                        viscosity=cfg.fluid.viscosity)
+                        viscosity=cfg.fluid.viscosity, hindered_exponent=hindered_exponent(cfg))
+
+
+def hindered_exponent(cfg):
+    """Richardson–Zaki's n of the run (:mod:`.hindered`), or None when ``fluid.coupling.
+    hindered_settling`` is ``none`` or the drag is off: ``fluid.coupling.hindered_exponent``, or
+    n(Re_t) at the mean bead's terminal Reynolds number with the run's drag law."""
+    c = cfg.fluid.coupling
+    if c.hindered_settling == "none" or not cfg.forces.drag:
+        return None
+    if c.hindered_exponent is not None:
+        return float(c.hindered_exponent)
+    from .hindered import richardson_zaki_exponent, terminal_velocity
+
+    r, rho_f, eta = cfg.bead.radius, cfg.fluid.density, cfg.fluid.viscosity
+    u = terminal_velocity(r, cfg.bead.density, rho_f, eta, cfg.gravity, cfg.forces.schiller_naumann)
+    return richardson_zaki_exponent(2.0 * r * rho_f * u / eta)
 
 
 def _stokes_share(R: float, roughness: float, r: float):

@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["TransferGrid", "interpolate", "spread", "spread_scalar"]
+__all__ = ["TransferGrid", "interpolate", "interpolate_scalar", "spread", "spread_scalar"]
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 CUT = 3.0        # the kernel is cut at CUT·σ
@@ -92,6 +92,17 @@ def interpolate(grid: TransferGrid, x, u_cyl) -> np.ndarray:
     out = np.empty((rp.size, 3))
     _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, u, out)
     return out
+
+
+def interpolate_scalar(grid: TransferGrid, x, q) -> np.ndarray:
+    """The scalar field q (nr, ntheta, nz) at points x (N, 3) [tube frame], with the kernel of
+    :func:`interpolate` (a weighted mean: a constant field is returned exactly)."""
+    rp, tp, zp = _cyl(x)
+    u = np.zeros((3,) + tuple(np.shape(q)))
+    u[2] = q                     # the axial component is not turned: it is the scalar itself
+    out = np.empty((rp.size, 3))
+    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, u, out)
+    return out[:, 2].copy()
 
 
 def spread(grid: TransferGrid, x, force, out=None) -> np.ndarray:

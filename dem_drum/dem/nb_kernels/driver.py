@@ -11,7 +11,7 @@ import numpy as np
 from .kicks import final_kick, first_outside, kick_drift
 from .laws import separation
 from .params import (F_DEBUG, F_JD, F_PAIRS, F_PERIODIC, LEFT_TUBE, NEED_GROW, OK, P_L, P_RC, S_BAD, S_FLAG, S_NEED,
-                     S_NCHUNK, S_REBUILDS, S_SORTS, S_SORT_EVERY, S_STEP, F_UF, _JIT)
+                     S_NCHUNK, S_REBUILDS, S_SORTS, S_SORT_EVERY, S_STEP, F_BR, F_UF, _JIT)
 from .rebuild import rebuild_begin, rebuild_fill
 from .rows import forces_all
 
@@ -56,13 +56,17 @@ def _rows_by_slot(orig, src, dst):
 
 
 @nb.njit(**_JIT)
-def seam_gather(orig, UF, JD, US, JS, FL):
+def seam_gather(orig, UF, JD, US, JS, FL, BR, BS):
     """The fluid seam's arrays in slot order: US[i] = UF[orig[i]] (when FL[F_UF]),
-    JS[i] = JD[orig[i]] (when FL[F_JD]) — the kick loops' contiguous rows."""
+    JS[i] = JD[orig[i]] (when FL[F_JD]), BS[i] = BR[orig[i]] (when FL[F_BR]) — the kick
+    loops' contiguous rows."""
     if FL[F_UF]:
         _rows_by_slot(orig, UF, US)
     if FL[F_JD]:
         _rows_by_slot(orig, JD, JS)
+    if FL[F_BR]:
+        for i in range(orig.shape[0]):
+            BS[i] = BR[orig[i]]
 
 
 @nb.njit(**_JIT)
@@ -87,9 +91,18 @@ def seam_scratch(n, UF, JD, FL):
 
 
 @nb.njit(**_JIT)
+def seam_scratch_resistance(n, BR, FL):
+    """The slot-ordered row of the extra drag resistances: (n,) when FL[F_BR], else ``BR``
+    (the (1,) placeholder, never read)."""
+    if FL[F_BR]:
+        return np.zeros(n)
+    return BR
+
+
+@nb.njit(**_JIT)
 def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
               x, v, w, vp, wp, rad, orig, force, torque, hwall, hplug, xref, nbr, ncnt, hist,
-              cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD):
+              cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD, BR):
     """Steps ``start`` … len(ow) − 1 of an ``advance`` call (engine.Engine.advance documents the
     order of one step), all in compiled code.  ``phase`` = 1: step ``start`` was already drifted
     and rebuilt (a resumed row growth), go on with its forces.  FA[0] is the wall angle since the
@@ -107,17 +120,18 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
     DR = np.empty((2, x.shape[0]))
     dr_ready = False                 # DR holds this call's drag factors
     US, JS = seam_scratch(x.shape[0], UF, JD, FL)
-    seam_gather(orig, UF, JD, US, JS, FL)
+    BS = seam_scratch_resistance(x.shape[0], BR, FL)
+    seam_gather(orig, UF, JD, US, JS, FL, BR, BS)
     for s in range(start, nsteps):
         if phase == 0 or s > start:
             FA[0] += ow[s] * dt
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
                 m1, m2 = kick_drift(False, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, US, JS)
+                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, US, JS, BS)
             else:
                 m1, m2 = kick_drift(True, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, US, JS)
+                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, US, JS, BS)
             dr_ready = True
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
@@ -144,7 +158,8 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
                     need = rebuild_fill(x, rad, orig, xref, nbr, ncnt, hist, cell_of, cell_start, cell_beads,
                                         GI, GF, P, FL, ostart, opart, oxi, bounds, IS)
                     if do_sort:
-                        seam_gather(orig, UF, JD, US, JS, FL)
+                        seam_gather(orig, UF, JD, US, JS, FL, BR, BS)
+                        dr_ready = False     # the drag factors are per slot, and the beads moved
                     if need > nbr.shape[1]:
                         IS[S_NEED] = need
                         seam_scatter(orig, JD, JS, FL)       # the call resumes with a fresh gather
@@ -152,6 +167,6 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
         forces_all(bounds, IS[S_NCHUNK], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                    ow[s], dt, True, False, P, FL)
         IS[S_STEP] += 1
-    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, US, JS)
+    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, US, JS, BS)
     seam_scatter(orig, JD, JS, FL)
     return OK, nsteps, e0, e1, e2

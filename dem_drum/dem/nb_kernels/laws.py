@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from ...brenner import brenner_factor_nb as brenner_factor
-from .params import (F_AM, F_BRENNER, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
+from .params import (F_AM, F_BR, F_BRENNER, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
                      F_UF, F_WALLSPRING, P_CM, P_DELTA, P_ES, P_ETA, P_G, P_GNW, P_GS, P_GTW, P_HALFSKIN2, P_KN,
                      P_KT, P_L, P_MUW, P_R, P_RC, P_RHOF, P_RHOP, P_ZETAW, _JIT)
 
@@ -189,9 +189,10 @@ def separation(xi0, xi1, xi2, x, j, periodic, L, HL):
 
 # ---------------------------------------------------------------------------- drag, half kick, drift
 @nb.njit(inline="always", **_JIT)
-def drag_setup(i, x, r, h2, P, FL):
-    """c = 6πηrλ(x) (seed eq. 5, λ Brenner's factor) and ome = 1 − e^{−h2 c/m*}
-    (engine.drag_setup)."""
+def drag_setup(i, x, r, h2, P, FL, BS):
+    """c = 6πηr(λ(x) + β_i) (seed eq. 5, λ Brenner's factor; β_i = BS[i] the seam's extra
+    resistance of slot i when FL[F_BR], e.g. hindered settling, else 0) and
+    ome = 1 − e^{−h2 c/m*} (engine.drag_setup)."""
     vol = bead_volume(r)
     minert = P[P_RHOP] * vol
     if FL[F_AM]:
@@ -203,6 +204,8 @@ def drag_setup(i, x, r, h2, P, FL):
         if FL[F_BRENNER]:
             rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
             lam = brenner_factor(max(P[P_R] - rho - r, P[P_DELTA]), r)
+        if FL[F_BR]:
+            lam += BS[i]
         c = SIX_PI * P[P_ETA] * r * lam
         if not FL[F_SN]:
             ome = one_minus_exp(h2 * c / minert)
