@@ -98,11 +98,10 @@ def interpolate_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """The scalar field q (nr, ntheta, nz) at points x (N, 3) [tube frame], with the kernel of
     :func:`interpolate` (a weighted mean: a constant field is returned exactly)."""
     rp, tp, zp = _cyl(x)
-    u = np.zeros((3,) + tuple(np.shape(q)))
-    u[2] = q                     # the axial component is not turned: it is the scalar itself
-    out = np.empty((rp.size, 3))
-    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, u, out)
-    return out[:, 2].copy()
+    out = np.empty(rp.size)
+    _interp1(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo,
+             np.ascontiguousarray(q, dtype=np.float64), out)
+    return out
 
 
 def spread(grid: TransferGrid, x, force, out=None) -> np.ndarray:
@@ -129,12 +128,10 @@ def spread_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """Density (nr, ntheta, nz) [q per m³] of point amounts q (N,) at x (N, 3), with the kernel
     of :func:`spread` (Σ density·V = Σ q exactly); e.g. the beads' volume fraction."""
     rp, tp, zp = _cyl(x)
-    F = np.zeros((rp.size, 3))
-    F[:, 0] = np.asarray(q, dtype=np.float64)
-    nr, nt, nz = grid.shape
-    cart = np.zeros((3, nr, nt, nz))
-    _spread(rp, tp, zp, F, grid.r, grid.w_r, nt, nz, grid._geo, cart)
-    return cart[0]
+    out = np.zeros(grid.shape)
+    _spread1(rp, tp, zp, np.ascontiguousarray(q, dtype=np.float64), grid.r, grid.w_r, grid.ntheta, grid.z.size,
+             grid._geo, out)
+    return out
 
 
 @nb.njit(**_JIT)
@@ -307,3 +304,54 @@ def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
                         g[2, j, l, n] += f2 * k
     for ch in range(nch):
         cart += part[ch]
+
+
+@nb.njit(parallel=True, **_JIT)
+def _interp1(rp, tp, zp, r, w_r, nt, nz, geo, q, out):
+    """q_p = Σ K V q / S_p for a scalar field q (nr, nt, nz): :func:`_interp` without the turn."""
+    cap = max(r.size, nt, nz) + 3
+    for p in nb.prange(rp.size):
+        wr, jr, wt, lt, wz, nzi = _scratch(cap)
+        a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
+        s = _norm(a, b, c, wr, jr, w_r, wt, wz)
+        acc = 0.0
+        for ia in range(a):
+            j = jr[ia]
+            wj = wr[ia] * w_r[j]
+            for ib in range(b):
+                l = lt[ib]
+                sz = 0.0
+                for ic in range(c):
+                    sz += wz[ic] * q[j, l, nzi[ic]]
+                acc += wj * wt[ib] * sz
+        out[p] = acc / s if s > 0.0 else 0.0
+
+
+@nb.njit(parallel=True, **_JIT)
+def _spread1(rp, tp, zp, Q, r, w_r, nt, nz, geo, out):
+    """out[j, l, n] += Q_p K/S_p for scalar amounts Q (npt,): :func:`_spread` with one component
+    (the same fixed chunks, so thread-count independent)."""
+    npt = rp.size
+    nch = SPREAD_CHUNKS if npt >= 4 * SPREAD_CHUNKS else 1
+    part = np.zeros((nch,) + out.shape)
+    cap = max(r.size, nt, nz) + 3
+    vol = geo[0] * geo[2]
+    for ch in nb.prange(nch):
+        wr, jr, wt, lt, wz, nzi = _scratch(cap)
+        g = part[ch]
+        for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
+            a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
+            s = _norm(a, b, c, wr, jr, w_r, wt, wz)
+            if s <= 0.0:
+                continue
+            qv = Q[p] / (s * vol)
+            for ia in range(a):
+                j = jr[ia]
+                kj = wr[ia] * qv
+                for ib in range(b):
+                    l = lt[ib]
+                    kjl = kj * wt[ib]
+                    for ic in range(c):
+                        g[j, l, nzi[ic]] += kjl * wz[ic]
+    for ch in range(nch):
+        out += part[ch]
