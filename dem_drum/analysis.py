@@ -32,6 +32,7 @@ from .errors import InputError
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "mode_transport",
     "SEED_Q_LOW",
     "SEED_Q_HIGH",
     "bin_edges",
@@ -412,6 +413,28 @@ def mode_amplitude(profiles: ArrayLike, length: float, q: float, *, window: Opti
         with np.errstate(divide="ignore", invalid="ignore"):
             amp = np.where(m != 0, amp / np.where(m != 0, m, 1.0), np.nan)
     return float(amp) if np.ndim(amp) == 0 else amp
+
+
+def mode_transport(z: ArrayLike, vz: ArrayLike, q: float) -> dict:
+    r"""The instantaneous growth rate of the beads' axial density mode q [rad/m] from one snapshot
+    of positions z and axial velocities v_z (N,) [m, m/s] — a kinematic identity, no fit:
+
+    .. math::  \hat n = \frac1N\sum_p e^{-iqz_p},\qquad
+               \frac{d\hat n}{dt} = -\frac{iq}{N}\sum_p v_p e^{-iqz_p},\qquad
+               σ_{\rm inst} = \frac{d\ln|\hat n|}{dt} = \mathrm{Re}\frac{d\hat n/dt}{\hat n}.
+
+    A line density ∝ 1 + a cos(q z − φ) has n̂ ≈ (a/2)e^{−iφ}.  σ_inst > 0: the beads' axial
+    motion carries beads onto the mode's crests.  Returns ``amplitude`` 2|n̂| (≈ a), ``phase`` φ
+    [rad], ``sigma_inst`` [1/s] and ``flux`` (the complex (1/N)Σ v_p e^{−iqz_p} [m/s])."""
+    z = np.asarray(z, dtype=np.float64)
+    v = np.asarray(vz, dtype=np.float64)
+    if z.shape != v.shape or z.ndim != 1 or z.size == 0:
+        raise ValueError("mode_transport: z and vz must be 1-D arrays of the same positive length")
+    e = np.exp(-1j * q * z)
+    nh = e.mean()
+    fl = (v * e).mean()
+    sig = float(np.real(-1j * q * fl / nh)) if nh != 0 else float("nan")
+    return {"amplitude": float(2.0 * abs(nh)), "phase": float(-np.angle(nh)), "sigma_inst": sig, "flux": complex(fl)}
 
 
 def end_accumulation_index(profile: ArrayLike) -> Union[float, np.ndarray]:

@@ -53,7 +53,7 @@ from .errors import DemDrumError, InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "zero_crossing",
+__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis", "zero_crossing",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
@@ -182,6 +182,85 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
         out["fit"] = an.fit_growth_rate(t[sel], A[sel], min_rise=min_rise).to_dict()
     except ValueError as e:
         out["fit_error"] = str(e)
+    return out
+
+
+def transport_analysis(data: dict, *, q: float) -> dict:
+    """What moves the seeded mode q [rad/m], snapshot by snapshot of a run's output ``data``
+    (:func:`dem_drum.analysis.read_output` with snapshots): the instantaneous growth rate from the
+    beads' axial velocities (:func:`dem_drum.analysis.mode_transport`), split into the beads on
+    the wall (gap to the wall < one radius) and the lifted ones (their fluxes add, so do their
+    rates); and, for a coupled run, the rate the water's axial velocity beside the wall would
+    give if the beads moved with it, σ_water = Re(−iq Û/2 / n̂), Û = (2/n_z)Σ_z ū_z(r_a, z)
+    e^{−iqz} the mode of the θ-mean u_z at the radial node nearest R − a (u is relative to the
+    wall's rigid rotation, which has no axial part, so it is the lab-frame axial velocity).
+    ``sigma_seen`` is the same with the water's axial velocity the beads see (the coupling kernel's
+    interpolation of the stored field at the beads, :mod:`dem_drum.fluid.kernel`), and
+    ``sigma_seen_film`` with it times each bead's Stokes share 1/λ (a bead held by its wall film
+    drifts at u/λ in steady state: :mod:`dem_drum.fluid.coupled`).  Returns lists over the
+    snapshots: ``t``, ``amplitude``, ``phase``, ``sigma_inst`` (all beads), ``sigma_wall``,
+    ``sigma_lifted``, ``wall_fraction``, ``sigma_water``, ``sigma_seen``, ``sigma_seen_film`` (the
+    last three None without water)."""
+    sn = data.get("snapshots") or {}
+    if "position" not in sn or len(sn["position"]) == 0:
+        raise InputError(f"{data.get('path', 'output')}: no bead snapshots to analyse")
+    R = float(data["attrs"]["tube_radius"])
+    rad = np.asarray(sn["radius"], dtype=np.float64)
+    fs = data.get("fluid_snapshots") or {}
+    has_water = "mean_velocity" in fs and len(fs["mean_velocity"]) > 0
+    out = {k: [] for k in ("t", "amplitude", "phase", "sigma_inst", "sigma_wall", "sigma_lifted", "wall_fraction",
+                           "sigma_water", "sigma_seen", "sigma_seen_film")}
+    grid = schedule = share = None
+    if has_water and "velocity" in fs:
+        from .dem.schedule import RotationSchedule
+        from .fluid.factory import _stokes_share
+        from .fluid.frames import rotation_matrix
+        from .fluid.kernel import TransferGrid, interpolate
+        from .fluid.radial import half_grid, radial_weights
+
+        cfg = data["config"]
+        rr = np.asarray(fs["r"], dtype=np.float64)
+        w = radial_weights(half_grid(rr.size)[0]) * R ** 2      # the solver's quadrature weights
+        c = cfg.fluid.coupling
+        grid = TransferGrid(rr[:-1], len(fs["theta"]), np.asarray(fs["z"], dtype=np.float64), cfg.tube.length, True,
+                            w[:-1], c.kernel_width, c.kernel_width_radial)
+        schedule = RotationSchedule.from_config(cfg.rotation)
+        if cfg.forces.brenner and c.wall_lubrication == "wall":
+            share = _stokes_share(R, cfg.tube.roughness, cfg.bead.radius)
+        else:
+            def share(x):
+                return np.ones(len(x))
+    for k in range(len(sn["position"])):
+        x = np.asarray(sn["position"][k], dtype=np.float64)
+        v = np.asarray(sn["velocity"][k], dtype=np.float64)
+        z, vz = x[:, 2], v[:, 2]
+        m = an.mode_transport(z, vz, q)
+        e = np.exp(-1j * q * z)
+        nh = e.mean()
+        on = (R - np.hypot(x[:, 0], x[:, 1]) - rad) < rad
+        parts = [float(np.real(-1j * q * (vz * e * sel).mean() / nh)) for sel in (on, ~on)]
+        out["t"].append(float(sn["t"][k]))
+        out["amplitude"].append(m["amplitude"])
+        out["phase"].append(m["phase"])
+        out["sigma_inst"].append(m["sigma_inst"])
+        out["sigma_wall"].append(parts[0])
+        out["sigma_lifted"].append(parts[1])
+        out["wall_fraction"].append(float(on.mean()))
+        sw = ss = sf = None
+        if has_water and k < len(fs["mean_velocity"]):
+            r, zf = np.asarray(fs["r"]), np.asarray(fs["z"])
+            j = int(np.argmin(np.abs(r - (R - float(rad.mean())))))
+            uz = np.asarray(fs["mean_velocity"][k][2, j], dtype=np.float64)
+            U = 2.0 * (uz * np.exp(-1j * q * zf)).mean()
+            sw = float(np.real(-1j * q * 0.5 * U / nh))
+            if "velocity" in fs and grid is not None:
+                phi = float(schedule.angle(float(sn["t"][k])))
+                u_seen = interpolate(grid, x @ rotation_matrix(phi), np.asarray(fs["velocity"][k], np.float64)[:, :-1])[:, 2]
+                ss = float(np.real(-1j * q * (u_seen * e).mean() / nh))
+                sf = float(np.real(-1j * q * (share(x) * u_seen * e).mean() / nh))
+        out["sigma_water"].append(sw)
+        out["sigma_seen"].append(ss)
+        out["sigma_seen_film"].append(sf)
     return out
 
 

@@ -521,3 +521,24 @@ def test_transmitted_intensity_periodic_wrap_and_side_view():
     side = np.array([[R - r, 0.0, 0.5 * dz]])
     assert an.transmitted_intensity(side, r, R, Lp, bins, reference=None, strip_width=w, view_axis="x")[0] < 1
     assert an.transmitted_intensity(pos, r, R, Lp, bins, reference=None, strip_width=w, view_axis="x").min() == 1
+
+
+def test_mode_transport_is_the_rate_of_the_mode_amplitude():
+    """σ_inst from one snapshot equals d ln|n̂|/dt of the moved beads (centred difference), and a
+    flow v = −U sin(qz − φ) converging on the crests of 1 + a cos(qz − φ) gives σ = qU/a."""
+    L, q, a, phi, U = 0.0422, 2 * np.pi / 0.0422, 0.1, 0.7, 2e-4
+    # beads placed by inverting the density's cumulative distribution (deterministic, stratified)
+    u = (np.arange(200_000) + 0.5) / 200_000
+    zg = np.linspace(0.0, L, 20001)
+    cdf = zg + a / q * (np.sin(q * zg - phi) + np.sin(phi))
+    z = np.interp(u * cdf[-1], cdf, zg)
+    vz = -U * np.sin(q * z - phi) + 3e-5 * np.cos(3 * q * z)        # plus a harmonic that carries no q
+    m = an.mode_transport(z, vz, q)
+    assert m["amplitude"] == pytest.approx(a, rel=1e-3)
+    assert m["phase"] == pytest.approx(phi, abs=1e-3)
+    assert m["sigma_inst"] == pytest.approx(q * U / a, rel=1e-3)
+    h = 1e-4
+    lnA = [np.log(an.mode_transport(z + s * h * vz, vz, q)["amplitude"]) for s in (-1, 1)]
+    assert m["sigma_inst"] == pytest.approx((lnA[1] - lnA[0]) / (2 * h), rel=1e-6)
+    with pytest.raises(ValueError):
+        an.mode_transport(z, vz[:-1], q)

@@ -208,6 +208,15 @@ def test_coupled_run_resumes_exactly(tmp_path, hindered):
         assert fa["fluid_series/kinetic_energy"][-1] > 0
         phi = fa["fluid_snapshots/volume_fraction"][-1]
         assert phi.shape == (12, 12, 6) and 0 < phi.max() < 1 and np.all(phi[-1] == 0)
+    # what carries the axial mode: the beads' fluxes add up, the water they see is interpolated
+    from dem_drum import analysis as an
+    from dem_drum.dispersion import transport_analysis
+
+    ta = transport_analysis(an.read_output(a), q=2 * math.pi / cfg.tube.length)
+    assert len(ta["t"]) == 3 and ta["t"][0] == 0.0         # 0, 4 ms and the end
+    assert np.allclose(np.add(ta["sigma_wall"], ta["sigma_lifted"]), ta["sigma_inst"], rtol=1e-12, atol=1e-15)
+    assert all(s is not None and math.isfinite(s) for s in ta["sigma_seen"] + ta["sigma_seen_film"])
+    assert ta["sigma_seen"][1] != 0.0            # the stirred water moves the beads' mode
     # ParaView files of the water beside the beads'
     import meshio
 
