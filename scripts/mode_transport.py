@@ -119,7 +119,7 @@ def _meridional(plt, np, d, at, path):
         ax.set_ylabel("distance from the wall [mm]")
         fig.colorbar(pc, ax=ax, label="θ-mean u_z [mm/s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=72)
     plt.close(fig)
 
 

@@ -98,10 +98,10 @@ def interpolate_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """The scalar field q (nr, ntheta, nz) at points x (N, 3) [tube frame], with the kernel of
     :func:`interpolate` (a weighted mean: a constant field is returned exactly)."""
     rp, tp, zp = _cyl(x)
-    out = np.empty(rp.size)
-    _interp1(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo,
-             np.ascontiguousarray(q, dtype=np.float64), out)
-    return out
+    out = np.empty((rp.size, 1))
+    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo,
+            np.ascontiguousarray(q, dtype=np.float64)[None], out)
+    return out[:, 0]
 
 
 def spread(grid: TransferGrid, x, force, out=None) -> np.ndarray:
@@ -128,10 +128,10 @@ def spread_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """Density (nr, ntheta, nz) [q per m³] of point amounts q (N,) at x (N, 3), with the kernel
     of :func:`spread` (Σ density·V = Σ q exactly); e.g. the beads' volume fraction."""
     rp, tp, zp = _cyl(x)
-    out = np.zeros(grid.shape)
-    _spread1(rp, tp, zp, np.ascontiguousarray(q, dtype=np.float64), grid.r, grid.w_r, grid.ntheta, grid.z.size,
-             grid._geo, out)
-    return out
+    out = np.zeros((1,) + grid.shape)
+    _spread(rp, tp, zp, np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 1), grid.r, grid.w_r, grid.ntheta,
+            grid.z.size, grid._geo, out)
+    return out[0]
 
 
 @nb.njit(**_JIT)
@@ -222,11 +222,13 @@ def _norm(a, b, c, wr, jr, w_r, wt, wz):
 
 @nb.njit(parallel=True, **_JIT)
 def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
-    """u_p = Σ K V u / S_p; the axial sums first (per radial and azimuthal node), then the turn
-    of (u_r, u_θ) into Cartesian components at that azimuth."""
+    """u_p = Σ K V u / S_p; the axial sums first (per radial and azimuthal node).  u (3, nr, nt,
+    nz) in cylindrical components: then the turn of (u_r, u_θ) into Cartesian components at that
+    azimuth, out (N, 3); u (1, nr, nt, nz), a scalar: out (N, 1)."""
     th = np.arange(nt) * geo[0]
     ct, st = np.cos(th), np.sin(th)
     cap = max(r.size, nt, nz) + 3
+    vec = u.shape[0] == 3
     for p in nb.prange(rp.size):
         wr, jr, wt, lt, wz, nzi = _scratch(cap)
         a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
@@ -239,27 +241,36 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
             wj = wr[ia] * w_r[j]
             for ib in range(b):
                 l = lt[ib]
-                sr = 0.0
-                sq = 0.0
-                sz = 0.0
-                for ic in range(c):
-                    n = nzi[ic]
-                    k = wz[ic]
-                    sr += k * u[0, j, l, n]
-                    sq += k * u[1, j, l, n]
-                    sz += k * u[2, j, l, n]
                 wjl = wj * wt[ib]
-                ux += wjl * (sr * ct[l] - sq * st[l])
-                uy += wjl * (sr * st[l] + sq * ct[l])
-                uz += wjl * sz
-        if s > 0.0:
-            out[p, 0] = ux / s
-            out[p, 1] = uy / s
-            out[p, 2] = uz / s
+                if vec:
+                    sr = 0.0
+                    sq = 0.0
+                    sz = 0.0
+                    for ic in range(c):
+                        n = nzi[ic]
+                        k = wz[ic]
+                        sr += k * u[0, j, l, n]
+                        sq += k * u[1, j, l, n]
+                        sz += k * u[2, j, l, n]
+                    ux += wjl * (sr * ct[l] - sq * st[l])
+                    uy += wjl * (sr * st[l] + sq * ct[l])
+                    uz += wjl * sz
+                else:
+                    sz = 0.0
+                    for ic in range(c):
+                        sz += wz[ic] * u[0, j, l, nzi[ic]]
+                    ux += wjl * sz
+        if vec:
+            if s > 0.0:
+                out[p, 0] = ux / s
+                out[p, 1] = uy / s
+                out[p, 2] = uz / s
+            else:
+                out[p, 0] = 0.0
+                out[p, 1] = 0.0
+                out[p, 2] = 0.0
         else:
-            out[p, 0] = 0.0
-            out[p, 1] = 0.0
-            out[p, 2] = 0.0
+            out[p, 0] = ux / s if s > 0.0 else 0.0
 
 
 #: the points are spread in this many fixed chunks, each onto a grid of its own, summed in
@@ -269,10 +280,11 @@ SPREAD_CHUNKS = 4
 
 @nb.njit(parallel=True, **_JIT)
 def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
-    """cart[:, j, l, n] += F_p K/S_p, Cartesian components: SPREAD_CHUNKS contiguous ranges of
-    points in parallel (points may share nodes), each onto its own grid, then the grids summed in
-    a fixed order."""
+    """cart[:, j, l, n] += F_p K/S_p for amounts F (npt, C) (C = 3: Cartesian force components;
+    C = 1: a scalar): SPREAD_CHUNKS contiguous ranges of points in parallel (points may share
+    nodes), each onto its own grid, then the grids summed in a fixed order."""
     npt = rp.size
+    ncomp = F.shape[1]
     nch = SPREAD_CHUNKS if npt >= 4 * SPREAD_CHUNKS else 1
     part = np.zeros((nch,) + cart.shape)
     cap = max(r.size, nt, nz) + 3
@@ -289,69 +301,23 @@ def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
                 continue
             # f V summed over the nodes is F_p: f = F_p K / (S_p) with S_p = Σ K V (V = w_r Δθ Δz)
             q = 1.0 / (s * vol)
-            f0, f1, f2 = F[p, 0], F[p, 1], F[p, 2]
             for ia in range(a):
                 j = jr[ia]
                 kj = wr[ia] * q
                 for ib in range(b):
                     l = lt[ib]
                     kjl = kj * wt[ib]
-                    for ic in range(c):
-                        n = nzi[ic]
-                        k = kjl * wz[ic]
-                        g[0, j, l, n] += f0 * k
-                        g[1, j, l, n] += f1 * k
-                        g[2, j, l, n] += f2 * k
+                    if ncomp == 3:
+                        f0, f1, f2 = F[p, 0], F[p, 1], F[p, 2]
+                        for ic in range(c):
+                            n = nzi[ic]
+                            k = kjl * wz[ic]
+                            g[0, j, l, n] += f0 * k
+                            g[1, j, l, n] += f1 * k
+                            g[2, j, l, n] += f2 * k
+                    else:
+                        f0 = F[p, 0]
+                        for ic in range(c):
+                            g[0, j, l, nzi[ic]] += f0 * (kjl * wz[ic])
     for ch in range(nch):
         cart += part[ch]
-
-
-@nb.njit(parallel=True, **_JIT)
-def _interp1(rp, tp, zp, r, w_r, nt, nz, geo, q, out):
-    """q_p = Σ K V q / S_p for a scalar field q (nr, nt, nz): :func:`_interp` without the turn."""
-    cap = max(r.size, nt, nz) + 3
-    for p in nb.prange(rp.size):
-        wr, jr, wt, lt, wz, nzi = _scratch(cap)
-        a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-        s = _norm(a, b, c, wr, jr, w_r, wt, wz)
-        acc = 0.0
-        for ia in range(a):
-            j = jr[ia]
-            wj = wr[ia] * w_r[j]
-            for ib in range(b):
-                l = lt[ib]
-                sz = 0.0
-                for ic in range(c):
-                    sz += wz[ic] * q[j, l, nzi[ic]]
-                acc += wj * wt[ib] * sz
-        out[p] = acc / s if s > 0.0 else 0.0
-
-
-@nb.njit(parallel=True, **_JIT)
-def _spread1(rp, tp, zp, Q, r, w_r, nt, nz, geo, out):
-    """out[j, l, n] += Q_p K/S_p for scalar amounts Q (npt,): :func:`_spread` with one component
-    (the same fixed chunks, so thread-count independent)."""
-    npt = rp.size
-    nch = SPREAD_CHUNKS if npt >= 4 * SPREAD_CHUNKS else 1
-    part = np.zeros((nch,) + out.shape)
-    cap = max(r.size, nt, nz) + 3
-    vol = geo[0] * geo[2]
-    for ch in nb.prange(nch):
-        wr, jr, wt, lt, wz, nzi = _scratch(cap)
-        g = part[ch]
-        for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
-            a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-            s = _norm(a, b, c, wr, jr, w_r, wt, wz)
-            if s <= 0.0:
-                continue
-            qv = Q[p] / (s * vol)
-            for ia in range(a):
-                j = jr[ia]
-                kj = wr[ia] * qv
-                for ib in range(b):
-                    l = lt[ib]
-                    kjl = kj * wt[ib]
-                    for ic in range(c):
-                        g[j, l, nzi[ic]] += kjl * wz[ic]
-    for ch in range(nch):
-        out += part[ch]
