@@ -210,10 +210,7 @@ class CoupledFluid:
             kb = self._k0 + N                # the end of this fluid step
             m = min(end, kb) - k
             ww, wf = self.step_arrays(k, m, dt)
-            if self._beta is None:
-                eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J)
-            else:
-                eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J, drag_resistance=self._beta)
+            eng.advance(ww, wf, fluid_velocity=self._u, drag_impulse=self._J, drag_resistance=self._beta)
             k += m
             if k == kb:
                 t0 = time.perf_counter()

@@ -134,10 +134,9 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def stored_config_differences(path, cfg: Config) -> Optional[list]:
-    """Dotted keys where the config stored in output ``path`` (root attribute ``config_yaml``)
-    differs from ``cfg`` (the ``single_particle`` section, unused by the DEM, is ignored); []
-    when identical, None when the stored config cannot be read."""
+def stored_config(path) -> Optional[Config]:
+    """The config stored in output ``path`` (root attribute ``config_yaml``), None when it cannot
+    be read."""
     import h5py
     import yaml
 
@@ -146,8 +145,17 @@ def stored_config_differences(path, cfg: Config) -> Optional[list]:
     try:
         with h5py.File(os.fspath(path), "r") as fh:
             text = an._decode(fh.attrs.get("config_yaml"))
-        old = config_from_dict(yaml.safe_load(text))
+        return config_from_dict(yaml.safe_load(text))
     except Exception:  # noqa: BLE001 - unreadable or foreign: treat as unknown
+        return None
+
+
+def stored_config_differences(path, cfg: Config) -> Optional[list]:
+    """Dotted keys where the config stored in output ``path`` (:func:`stored_config`) differs
+    from ``cfg`` (the ``single_particle`` section, unused by the DEM, is ignored); [] when
+    identical, None when the stored config cannot be read."""
+    old = stored_config(path)
+    if old is None:
         return None
     fa, fb = _flatten(old.to_dict()), _flatten(cfg.to_dict())
     return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k) and not k.startswith(_NOT_DEM))
@@ -170,24 +178,13 @@ def extendable(job: "Job") -> bool:
     cadences), the job asks for more simulated time than is stored, and the final checkpoint is
     there.  The runner then resumes from that checkpoint and appends, exactly as an
     uninterrupted longer run would have written."""
+    from ..dem.io import checkpoint_path
+
     diff = stored_config_differences(job.out_path, job.cfg)
-    if not diff or not all(_mutable(k) for k in diff):
+    if not diff or not all(_mutable(k) for k in diff) or not os.path.exists(checkpoint_path(job.out_path)):
         return False
-    try:
-        from ..dem.io import checkpoint_path
-
-        if not os.path.exists(checkpoint_path(job.out_path)):
-            return False
-        import h5py
-        import yaml
-
-        from ..config import config_from_dict
-
-        with h5py.File(os.fspath(job.out_path), "r") as fh:
-            old = config_from_dict(yaml.safe_load(an._decode(fh.attrs.get("config_yaml"))))
-    except Exception:  # noqa: BLE001 - unreadable: not extendable, reported as differing
-        return False
-    return job.cfg.time.duration > old.time.duration
+    old = stored_config(job.out_path)
+    return old is not None and job.cfg.time.duration > old.time.duration
 
 
 def _reusable(job: "Job", overwrite: bool) -> Optional[str]:
