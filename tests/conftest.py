@@ -1,4 +1,14 @@
+import os
+
 import pytest
+
+# Several test processes share the cores (pytest -n, the subprocess tests): OpenMP threads that spin
+# while they wait for a descheduled sibling make every parallel region of a numba kernel wait for a
+# time slice (a 3x slower run beside one busy core).  Passive waiting costs ~10 % on an idle machine and
+# keeps the suite's time proportional to its work.  Set before numba's thread pool starts, inherited by
+# the subprocesses the tests start; an explicit setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 
 
 def pytest_addoption(parser):
