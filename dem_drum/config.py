@@ -160,11 +160,15 @@ class FluidGrid:
     limit of the explicit Coriolis + advection terms at the schedule's largest rotation rate and
     the relative speed ``velocity_scale`` [m/s]; 0 = estimated from the schedule).  The default
     cfl = 0.2 keeps the third-order Runge–Kutta's own damping of an inertial wave of frequency ω,
-    ω⁴Δt³/24, below 2 % of its viscous decay at the seed's parameters."""
+    ω⁴Δt³/24, below 2 % of its viscous decay at the seed's parameters.  In the closed tube
+    (``tube.periodic: false``; dem_drum.fluid.plugs) ``nz`` is the number of axial spacings over
+    the water between the end plugs and ``plug_cells`` the spacings of the solid slab that closes
+    the solver's periodic domain (the two end walls are its faces)."""
 
     nr: int = 40
     ntheta: int = 96
     nz: int = 64
+    plug_cells: int = 8
     dt: Union[float, str] = "auto"
     cfl: float = 0.2
     velocity_scale: float = 0.0
@@ -173,6 +177,7 @@ class FluidGrid:
         _require(self.nr >= 4, f"{p}.nr", f"must be at least 4, got {self.nr!r}")
         _require(self.ntheta >= 4, f"{p}.ntheta", f"must be at least 4, got {self.ntheta!r}")
         _require(self.nz >= 1, f"{p}.nz", f"must be at least 1, got {self.nz!r}")
+        _require(self.plug_cells >= 2, f"{p}.plug_cells", f"must be at least 2, got {self.plug_cells!r}")
         if isinstance(self.dt, str):
             _require(self.dt == "auto", f"{p}.dt", f"must be a positive number or 'auto', got {self.dt!r}")
         else:
@@ -597,9 +602,8 @@ class Config:
             _require(self.bead.radius_max < R - d, "bead.radius_max", "must be smaller than tube.radius - tube.roughness")
         if not self.tube.periodic:
             _require(2 * r < self.tube.length, "tube.length", "must exceed the bead diameter")
-            _require(self.fluid.model == "rigid", "fluid.model",
-                     "navier_stokes needs a periodic section (tube.periodic: true); the closed tube's "
-                     "end plugs are not in the fluid solver")
+            _require(self.fluid.model == "rigid" or self.fluid.grid.nz >= 3, "fluid.grid.nz",
+                     f"the closed tube needs at least 3 axial spacings over the water, got {self.fluid.grid.nz!r}")
         mod = self.initial.modulation
         if mod.active and mod.wavenumber is not None and self.tube.periodic:
             L = self.tube.length

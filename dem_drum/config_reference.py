@@ -84,7 +84,10 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.grid.nr": ("", "Chebyshev nodes in (0, R], the last on the wall (clustered there: the boundary layer "
                           "√(ν/Ω) ≈ 0.21 mm holds several)."),
     "fluid.grid.ntheta": ("", "Fourier points in θ (2/3 of the modes kept)."),
-    "fluid.grid.nz": ("", "Fourier points along the periodic axis (2/3 of the modes kept)."),
+    "fluid.grid.nz": ("", "Fourier points along the periodic axis (2/3 of the modes kept); in the closed tube the "
+                          "axial spacings over the water between the end plugs."),
+    "fluid.grid.plug_cells": ("", "Closed tube only: axial spacings of the solid slab that closes the solver's "
+                                  "periodic domain; its faces are the two no-slip end walls (direct forcing)."),
     "fluid.grid.dt": ("s", "The fluid's time step, or `auto`: cfl × the stable limit of the explicit Coriolis + "
                            "advection terms."),
     "fluid.grid.cfl": ("", "Fraction of the stable step that `dt: auto` takes (0, 1]."),

@@ -1,10 +1,11 @@
 #!/usr/bin/env python
-"""Validate the Navier–Stokes tube flow against exact solutions: spin-up, a Kelvin mode, or the
-two-way coupling on a settling cloud of beads.
+"""Validate the Navier–Stokes tube flow against exact solutions: spin-up, the closed tube's end
+plugs, a Kelvin mode, or the two-way coupling on a settling cloud of beads.
 
 Usage::
 
     python scripts/fluid_validation.py spinup configs/fluid_spinup.yaml [--set key=value ...] [--json]
+    python scripts/fluid_validation.py closed configs/fluid_closed.yaml [--set ...] [--json]
     python scripts/fluid_validation.py kelvin configs/fluid_kelvin.yaml [--set ...] [--nr-list 16,24] [--json]
     python scripts/fluid_validation.py cloud configs/fluid_cloud.yaml [--set ...] [--beads 200] [--radii 3e-3,4.5e-3] [--json]
 
@@ -20,7 +21,7 @@ import sys
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="fluid_validation.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("case", choices=("spinup", "kelvin", "cloud"))
+    p.add_argument("case", choices=("spinup", "closed", "kelvin", "cloud"))
     p.add_argument("config", metavar="CONFIG", help="YAML scene (SI units)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -37,7 +38,7 @@ def main(argv=None) -> int:
     quiet_taichi()
     from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError, InputError
-    from dem_drum.fluid.validation import cloud, kelvin, spinup
+    from dem_drum.fluid.validation import closed, cloud, kelvin, spinup
 
     try:
         cfg = load_config(args.config, parse_overrides(args.overrides))
@@ -45,6 +46,10 @@ def main(argv=None) -> int:
             if args.samples < 1:
                 raise InputError(f"--samples: must be >= 1, got {args.samples}")
             out = spinup(cfg, samples=args.samples, workers=args.threads)
+        elif args.case == "closed":
+            if cfg.tube.periodic:
+                raise InputError(f"{args.config}: tube.periodic must be false for the closed tube")
+            out = closed(cfg, workers=args.threads)
         elif args.case == "cloud":
             try:
                 radii = [float(x) for x in args.radii.split(",") if x.strip()]
@@ -71,6 +76,14 @@ def main(argv=None) -> int:
         return e.exit_code
     if args.json:
         print(json.dumps(out))
+    elif args.case == "closed":
+        print(f"closed tube R = {out['radius_m']:.5g} m, H = {out['length_m']:.5g} m on {out['nr']}x{out['ntheta']}x"
+              f"{out['nz']} (+{out['plug_cells']} plug cells), dt = {out['dt_s']:.3g} s")
+        print(f"  Stokes mode between the plugs: rate {out['stokes_mode_rate_per_s']:.5g} 1/s, exact "
+              f"{out['stokes_mode_exact_per_s']:.5g} ({out['stokes_mode_rel_error']:+.2%})")
+        print(f"  Ekman spin-up (E = {out['ekman_number']:.3g}, sqrt(Omega dt) = {out['sqrt_omega_dt']:.3f}): rate "
+              f"{out['spinup_rate_per_s']:.4g} 1/s, Greenspan-Howard {out['greenspan_howard_rate_per_s']:.4g} "
+              f"(ratio {out['spinup_ratio']:.3f}); wall {out['wall_s']:.1f} s")
     elif args.case == "spinup":
         print(f"spin-up R = {out['radius_m']:.5g} m, nu = {out['nu_m2_s']:.3g} m2/s, "
               f"df = {out['f_final_hz'] - out['f_initial_hz']:.4g} Hz on {out['nr']}x{out['ntheta']}x{out['nz']}, "

@@ -2,7 +2,8 @@
 
 * ``fluid.model: rigid`` → :class:`~dem_drum.fluid.rigid.RigidRotation` (no grid, no solver);
 * ``fluid.model: navier_stokes`` → :class:`~dem_drum.fluid.coupled.CoupledFluid` on a
-  :class:`~dem_drum.fluid.solver.TubeFlow`.  Sub-cycling rule: the fluid step is N DEM steps,
+  :class:`~dem_drum.fluid.solver.TubeFlow` (periodic section) or a
+  :class:`~dem_drum.fluid.plugs.PluggedTubeFlow` (closed tube).  Sub-cycling rule: the fluid step is N DEM steps,
   N = ``fluid.coupling.substeps`` or, with ``auto``, the largest N with N·dt_DEM ≤ the fluid's
   step of ``fluid.grid`` (its CFL rule, :meth:`TubeFlow.config_dt`), at least 1; an explicit N
   whose fluid step exceeds the fluid's stability limit is refused by the solver
@@ -40,17 +41,20 @@ def make_fluid(cfg, schedule, dem_dt: float):
         return RigidRotation(schedule, cfg.fluid.spinup_time)
     from .coupled import CoupledFluid
     from .kernel import TransferGrid
+    from .plugs import PluggedTubeFlow
     from .solver import TubeFlow
 
     from threadpoolctl import threadpool_limits
 
     n = substeps_for(cfg, dem_dt)
+    periodic = cfg.tube.periodic
     with threadpool_limits(limits=1, user_api="blas"):       # small inverses: threads only spin
-        flow = TubeFlow.from_config(cfg, dt=n * dem_dt)
+        flow = (TubeFlow if periodic else PluggedTubeFlow).from_config(cfg, dt=n * dem_dt)
     c = cfg.fluid.coupling
     # the kernel's nodes: all but the wall node (held at rest by the wall, a force there would leave
-    # through the wall at once)
-    grid = TransferGrid(flow.r[:-1], flow.ntheta, flow.z, cfg.tube.length, True, flow.radial_weights[:-1],
+    # through the wall at once); in the closed tube the water's nodes strictly between the end
+    # plugs, the kernel cut at the plugs and renormalised (no momentum enters the plugs)
+    grid = TransferGrid(flow.r[:-1], flow.ntheta, flow.z, cfg.tube.length, periodic, flow.radial_weights[:-1],
                         c.kernel_width, c.kernel_width_radial)
     mob = 0.0
     if c.self_correction == "stokes":

@@ -15,6 +15,15 @@ the decay rate σ from the slope of ln|a|.  Compared with the inviscid ω and wi
 complex frequency of :func:`dem_drum.fluid.theory.kelvin_viscous` (side-wall Stokes layer +
 interior damping, both O(E^{1/2}) and O(E)).
 
+``closed``: the closed tube (:mod:`.plugs`), length H = ``tube.length`` between the end plugs.
+(a) The exact Stokes mode u_θ = J₁(j₁r/R) sin(πz/H) (no rotation, amplitude 1e-6 m/s), which
+vanishes on the side wall and on both end walls, decays as exp(−ν(j₁²/R² + π²/H²)t): its
+measured rate over the first half e-fold against the exact one.  (b) The linear Ekman spin-up
+after the wall's frequency steps from ``rotation.frequency`` to ``rotation.final_frequency``
+(u_θ = −Δω r in the new frame at t = 0): the interior's u_θ at r = R/2, z = H/2 relaxes as
+exp(−t/τ_E), τ_E = H/(2√(νΩ)) (Greenspan & Howard, J. Fluid Mech. 17, 385 (1963), to
+O(E^{1/2}), E = 4ν/(ΩH²)); its rate fitted over the last 3/4 of ``time.duration`` against 1/τ_E.
+
 ``cloud``: the two-way coupling on a spherical cloud of N beads settling at low Reynolds number
 on the axis of a wide, still tube (:func:`cloud`).  A cloud of N point forces F spread
 uniformly over a ball of radius R_c settles like a drop of the same viscosity (Hadamard–
@@ -52,7 +61,7 @@ from ..config import Config
 from .solver import TubeFlow
 from .theory import kelvin_boundary_layer_decay, kelvin_mode, kelvin_retrograde, kelvin_viscous, spinup_profile
 
-__all__ = ["spinup", "kelvin", "kelvin_initial_field", "cloud", "regularized_stokeslet", "cloud_positions"]
+__all__ = ["spinup", "closed", "kelvin", "kelvin_initial_field", "cloud", "regularized_stokeslet", "cloud_positions"]
 
 
 def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict:
@@ -97,6 +106,78 @@ def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict
         "rel_error_per_time": errs, "max_rel_error": max(errs),
         "max_divergence_1_s": fl.max_divergence(), "wall_s": wall,
         "ms_per_step": 1e3 * wall / max(fl.nstep, 1),
+    }
+
+
+def closed(cfg: Config, workers: Optional[int] = None) -> dict:
+    """Run the closed-tube checks (a) and (b) of the module text; returns a JSON-ready dict."""
+    from scipy.special import j1, jn_zeros
+
+    from .plugs import PluggedTubeFlow, ekman_spinup_time
+
+    f0, f1 = cfg.rotation.frequency, cfg.rotation.final_frequency
+    if f1 == f0 or f1 == 0.0:
+        from ..config import ConfigError
+        raise ConfigError("rotation.final_frequency", "must differ from rotation.frequency and from 0 for a spin-up")
+    g = cfg.fluid.grid
+    R, H, nu = cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density
+    om, dw = 2.0 * math.pi * f1, 2.0 * math.pi * (f1 - f0)
+    base = PluggedTubeFlow.from_config(cfg, omega_max=2.0 * math.pi * max(abs(f0), abs(f1)),
+                                       u_ref=g.velocity_scale or abs(dw) * R, workers=workers)
+    dt = base.dt
+
+    def make():
+        return PluggedTubeFlow(R, H, nu, cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, plug_cells=g.plug_cells,
+                               omega_max=abs(om), workers=workers)
+
+    t0 = time.perf_counter()
+    # (a) the exact Stokes mode between the plugs
+    fl = make()
+    al = float(jn_zeros(1, 1)[0]) / R
+    shape = j1(al * fl.r)[:, None, None] * np.sin(np.pi * fl.z / H)[None, None, :] * np.ones((1, fl.ntheta, 1))
+    u = np.zeros((3,) + shape.shape)
+    u[1] = 1e-6 * shape
+    fl.set_velocity(u)
+    w = fl.radial_weights[:, None, None] * np.ones(shape.shape)
+    amp = lambda: float((fl.velocity()[1] * shape * w).sum() / (shape * shape * w).sum())   # noqa: E731
+    exact = nu * (al ** 2 + (math.pi / H) ** 2)
+    n = max(2, int(round(0.5 / (exact * dt))))
+    for _ in range(n // 2):
+        fl.step(0.0)
+    a1, t1 = amp(), fl.time
+    for _ in range(n - n // 2):
+        fl.step(0.0)
+    rate = math.log(a1 / amp()) / (fl.time - t1)
+    wall_a = time.perf_counter() - t0
+    # (b) the Ekman spin-up
+    t0 = time.perf_counter()
+    fl = make()
+    u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    u[1] = -dw * fl.r[:, None, None]
+    fl.set_velocity(u)
+    jr = int(np.argmin(np.abs(fl.r - 0.5 * R)))
+    jz = int(np.argmin(np.abs(fl.z - 0.5 * H)))
+    T = cfg.time.duration
+    nsteps = max(8, int(round(T / dt)))
+    ts, us = [], []
+    for k in range(nsteps):
+        fl.step(om)
+        ts.append(fl.time)
+        us.append(float(fl.velocity()[1, jr, :, jz].mean()) / (-dw * fl.r[jr]))
+    ts, us = np.array(ts), np.array(us)
+    sel = (ts >= 0.25 * ts[-1]) & (us > 0)
+    spin = -float(np.polyfit(ts[sel], np.log(us[sel]), 1)[0]) if sel.sum() >= 2 else float("nan")
+    tau = ekman_spinup_time(H, nu, om)
+    wall_b = time.perf_counter() - t0
+    return {
+        "case": "closed", "radius_m": R, "length_m": H, "nu_m2_s": nu, "nr": g.nr, "ntheta": g.ntheta,
+        "nz": g.nz, "plug_cells": g.plug_cells, "dz_m": H / g.nz, "dt_s": dt,
+        "stokes_mode_rate_per_s": rate, "stokes_mode_exact_per_s": exact, "stokes_mode_rel_error": rate / exact - 1.0,
+        "f_initial_hz": f0, "f_final_hz": f1, "ekman_number": 4.0 * nu / (abs(om) * H * H),
+        "ekman_layer_m": math.sqrt(nu / abs(om)), "sqrt_omega_dt": math.sqrt(abs(om) * dt),
+        "spinup_rate_per_s": spin, "greenspan_howard_rate_per_s": 1.0 / tau, "spinup_ratio": spin * tau,
+        "spinup_t_s": ts[:: max(1, nsteps // 16)].tolist(), "spinup_u_rel": us[:: max(1, nsteps // 16)].tolist(),
+        "wall_s": wall_a + wall_b, "ms_per_step": 1e3 * (wall_a + wall_b) / (n + nsteps),
     }
 
 
