@@ -252,7 +252,8 @@ class Fluid:
     ``viscosity_range`` (optional) is used for uncertainty estimates (temperature).
     ``model: navier_stokes`` — incompressible Navier–Stokes in the tube's frame
     (dem_drum.fluid) on the grid ``grid``, two-way coupled to the beads as ``coupling`` says
-    (a periodic section only; the fluid's own spin-up replaces ``spinup_time``).
+    (a periodic section, or the closed tube with no-slip end plugs: dem_drum.fluid.plugs; the
+    fluid's own spin-up replaces ``spinup_time``).
     """
 
     density: float = 998.2

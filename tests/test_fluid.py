@@ -258,9 +258,10 @@ def test_config_accepts_navier_stokes_and_rigid_stays_default():
     assert load_config(None).fluid.model == "rigid"
     cfg = load_config(None, {"fluid.model": "navier_stokes", "fluid.grid.dt": 0.001, "tube.periodic": True})
     assert cfg.fluid.grid.dt == 0.001
-    # the solver has no end plugs: a closed tube with that fluid is refused, naming the key
-    with pytest.raises(ConfigError, match="fluid.model.*periodic"):
-        load_config(None, {"fluid.model": "navier_stokes"})
+    # the closed tube takes it too (end plugs: tests/test_fluid_plugs.py), with enough axial spacings
+    assert load_config(None, {"fluid.model": "navier_stokes"}).tube.periodic is False
+    with pytest.raises(ConfigError, match="fluid.grid.nz"):
+        load_config(None, {"fluid.model": "navier_stokes", "fluid.grid.nz": 2})
     with pytest.raises(ConfigError, match="fluid.spinup_time"):
         load_config(None, {"fluid.model": "navier_stokes", "tube.periodic": True, "fluid.spinup_time": 1.0})
     for key, val in (("fluid.coupling.kernel_width", 0.0), ("fluid.coupling.substeps", 0),

@@ -161,6 +161,7 @@ class TubeFlow:
         self._sgn = np.where(self.kn >= 0, 1.0, -1.0)
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
+        self._proj_ops = None                # the projection's operators (c = 0), built when first needed
         self._last_wall = (0.0, 0.0)
         self._lap_cache = (None, None)
         #: λ_adv of the field at the start of the last step [1/s] (the advective part of the bound)
@@ -455,8 +456,10 @@ class TubeFlow:
         uh = np.array(uh, dtype=complex)
         uh[:, -1] = 0.0
         if project:
+            if self._proj_ops is None:           # built on first use and kept (the closed tube projects every step)
+                self._proj_ops = self._build_ops(0.0)
             saved = self._ops[0]
-            self._ops[0] = self._build_ops(0.0)
+            self._ops[0] = self._proj_ops
             try:
                 uh = self._solve(0, uh)
             finally:
