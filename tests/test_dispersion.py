@@ -103,15 +103,20 @@ def test_jobs_configs(tmp_path):
         dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["lattice_boltzmann"])
 
 
-def test_coupled_fluid_jobs_and_a_closed_tube_refused(tmp_path):
-    """navier_stokes jobs carry the coupled fluid; on a closed tube (which the fluid solver does
-    not have) the jobs are refused as a ConfigError on fluid.model before any run."""
+def test_coupled_fluid_jobs_and_a_closed_tube(tmp_path):
+    """navier_stokes jobs carry the coupled fluid, on a periodic section and in the closed tube
+    (end plugs); a closed tube with too few axial spacings is refused as a ConfigError on
+    fluid.grid.nz before any run."""
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.5], [1], tmp_path, fluids=["rigid", "navier_stokes"])
     assert sorted(j.cfg.fluid.model for j in jobs) == ["navier_stokes", "rigid"]
+    closed = dp.dispersion_jobs(cfg.replace(**{"tube.periodic": False}), [3.5], [1], tmp_path / "c",
+                                fluids=["navier_stokes"])
+    assert [j.cfg.tube.periodic for j in closed] == [False]
     with pytest.raises(ConfigError) as e:
-        dp.dispersion_jobs(cfg.replace(**{"tube.periodic": False}), [3.5], [1], tmp_path, fluids=["navier_stokes"])
-    assert e.value.key == "fluid.model"
+        dp.dispersion_jobs(cfg.replace(**{"tube.periodic": False, "fluid.grid.nz": 2}), [3.5], [1], tmp_path,
+                           fluids=["navier_stokes"])
+    assert e.value.key == "fluid.grid.nz"
 
 
 # ---------------------------------------------------------------------------- end to end
@@ -178,7 +183,8 @@ def test_cli_through_dask_workers(tmp_path):
     (["--f", "3.5", "--q", "1", "--set", "initial.modulation.phse=1"], "initial.modulation.phse"),
     (["--f", "3.5", "--q", "1", "--amplitude", "0.5", "--set", "initial.n_beads=5000"],
      "initial.modulation.amplitude"),
-    (["--f", "3.5", "--q", "1", "--fluid", "navier_stokes", "--set", "tube.periodic=false"], "fluid.model"),
+    (["--f", "3.5", "--q", "1", "--fluid", "navier_stokes", "--set", "tube.periodic=false", "--set", "fluid.grid.nz=2"],
+     "fluid.grid.nz"),
     (["--q", "1"], "--f"),
 ])
 def test_cli_bad_input_exit_2_one_line(tmp_path, args, needle):
