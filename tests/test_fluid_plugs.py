@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.special import j1, jn_zeros
+from scipy.special import jn_zeros
 
 from dem_drum.config import load_config
 from dem_drum.dem.numba_engine import NumbaEngine
@@ -30,29 +30,13 @@ def test_stokes_decay_mode_between_no_slip_plugs(R, H, nu, nz, dt):
     Stokes flow (no rotation, small amplitude) as exp(−ν(j₁²/R² + π²/H²)t) exactly.  The plugs'
     first-order splitting (a slip of ≈ 0.45√(νΔt), docs/fluid.md §11) and the grid: within 1 %
     at Δz ≤ H/48 and √(νΔt) ≤ H/70 (+1.2 % at Δz = H/32)."""
-    al = jn_zeros(1, 1)[0] / R
-    fl = PluggedTubeFlow(R, H, nu, 1000.0, 16, 4, nz, dt)
-    shape = j1(al * fl.r)[:, None, None] * np.sin(np.pi * fl.z / H)[None, None, :] * np.ones((1, 4, 1))
-    u = np.zeros((3,) + shape.shape)
-    u[1] = 1e-6 * shape
-    fl.set_velocity(u)
-    w = fl.radial_weights[:, None, None] * np.ones(shape.shape)
+    from dem_drum.fluid.validation import closed_stokes_mode
 
-    def amp():
-        return float((fl.velocity()[1] * shape * w).sum() / (shape * shape * w).sum())
-
-    exact = nu * (al ** 2 + (math.pi / H) ** 2)
-    n = int(round(0.5 / (exact * dt)))                   # half an e-fold
-    a0 = amp()
-    assert a0 == pytest.approx(1e-6, rel=2e-3)
-    for _ in range(n // 2):
-        fl.step(0.0)
-    a1, t1 = amp(), fl.time
-    for _ in range(n - n // 2):
-        fl.step(0.0)
-    rate = math.log(a1 / amp()) / (fl.time - t1)
-    assert rate == pytest.approx(exact, rel=0.01)
-    assert fl.max_divergence() < 1e-9 * 1e-6 / (H / nz)
+    a = closed_stokes_mode(PluggedTubeFlow(R, H, nu, 1000.0, 16, 4, nz, dt))
+    assert a["initial_amplitude_rel"] == pytest.approx(1.0, rel=2e-3)
+    assert a["exact_per_s"] == pytest.approx(nu * ((jn_zeros(1, 1)[0] / R) ** 2 + (math.pi / H) ** 2), rel=1e-12)
+    assert a["rate_per_s"] == pytest.approx(a["exact_per_s"], rel=0.01)
+    assert a["max_divergence_1_s"] < 1e-9 * 1e-6 / (H / nz)
 
 
 def test_water_plus_side_wall_plus_plugs_balance_momentum_exactly():

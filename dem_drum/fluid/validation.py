@@ -61,7 +61,7 @@ from ..config import Config
 from .solver import TubeFlow
 from .theory import kelvin_boundary_layer_decay, kelvin_mode, kelvin_retrograde, kelvin_viscous, spinup_profile
 
-__all__ = ["spinup", "closed", "kelvin", "kelvin_initial_field", "cloud", "regularized_stokeslet", "cloud_positions"]
+__all__ = ["spinup", "closed", "closed_stokes_mode", "kelvin", "kelvin_initial_field", "cloud", "regularized_stokeslet", "cloud_positions"]
 
 
 def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict:
@@ -109,10 +109,39 @@ def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict
     }
 
 
-def closed(cfg: Config, workers: Optional[int] = None) -> dict:
-    """Run the closed-tube checks (a) and (b) of the module text; returns a JSON-ready dict."""
+def closed_stokes_mode(fl, amplitude: float = 1e-6) -> dict:
+    """Check (a) of the module text on a fresh :class:`~dem_drum.fluid.plugs.PluggedTubeFlow`
+    ``fl`` (its step, no rotation): the mode's decay rate measured over the second quarter to the
+    half e-fold against ν(j₁²/R² + π²/H²); returns rate_per_s, exact_per_s, the initial amplitude
+    (after projection) over ``amplitude``, steps, and the largest divergence at the end [1/s]."""
     from scipy.special import j1, jn_zeros
 
+    R, H = fl.radius, fl.length
+    al = float(jn_zeros(1, 1)[0]) / R
+    shape = j1(al * fl.r)[:, None, None] * np.sin(np.pi * fl.z / H)[None, None, :] * np.ones((1, fl.ntheta, 1))
+    u = np.zeros((3,) + shape.shape)
+    u[1] = amplitude * shape
+    fl.set_velocity(u)
+    w = fl.radial_weights[:, None, None] * np.ones(shape.shape)
+
+    def amp():
+        return float((fl.velocity()[1] * shape * w).sum() / (shape * shape * w).sum())
+
+    a0 = amp()
+    exact = fl.nu * (al ** 2 + (math.pi / H) ** 2)
+    n = max(2, int(round(0.5 / (exact * fl.dt))))          # half an e-fold
+    for _ in range(n // 2):
+        fl.step(0.0)
+    a1, t1 = amp(), fl.time
+    for _ in range(n - n // 2):
+        fl.step(0.0)
+    rate = math.log(a1 / amp()) / (fl.time - t1)
+    return {"rate_per_s": rate, "exact_per_s": exact, "initial_amplitude_rel": a0 / amplitude, "steps": n,
+            "max_divergence_1_s": fl.max_divergence()}
+
+
+def closed(cfg: Config, workers: Optional[int] = None) -> dict:
+    """Run the closed-tube checks (a) and (b) of the module text; returns a JSON-ready dict."""
     from .plugs import PluggedTubeFlow, ekman_spinup_time
 
     f0, f1 = cfg.rotation.frequency, cfg.rotation.final_frequency
@@ -122,32 +151,16 @@ def closed(cfg: Config, workers: Optional[int] = None) -> dict:
     g = cfg.fluid.grid
     R, H, nu = cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density
     om, dw = 2.0 * math.pi * f1, 2.0 * math.pi * (f1 - f0)
-    base = PluggedTubeFlow.from_config(cfg, omega_max=2.0 * math.pi * max(abs(f0), abs(f1)),
-                                       u_ref=g.velocity_scale or abs(dw) * R, workers=workers)
-    dt = base.dt
+    dt = TubeFlow.config_dt(cfg, omega_max=2.0 * math.pi * max(abs(f0), abs(f1)),
+                            u_ref=g.velocity_scale or abs(dw) * R)[0]
 
     def make():
         return PluggedTubeFlow(R, H, nu, cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, plug_cells=g.plug_cells,
                                omega_max=abs(om), workers=workers)
 
     t0 = time.perf_counter()
-    # (a) the exact Stokes mode between the plugs
-    fl = make()
-    al = float(jn_zeros(1, 1)[0]) / R
-    shape = j1(al * fl.r)[:, None, None] * np.sin(np.pi * fl.z / H)[None, None, :] * np.ones((1, fl.ntheta, 1))
-    u = np.zeros((3,) + shape.shape)
-    u[1] = 1e-6 * shape
-    fl.set_velocity(u)
-    w = fl.radial_weights[:, None, None] * np.ones(shape.shape)
-    amp = lambda: float((fl.velocity()[1] * shape * w).sum() / (shape * shape * w).sum())   # noqa: E731
-    exact = nu * (al ** 2 + (math.pi / H) ** 2)
-    n = max(2, int(round(0.5 / (exact * dt))))
-    for _ in range(n // 2):
-        fl.step(0.0)
-    a1, t1 = amp(), fl.time
-    for _ in range(n - n // 2):
-        fl.step(0.0)
-    rate = math.log(a1 / amp()) / (fl.time - t1)
+    a = closed_stokes_mode(make())           # (a)
+    rate, exact, n = a["rate_per_s"], a["exact_per_s"], a["steps"]
     wall_a = time.perf_counter() - t0
     # (b) the Ekman spin-up
     t0 = time.perf_counter()
