@@ -361,6 +361,39 @@ def test_run_jobs_dask_processes_worker_death(tmp_path):
     assert "KilledWorker" in res[1].error or "died" in res[1].error.lower()
 
 
+def _record_environment(cfg, out_path, **kw):
+    import numba
+
+    with open(str(out_path) + ".env", "w") as fh:
+        fh.write(f"{numba.config.NUMBA_NUM_THREADS} {os.environ.get('OMP_WAIT_POLICY')}")
+    return fake_run(cfg, out_path, **kw)
+
+
+@pytest.mark.parametrize("given", [None, "1"])
+def test_local_worker_processes_share_the_cores(tmp_path, monkeypatch, given):
+    """Each of n local worker processes gets cpus // n numba threads and passive OpenMP waiting,
+    unless the caller set NUMBA_NUM_THREADS; the caller's environment is restored afterwards."""
+    pytest.importorskip("distributed")
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    if given is None:
+        monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("NUMBA_NUM_THREADS", given)
+    assert pr.worker_environment(3, cpus=8) == ({"NUMBA_NUM_THREADS": "2", "OMP_WAIT_POLICY": "PASSIVE"}
+                                               if given is None else {"OMP_WAIT_POLICY": "PASSIVE"})
+    assert pr.worker_environment(4, cpus=2).get("NUMBA_NUM_THREADS", "1") == "1"
+    jobs = pr.quench_jobs(qcfg(), 4.0, [3.5, 3.6], tmp_path, duration=3.0, quench_time=1.0)
+    res = pr.run_jobs(jobs, _record_environment, n_workers=2, processes=True)
+    assert _statuses(res) == {"quench_F3.5": "done", "quench_F3.6": "done"}
+    want = given or str(max(1, (os.cpu_count() or 1) // 2))
+    for j in jobs:
+        assert Path(j.out_path + ".env").read_text() == f"{want} PASSIVE"
+    assert "OMP_WAIT_POLICY" not in os.environ and os.environ.get("NUMBA_NUM_THREADS") == given
+
+
 def test_require_dask_one_line(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(DemDrumError, match=r"pip install 'dem_drum\[parallel\]'") as e:

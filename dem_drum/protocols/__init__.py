@@ -41,7 +41,7 @@ from ..errors import DemDrumError, InputError
 from .cli_args import add_script_args, configure_script_logging  # noqa: F401
 from .jobs import (  # noqa: F401
     _NOT_DEM, Job, JobResult, _execute, _flatten, _reusable, default_run_fn, extendable, is_complete, load_run_fn, mark_complete,
-    parameter_jobs, quench_jobs, require_dask, run_jobs, stored_config, stored_config_differences)
+    parameter_jobs, quench_jobs, require_dask, run_jobs, stored_config, stored_config_differences, worker_environment)
 from .plots import _agg, plot_quench, plot_sweep  # noqa: F401
 from .quench import quench_run_analysis, quench_summary
 from .sweep import (  # noqa: F401
@@ -68,6 +68,7 @@ __all__ = [
     "stored_config",
     "stored_config_differences",
     "run_jobs",
+    "worker_environment",
     "quench_run_analysis",
     "quench_summary",
     "default_run_fn",

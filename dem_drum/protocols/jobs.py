@@ -7,6 +7,7 @@ others).  The DEM is called through a ``run_fn`` with the signature of
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -242,6 +243,33 @@ def _execute(run_fn: Callable, job: Job, arch: str, overwrite: bool = False) -> 
         return JobResult(job.name, path, "failed", msg, time.time() - t0, dict(job.meta))
 
 
+def worker_environment(n_workers: int, cpus: Optional[int] = None) -> dict:
+    """The environment of ``n_workers`` local worker processes sharing this machine's ``cpus``
+    cores (default: all): each gets ⌊cpus/n⌋ numba threads (at least one), and OpenMP threads that
+    wait passively, since a spinning thread whose sibling lost its core makes every parallel
+    region wait for a time slice (docs/running.md: the quick start beside one busy core ran 2.6×
+    longer with spinning threads).  Variables the caller has set are left alone."""
+    cpus = cpus or os.cpu_count() or 1
+    env = {"NUMBA_NUM_THREADS": str(max(1, cpus // max(1, int(n_workers)))), "OMP_WAIT_POLICY": "PASSIVE"}
+    return {k: v for k, v in env.items() if k not in os.environ}
+
+
+@contextlib.contextmanager
+def _environment(env: dict):
+    """Set ``env`` in os.environ while the block runs (the worker processes started in it inherit
+    it), then restore what was there."""
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def require_dask():
     """Import dask.distributed or raise a one-line DemDrumError saying how to install it."""
     try:
@@ -313,7 +341,8 @@ def run_jobs(jobs: Sequence[Job], run_fn: Callable, *, scheduler: Optional[str] 
             nw = n_workers or max(1, min(len(todo), os.cpu_count() or 1))
             # a run that kills its worker (segfault, out of memory) is failed at once instead of
             # being retried on 3 more workers (dask's default allowed-failures)
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+                    _environment(worker_environment(nw) if processes else {}):
                 cluster = distributed.LocalCluster(n_workers=nw, threads_per_worker=1, processes=processes,
                                                    dashboard_address=":0", silence_logs=logging.ERROR)
             client = distributed.Client(cluster)
