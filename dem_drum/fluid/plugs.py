@@ -78,7 +78,6 @@ class PluggedTubeFlow:
         self.plug_impulse = 0.0
         self.plug_torque_impulse = 0.0
         self._last_plug = (0.0, 0.0)
-        self.set_spectral(self.base.uh, project=False)
 
     # the solver's interface over the water nodes --------------------------------------------------
     @classmethod

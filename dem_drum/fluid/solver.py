@@ -366,8 +366,9 @@ class TubeFlow:
             N += fh
         return N
 
-    def _solve(self, j: int, rhs: np.ndarray) -> np.ndarray:
-        """Apply the stored inverse of substep j to the momentum right-hand side (compact layout)."""
+    def _solve(self, j: int, rhs: np.ndarray, ops: Optional[np.ndarray] = None) -> np.ndarray:
+        """Apply the stored inverse of substep j (or the operators ``ops``) to the momentum
+        right-hand side (compact layout)."""
         n = self.nr
         sg = self._sgn[None, None, :]
         sc = np.empty_like(rhs)
@@ -381,7 +382,7 @@ class TubeFlow:
         tn = t[:, self._neg, :]
         V[..., 0], V[..., 1], V[..., 2], V[..., 3] = tp.real, tp.imag, tn.real, tn.imag
         V[:, 0, :, 2:] = 0.0
-        W = np.matmul(self._ops[j], V)
+        W = np.matmul(self._ops[j] if ops is None else ops, V)
         out_t = np.empty_like(t)
         out_t[:, self._pos, :] = W[..., 0] + 1j * W[..., 1]
         out_t[:, self._neg[1:], :] = W[:, 1:, :, 2] + 1j * W[:, 1:, :, 3]
@@ -458,12 +459,7 @@ class TubeFlow:
         if project:
             if self._proj_ops is None:           # built on first use and kept (the closed tube projects every step)
                 self._proj_ops = self._build_ops(0.0)
-            saved = self._ops[0]
-            self._ops[0] = self._proj_ops
-            try:
-                uh = self._solve(0, uh)
-            finally:
-                self._ops[0] = saved
+            uh = self._solve(0, uh, ops=self._proj_ops)
         self.uh = uh
 
     def kinetic_energy(self) -> float:
