@@ -151,15 +151,17 @@ def stored_config(path) -> Optional[Config]:
         return None
 
 
+def _config_differences(old: Config, cfg: Config) -> list:
+    fa, fb = _flatten(old.to_dict()), _flatten(cfg.to_dict())
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k) and not k.startswith(_NOT_DEM))
+
+
 def stored_config_differences(path, cfg: Config) -> Optional[list]:
     """Dotted keys where the config stored in output ``path`` (:func:`stored_config`) differs
     from ``cfg`` (the ``single_particle`` section, unused by the DEM, is ignored); [] when
     identical, None when the stored config cannot be read."""
     old = stored_config(path)
-    if old is None:
-        return None
-    fa, fb = _flatten(old.to_dict()), _flatten(cfg.to_dict())
-    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k) and not k.startswith(_NOT_DEM))
+    return None if old is None else _config_differences(old, cfg)
 
 
 #: config sections the DEM run does not use (ignored when deciding whether an output is reusable)
@@ -181,11 +183,13 @@ def extendable(job: "Job") -> bool:
     uninterrupted longer run would have written."""
     from ..dem.io import checkpoint_path
 
-    diff = stored_config_differences(job.out_path, job.cfg)
+    old = stored_config(job.out_path)                # read once: the differences and the stored duration
+    if old is None:
+        return False
+    diff = _config_differences(old, job.cfg)
     if not diff or not all(_mutable(k) for k in diff) or not os.path.exists(checkpoint_path(job.out_path)):
         return False
-    old = stored_config(job.out_path)
-    return old is not None and job.cfg.time.duration > old.time.duration
+    return job.cfg.time.duration > old.time.duration
 
 
 def _reusable(job: "Job", overwrite: bool) -> Optional[str]:
@@ -247,8 +251,8 @@ def worker_environment(n_workers: int, cpus: Optional[int] = None) -> dict:
     """The environment of ``n_workers`` local worker processes sharing this machine's ``cpus``
     cores (default: all): each gets ⌊cpus/n⌋ numba threads (at least one), and OpenMP threads that
     wait passively, since a spinning thread whose sibling lost its core makes every parallel
-    region wait for a time slice (docs/running.md: the quick start beside one busy core ran 2.6×
-    longer with spinning threads).  Variables the caller has set are left alone."""
+    region wait for a time slice (docs/running.md: the quick start beside one busy core took 50.7 s
+    with spinning threads, 17–22 s with passive ones).  Variables the caller has set are left alone."""
     cpus = cpus or os.cpu_count() or 1
     env = {"NUMBA_NUM_THREADS": str(max(1, cpus // max(1, int(n_workers)))), "OMP_WAIT_POLICY": "PASSIVE"}
     return {k: v for k, v in env.items() if k not in os.environ}
