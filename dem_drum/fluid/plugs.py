@@ -65,12 +65,11 @@ class PluggedTubeFlow:
             raise InputError(f"fluid.grid.plug_cells: must be at least 2, got {plug_cells!r}")
         if not (math.isfinite(length) and length > 0):
             raise InputError(f"fluid: length must be a positive finite number, got {length!r}")
-        self.nw, self.np_ = int(nz), int(plug_cells)
+        self.nw, self.plug_cells = int(nz), int(plug_cells)
         dz = float(length) / self.nw
-        self.base = TubeFlow(radius, length + self.np_ * dz, nu, rho, nr, ntheta, self.nw + self.np_, dt,
-                             omega_max=omega_max, workers=workers)
+        self.base = TubeFlow(radius, length + self.plug_cells * dz, nu, rho, nr, ntheta, self.nw + self.plug_cells,
+                             dt, omega_max=omega_max, workers=workers)
         self.water_length = float(length)
-        self.plug_cells = self.np_
         self._inner = slice(1, self.nw)
         keep = np.zeros(self.base.nz)
         keep[self._inner] = 1.0
@@ -166,7 +165,7 @@ class PluggedTubeFlow:
 
     def get_state(self) -> dict:
         st = self.base.get_state()
-        st["plugs"] = np.array([self.water_length, self.nw, self.np_, self.plug_impulse, self.plug_torque_impulse,
+        st["plugs"] = np.array([self.water_length, self.nw, self.plug_cells, self.plug_impulse, self.plug_torque_impulse,
                                 self._last_plug[0], self._last_plug[1]])
         return st
 
@@ -174,7 +173,7 @@ class PluggedTubeFlow:
         if "plugs" not in d:
             raise InputError("fluid state was saved without end plugs (a periodic section)")
         p = np.asarray(d["plugs"], dtype=float)
-        if not np.array_equal(p[:3], [self.water_length, self.nw, self.np_]):
+        if not np.array_equal(p[:3], [self.water_length, self.nw, self.plug_cells]):
             raise InputError("fluid state was saved with another tube length or plug grid")
         self.base.set_state({k: v for k, v in d.items() if k != "plugs"})
         self.plug_impulse, self.plug_torque_impulse = float(p[3]), float(p[4])
