@@ -343,3 +343,130 @@ def __getattr__(name):
     if name == "brenner_factor_ti":
         return _make_ti_func()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# table (the numba engine's drag set-up)
+# --------------------------------------------------------------------------------------------
+
+#: the table's segments in t = r/d (``brenner_table``): (start of the segment, node spacing);
+#: the last spacing holds up to t_max
+TABLE_SEGMENTS = ((0.0, 0.005), (2.0, 0.05), (50.0, 1.0))
+#: the largest t = r/δ a table is made for (≈ 1.1e4 rows, 0.7 MB); a smaller roughness δ uses
+#: the closed form
+TABLE_T_MAX = 1.0e4
+#: the largest relative error of λ and of 1 − e^{−kλ} on a table, measured on dense points
+#: for r/δ up to TABLE_T_MAX (tests/test_brenner.py), against the closed form
+TABLE_REL_ERROR = 2.0e-9
+
+
+def _dnear_np(eps):
+    """dλ/dε of the near-wall branch (:func:`_near_np` differentiated term by term)."""
+    L = np.log(eps)
+    acc = np.zeros_like(eps)
+    for k in range(len(NEAR_COEFFS), 0, -1):   # Σ ε^{k−1} (k (a_k ln ε + b_k) + a_k), Horner
+        a, b = NEAR_COEFFS[k - 1]
+        acc = acc * eps + (k * (a * L + b) + a)
+    return -1.0 / (eps * eps) - 0.2 / eps + acc
+
+
+def _dfar_np(eps):
+    """dλ/dε of the far-field branch: λ = 1/D(u), D = 1 − (9/8)u + Σ c_k u^k, du/dε = −u²."""
+    u = 1.0 / (1.0 + eps)
+    acc = np.zeros_like(eps)
+    dacc = np.zeros_like(eps)
+    for k, c in zip(range(3 + len(FAR_COEFFS) - 1, 2, -1), reversed(FAR_COEFFS)):
+        acc = (acc + c) * u                     # Σ c_k u^{k−2}, as _far_np
+        dacc = dacc * u + k * c                 # Σ k c_k u^{k−3}
+    D = 1.0 - 9.0 / 8.0 * u + u * u * acc
+    dD = -9.0 / 8.0 + u * u * dacc
+    return dD / (D * D) * u * u
+
+
+def brenner_lambda_t(t):
+    """λ and dλ/dt as functions of t = r/d (d the gap), from the closed form: t = 0 (far from
+    every wall) gives λ = 1, dλ/dt = 9/8 (λ → 1 + (9/8) r/h)."""
+    t = np.asarray(t, dtype=np.float64)
+    lam = np.ones_like(t)
+    dlam = np.full_like(t, 9.0 / 8.0)
+    pos = t > 0
+    eps = 1.0 / t[pos]
+    lam[pos] = brenner_factor(eps, 1.0)
+    near = eps < EPS_SWITCH
+    de = np.where(near, _dnear_np(np.where(near, eps, 0.5)), _dfar_np(np.where(near, 1.0, eps)))
+    dlam[pos] = -eps * eps * de                 # dε/dt = −1/t²
+    return lam, dlam
+
+
+def _table_nodes(t_max):
+    """The node positions in t over the segments of TABLE_SEGMENTS, up to ≥ t_max, and the
+    row of metadata (t₁, t₂, 1/h₀, 1/h₁, 1/h₂, k₁, k₂, intervals)."""
+    (s0, h0), (s1, h1), (s2, h2) = TABLE_SEGMENTS
+    parts, offs = [], []
+    k = 0
+    for lo, hi, h in ((s0, s1, h0), (s1, s2, h1), (s2, max(t_max, s2) + h2, h2)):
+        m = int(round((hi - lo) / h)) if hi < max(t_max, s2) + h2 else int(math.ceil((t_max - lo) / h)) + 1
+        m = max(m, 1)
+        offs.append(k)
+        parts.append(lo + h * np.arange(m))
+        k += m
+    nodes = np.concatenate(parts + [[parts[-1][-1] + h2]])
+    meta = np.array([s1, s2, 1.0 / h0, 1.0 / h1, 1.0 / h2, offs[1], offs[2], k], dtype=np.float64)
+    return nodes, meta
+
+
+def _hermite_rows(f, df, h):
+    """Per interval the cubic a + b s + c s² + d s³ (s ∈ [0, 1)) of the cubic Hermite
+    interpolant through the node values f and slopes df (per unit t), spacings h."""
+    b0, b1 = df[:-1] * h, df[1:] * h
+    a = f[:-1]
+    c = 3.0 * (f[1:] - f[:-1]) - 2.0 * b0 - b1
+    d = 2.0 * (f[:-1] - f[1:]) + b0 + b1
+    return np.stack([a, b0, c, d], axis=1)
+
+
+def brenner_table(t_max, kick=None):
+    """Brenner's factor on a table in t = r/d, for the drag set-up of the numba kernels.
+
+    Rows: ``T[0]`` the metadata (t₁, t₂, 1/h₀, 1/h₁, 1/h₂, k₁, k₂, number of intervals);
+    ``T[1 + i, 0:4]`` the cubic Hermite interpolant of λ(t) on interval i (values and exact
+    slopes of the closed form at the nodes, :func:`brenner_lambda_t`), and, when ``kick`` k is
+    given, ``T[1 + i, 4:8]`` that of ome(t) = 1 − e^{−kλ(t)} (k = h/2 · 6πηr/m*, the exact
+    drag kick's factor over a half step for beads of one radius; zeros otherwise).
+
+    The variable t = r/d makes λ smooth: λ = t + (1/5) ln t + 0.971 + O(ln t / t) near the
+    wall, λ = 1 + (9/8) t + O(t²) far from it.  Segments (TABLE_SEGMENTS): spacing 0.005 for
+    t < 2, 0.05 for 2 ≤ t < 50, 1 beyond; the cubic Hermite error h⁴ max|f⁗|/384 then stays
+    below TABLE_REL_ERROR relative (measured; tests).  t_max = r_max/δ (the gap is floored at
+    the roughness δ) must not exceed TABLE_T_MAX.  Look-up: :func:`table_eval_nb`."""
+    if not (0.0 < t_max <= TABLE_T_MAX):
+        raise ValueError(f"brenner_table: t_max = r/δ = {t_max:g} outside (0, {TABLE_T_MAX:g}]")
+    nodes, meta = _table_nodes(float(t_max))
+    h = np.diff(nodes)
+    lam, dlam = brenner_lambda_t(nodes)
+    T = np.zeros((nodes.size, 8))
+    T[0] = meta
+    T[1:, 0:4] = _hermite_rows(lam, dlam, h)
+    if kick is not None:
+        ome = -np.expm1(-kick * lam)
+        dome = kick * dlam * np.exp(-kick * lam)
+        T[1:, 4:8] = _hermite_rows(ome, dome, h)
+    return T
+
+
+@numba.njit(inline="always", cache=True)
+def table_eval_nb(T, t, col):
+    """The cubic of ``brenner_table`` T at t (0 ≤ t ≤ the table's t_max): col 0 λ, col 4 ome."""
+    M = T[0]
+    if t < M[0]:
+        s = t * M[2]
+    elif t < M[1]:
+        s = M[5] + (t - M[0]) * M[3]
+    else:
+        s = M[6] + (t - M[1]) * M[4]
+    k = int(s)
+    if k >= int(M[7]):
+        k = int(M[7]) - 1
+    s = s - k
+    R = T[1 + k]
+    return ((R[col + 3] * s + R[col + 2]) * s + R[col + 1]) * s + R[col]

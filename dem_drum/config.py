@@ -379,6 +379,9 @@ class Forces:
     gravity: bool = True
     drag: bool = True
     brenner: bool = True
+    #: Brenner's factor (and, for beads of one radius, the drag kick's factor) from a table
+    #: of relative error ≤ 2e-9 in the numba engine (dem_drum.brenner.brenner_table)
+    brenner_table: bool = True
     centrifugal_buoyancy: bool = True
     schiller_naumann: bool = False
     added_mass: bool = False

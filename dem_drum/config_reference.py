@@ -145,6 +145,7 @@ KEYS: dict[str, tuple[str, str]] = {
     "forces.gravity": ("", "Gravity less buoyancy, (ρ_p − ρ_f) V g along −y (seed eq. 4)."),
     "forces.drag": ("", "Stokes drag 6πηr (v_f − v) against the fluid (seed eq. 5)."),
     "forces.brenner": ("", "Brenner's wall factor λ(gap) on the drag (seed eqs. 6–7)."),
+    "forces.brenner_table": ("", "numba engine: λ (and, beads of one radius, the drag kick's 1 − e^{−hc/m}) from a cubic table in r/gap, relative error ≤ 2e-9, 2.5× faster drag set-up; false: the closed form. Taichi always evaluates the closed form."),
     "forces.centrifugal_buoyancy": ("", "Centrifugal buoyancy −ρ_f V ω_f² x_⊥ (seed eq. 8)."),
     "forces.schiller_naumann": ("", "Schiller–Naumann correction 1 + 0.15 Re^0.687 of the drag."),
     "forces.added_mass": ("", "Added mass ½ρ_f V of the bead (with the fluid's acceleration)."),

@@ -166,3 +166,63 @@ def test_taichi_form_against_numpy(fp_name, tol, arch_name):
     ref = brenner_factor(g, r_used)
     rel = np.abs(out.to_numpy().astype(np.float64) / ref - 1)
     assert rel.max() < tol
+
+
+# ------------------------------------------------------------------ the table (numba engine)
+def _table_at(T, t, col):
+    import numba as nb
+
+    from dem_drum.brenner import table_eval_nb
+
+    @nb.njit
+    def ev(T, t, out):
+        for i in range(t.size):
+            out[i] = table_eval_nb(T, t[i], col)
+
+    out = np.empty(t.size)
+    ev(T, np.ascontiguousarray(t), out)
+    return out
+
+
+def test_the_slopes_of_the_closed_form_are_its_derivative():
+    """brenner_lambda_t's dλ/dt (the table's node slopes, differentiated by hand) against a
+    central difference of λ(t) on both branches and at the axis (λ → 1 + 9t/8)."""
+    from dem_drum.brenner import brenner_lambda_t
+
+    t = np.concatenate([np.linspace(0.02, 3.0, 200), np.geomspace(3.0, 1e4, 200)])
+    lam, dlam = brenner_lambda_t(t)
+    e = 1e-5 * t
+    fd = (brenner_lambda_t(t + e)[0] - brenner_lambda_t(t - e)[0]) / (2 * e)
+    assert np.max(np.abs(fd / dlam - 1)) < 1e-6
+    lam0, d0 = brenner_lambda_t(np.array([0.0, 1e-6]))
+    assert lam0[0] == 1.0 and d0[0] == 9.0 / 8.0
+    assert abs(lam0[1] - (1 + 9e-6 / 8)) < 1e-12 and abs(d0[1] / (9 / 8) - 1) < 1e-5
+
+
+@pytest.mark.parametrize("t_max", [3.0, 145.0, 1450.0, 1.0e4])
+@pytest.mark.parametrize("kick", [1e-4, 1e-2, 1.0])
+def test_table_within_its_stated_error(t_max, kick):
+    """λ and ome = 1 − e^{−kλ} from the table against the closed form on 3·10⁵ points (uniform
+    and log-spaced in t = r/d, the nodes and the ends included): relative error below
+    TABLE_REL_ERROR for every table size and kick factor."""
+    from dem_drum.brenner import TABLE_REL_ERROR, brenner_lambda_t, brenner_table
+
+    T = brenner_table(t_max, kick)
+    t = np.concatenate([np.linspace(0.0, t_max, 100_001), np.geomspace(1e-4, t_max, 200_001), [2.0, 50.0, t_max]])
+    lam = brenner_lambda_t(t)[0]
+    assert np.max(np.abs(_table_at(T, t, 0) / lam - 1)) < TABLE_REL_ERROR
+    ome = -np.expm1(-kick * lam)
+    assert np.max(np.abs(_table_at(T, t, 4) / ome - 1)) < TABLE_REL_ERROR
+    # and λ against the gap form the engines use: t = r/d
+    r = 1.45e-4
+    g = r / t[t > 0]
+    assert np.max(np.abs(_table_at(T, t[t > 0], 0) / brenner_factor(g, r) - 1)) < TABLE_REL_ERROR
+
+
+def test_table_refuses_a_roughness_it_was_not_made_for():
+    from dem_drum.brenner import TABLE_T_MAX, brenner_table
+
+    with pytest.raises(ValueError, match="t_max"):
+        brenner_table(2 * TABLE_T_MAX)
+    with pytest.raises(ValueError, match="t_max"):
+        brenner_table(0.0)

@@ -174,12 +174,14 @@ def test_zero_resistance_gives_the_bits_of_none(brenner):
 def test_taichi_and_numba_kicks_agree_with_a_flow_field():
     """The Taichi engine compiles the seam for a fluid that is not rigid: the same velocities and
     impulses as the numba engine under a flow field (a bed without bead–bead contacts, so that the
-    comparison is of the kicks and the wall, not of a chaotic pile: 1e-11 relative)."""
+    comparison is of the kicks and the wall, not of a chaotic pile: 1e-11 relative; Brenner's
+    factor from the closed form in both, since the numba engine's table differs by up to 1e-10)."""
     pytest.importorskip("taichi")
     from dem_drum.dem.engine import Engine
 
     over = {"initial.kind": "bed", "initial.n_beads": 300, "rotation.frequency": 2.0, "tube.periodic": True,
-            "tube.length": 0.003, "fluid.model": "navier_stokes", "forces.contacts": False}
+            "tube.length": 0.003, "fluid.model": "navier_stokes", "forces.contacts": False,
+            "forces.brenner_table": False}
     cfg = load_config(None, over)
     st = initial_state(cfg)
     out = []

@@ -14,6 +14,7 @@ import pytest
 from dem_drum.config import load_config
 from dem_drum.dem.factory import make_engine, resolve_engine
 from dem_drum.dem.initial import initial_state
+from dem_drum.dem import nb_kernels as K
 from dem_drum.dem.numba_engine import NumbaEngine
 from dem_drum.config import ConfigError
 
@@ -244,3 +245,48 @@ def test_profiled_advance_is_the_same_computation():
     sa, sb = a.get_state(), b.get_state()
     for k in sa:
         assert np.array_equal(np.asarray(sa[k]), np.asarray(sb[k])), k
+
+
+def test_brenner_table_follows_the_closed_form():
+    """forces.brenner_table (Brenner's factor and the drag kick's factor from a cubic table,
+    relative error ≤ 2e-9): a wall monolayer of a periodic section, 300 steps at 3.5 Hz, with the
+    table against the closed form — positions within 1e-12 m and velocities within 1e-8 relative
+    (the drag is the only term that differs, so the difference is the table's error carried
+    through the steps); which table each scene gets (both factors for beads of one radius, λ only
+    for a polydisperse batch, none for a roughness below r/TABLE_T_MAX or with the option off)."""
+    over = {"tube.periodic": True, "tube.length": 0.004, "initial.kind": "monolayer",
+            "initial.packing_fraction": 0.8, "rotation.frequency": 3.5}
+    out, flags = [], []
+    for extra in ({}, {"forces.brenner_table": False}):
+        cfg = load_config(None, {**over, **extra})
+        st = initial_state(cfg)
+        eng = NumbaEngine(cfg, len(st["radius"]))
+        eng.set_state(st)
+        w = np.full(300, 2 * math.pi * 3.5)
+        eng.advance(w, w)
+        out.append(eng.get_state())
+        flags.append(int(eng._FL[K.F_BTAB]))
+    a, b = out
+    assert flags == [2, 0]
+    assert np.abs(a["position"] - b["position"]).max() < 1e-12
+    assert np.abs(a["velocity"] - b["velocity"]).max() < 1e-8 * np.abs(b["velocity"]).max()
+    assert not np.array_equal(a["velocity"], b["velocity"])      # the table is in use
+    # a polydisperse batch: λ from the table, the kick factor exact
+    poly = {**over, "bead.polydisperse": True, "bead.radius_min": 140e-6, "bead.radius_max": 150e-6}
+    st = initial_state(load_config(None, poly))
+    assert np.unique(st["radius"]).size > 1
+    got = []
+    for tab in (True, False):
+        eng = NumbaEngine(load_config(None, {**poly, "forces.brenner_table": tab}), len(st["radius"]))
+        eng.set_state(st)
+        eng.advance(np.full(100, 22.0), np.full(100, 22.0))
+        got.append((int(eng._FL[K.F_BTAB]), eng.get_state()["velocity"]))
+    assert got[0][0] == 1 and got[1][0] == 0
+    assert np.abs(got[0][1] - got[1][1]).max() < 1e-8 * np.abs(got[1][1]).max()
+    # a roughness too small for the table: the closed form
+    cfg = load_config(None, {**over, "tube.roughness": 1e-9})
+    st = initial_state(cfg)
+    eng = NumbaEngine(cfg, len(st["radius"]))
+    eng.set_state(st)
+    eng.advance(np.full(2, 22.0), np.full(2, 22.0))
+    assert int(eng._FL[K.F_BTAB]) == 0

@@ -32,6 +32,9 @@ class ForceModel:
     drag: bool
     #: Brenner's wall factor on the drag (seed eqs. 6–7), only with drag
     brenner: bool
+    #: λ (and the drag kick's factor) from ``dem_drum.brenner.brenner_table`` in the numba
+    #: engine (relative error ≤ 2e-9); the Taichi engine evaluates the closed form
+    brenner_table: bool
     centrifugal_buoyancy: bool
     #: Schiller–Naumann's finite-Re correction of the drag, only with drag
     schiller_naumann: bool
@@ -65,6 +68,7 @@ def force_model(cfg) -> ForceModel:
         gravity=bool(F.gravity),
         drag=bool(F.drag),
         brenner=bool(F.drag and F.brenner),
+        brenner_table=bool(F.drag and F.brenner and F.brenner_table),
         centrifugal_buoyancy=bool(F.centrifugal_buoyancy),
         schiller_naumann=bool(F.drag and F.schiller_naumann),
         added_mass=bool(F.added_mass),

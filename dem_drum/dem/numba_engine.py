@@ -193,6 +193,8 @@ class NumbaEngine:
         self._UF0 = np.zeros((1, 3))    # the fluid seam's arrays when no coupled fluid is given
         self._JD0 = np.zeros((1, 3))
         self._BR0 = np.zeros(1)
+        self._BT = np.zeros((2, 8))     # Brenner's table (forces.brenner_table), made at the first step
+        self._bt_key = None
         self.vlist = _ListInfo(self) if self.pair_contacts else None
         if _compile:
             compile_kernels()
@@ -324,6 +326,7 @@ class NumbaEngine:
         self.v[:] = arrs["velocity"][slot]
         self.w[:] = arrs["angular_velocity"][slot]
         self.rad[:] = radius[slot]
+        self._bt_key = None                # the radii (and maybe dt) changed: a new table
         self._setup_grid(radius)
         self._IS[:] = 0
         self._IS[K.S_SORT_EVERY] = self.cfg.neighbor.sort_every
@@ -477,7 +480,39 @@ class NumbaEngine:
         finally:
             self._FL[K.F_UF] = self._FL[K.F_JD] = self._FL[K.F_BR] = 0
 
+    def _drag_table(self):
+        """Brenner's factor on a table (``forces.brenner_table``: dem_drum.brenner.brenner_table,
+        relative error ≤ 2e-9) for this state's radii and step: FL[F_BTAB] = 2 when all beads
+        have one radius (the table also holds the drag kick's 1 − e^{−k λ}, k = (dt/2)·6πηr/m*,
+        m* = m (+ C_m ρ_f V with added mass): the factor drag_setup forms), 1 otherwise (λ only),
+        0 without the option or when r_max/δ exceeds TABLE_T_MAX (the closed form)."""
+        from ..brenner import TABLE_T_MAX, brenner_table
+
+        key = (self.dt,)
+        if self._bt_key == key:
+            return
+        self._bt_key = key
+        fm = self.model
+        self._FL[K.F_BTAB] = 0
+        if not (fm.brenner_table and self.n):
+            return
+        r = self.rad
+        t_max = float(r.max()) / fm.roughness
+        if t_max > TABLE_T_MAX:
+            log.info("Brenner's factor from the closed form: r/δ = %.3g exceeds the table's %.3g", t_max, TABLE_T_MAX)
+            return
+        one = bool(np.all(r == r[0]))
+        kick = None
+        if one:
+            r0 = float(r[0])
+            vol = 4.0 / 3.0 * math.pi * r0 ** 3
+            minert = fm.bead_density * vol + (fm.added_mass_coefficient * fm.fluid_density * vol if fm.added_mass else 0.0)
+            kick = 0.5 * self.dt * 6.0 * math.pi * fm.viscosity * r0 / minert
+        self._BT = brenner_table(t_max, kick)
+        self._FL[K.F_BTAB] = 2 if one else 1
+
     def _advance(self, ow, of, UF, JD, BR) -> None:
+        self._drag_table()
         dt = self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         alpha = np.diff(np.concatenate(([prev], of))) / dt
@@ -485,7 +520,8 @@ class NumbaEngine:
         while True:
             status, s, ostart, opart, oxi = K.run_steps(
                 start, phase, ow, of, alpha, dt, self._FA, self._IS, self._bounds, *self._arrays(),
-                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL, UF, JD, BR)
+                self.cell_of, self.cell_start, self.cell_beads, self._GI, self._GF, self._P, self._FL, UF, JD, BR,
+                self._BT)
             if status == K.OK:
                 break
             if status == K.NEED_GROW:
@@ -517,6 +553,7 @@ class NumbaEngine:
     def _advance_profiled(self, ow, of, UF, JD, BR) -> dict:
         import time
 
+        self._drag_table()
         dt, h2 = self.dt, 0.5 * self.dt
         prev = of[0] if not math.isfinite(self.last_omega_fluid) else self.last_omega_fluid
         al = np.diff(np.concatenate(([prev], of))) / dt
@@ -536,7 +573,7 @@ class NumbaEngine:
             two = s > 0
             m1, m2 = K.kick_drift(two, fresh, self.x, self.v, self.w, self.vp, self.wp, self.rad, self.force, self.torque,
                                   self.xref, h2, dt, of[s - 1] if two else 0.0, al[s - 1] if two else 0.0,
-                                  of[s], al[s], cth, sth, self._P, self._FL, DR, US, JS, BS)
+                                  of[s], al[s], cth, sth, self._P, self._FL, DR, US, JS, BS, self._BT)
             fresh = False
             t1 = clock()
             t["kick_drift"] += t1 - t0
@@ -566,7 +603,7 @@ class NumbaEngine:
             IS[K.S_STEP] += 1
         t3 = clock()
         K.final_kick(self.x, self.v, self.w, self.rad, self.force, self.torque, h2, of[-1], al[-1], self._P, self._FL,
-                     US, JS, BS)
+                     US, JS, BS, self._BT)
         K.seam_scatter(self.orig, JD, JS, self._FL)
         t["final_kick"] = clock() - t3
         self.last_omega_fluid = float(of[-1])

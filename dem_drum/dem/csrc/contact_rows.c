@@ -35,7 +35,7 @@
 enum {P_KN, P_KT, P_GN, P_GT, P_GNW, P_GTW, P_MU, P_MUW, P_ZETA, P_ZETAW, P_ES, P_GS,
       P_R, P_DELTA, P_RC, P_L, P_RHOP, P_RHOF, P_ETA, P_G, P_CM, P_HALFSKIN2, P_TOL, P_SKIN};
 enum {F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING, F_PAIRS, F_DEBUG,
-      F_CROWS, F_UF, F_JD, F_CLAMP, F_BR};   /* F_BR: read by the numba drag set-up only (DR) */
+      F_CROWS, F_UF, F_JD, F_CLAMP, F_BR, F_BTAB};   /* F_BR, F_BTAB: read by the numba drag set-up only (DR) */
 
 static inline double vol(double r) { return FOUR_THIRDS_PI * r * r * r; }
 

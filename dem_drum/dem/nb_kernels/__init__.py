@@ -64,7 +64,7 @@ from . import _cache
 _cache.install()           # before the kernels' modules are imported (their functions' cache stamps)
 
 from .params import (  # noqa: E402
-    F_AM, F_BR, F_BRENNER, F_CB, F_CLAMP, F_CROWS, F_DEBUG, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC,
+    F_AM, F_BR, F_BRENNER, F_BTAB, F_CB, F_CLAMP, F_CROWS, F_DEBUG, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC,
     F_PRED, F_SN, F_UF, F_WALLSPRING, G_HX, G_HZ, G_NX, G_NY, G_NZ, G_NZS, G_X0, LEFT_TUBE,
     NCHUNK_MAX, NEED_GROW, N_FL, N_IS, N_P, OK, P_CM, P_DELTA, P_ES, P_ETA, P_G, P_GN, P_GNW, P_GS,
     P_GT, P_GTW, P_HALFSKIN2, P_KN, P_KT, P_L, P_MU, P_MUW, P_R, P_RC, P_RHOF, P_RHOP, P_SKIN,
@@ -86,7 +86,7 @@ from .driver import (  # noqa: E402
     observe, run_steps, seam_gather, seam_scatter, seam_scratch, seam_scratch_resistance)
 
 __all__ = [
-    "FOUR_THIRDS_PI", "F_AM", "F_BR", "F_BRENNER", "F_CB", "F_CLAMP", "F_CROWS", "F_DEBUG", "F_DRAG", "F_GRAV",
+    "FOUR_THIRDS_PI", "F_AM", "F_BR", "F_BRENNER", "F_BTAB", "F_CB", "F_CLAMP", "F_CROWS", "F_DEBUG", "F_DRAG", "F_GRAV",
     "F_HERTZ", "F_JD", "F_PAIRS", "F_PERIODIC", "F_PRED", "F_SN", "F_UF", "F_WALLSPRING", "G_HX",
     "G_HZ", "G_NX", "G_NY", "G_NZ", "G_NZS", "G_X0", "HERTZ_DAMPING_FACTOR", "KICK_BLOCK",
     "KICK_SYMBOL", "LEFT_TUBE", "NCHUNK_MAX", "NEED_GROW", "N_FL", "N_IS", "N_P", "OK", "P_CM",

@@ -102,7 +102,7 @@ def seam_scratch_resistance(n, BR, FL):
 @nb.njit(**_JIT)
 def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
               x, v, w, vp, wp, rad, orig, force, torque, hwall, hplug, xref, nbr, ncnt, hist,
-              cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD, BR):
+              cell_of, cell_start, cell_beads, GI, GF, P, FL, UF, JD, BR, BT):
     """Steps ``start`` … len(ow) − 1 of an ``advance`` call (engine.Engine.advance documents the
     order of one step), all in compiled code.  ``phase`` = 1: step ``start`` was already drifted
     and rebuilt (a resumed row growth), go on with its forces.  FA[0] is the wall angle since the
@@ -128,10 +128,10 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
             cth, sth = math.cos(FA[0]), math.sin(FA[0])
             if s == 0:
                 m1, m2 = kick_drift(False, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, US, JS, BS)
+                                    0.0, 0.0, of[0], al[0], cth, sth, P, FL, DR, US, JS, BS, BT)
             else:
                 m1, m2 = kick_drift(True, not dr_ready, x, v, w, vp, wp, rad, force, torque, xref, h2, dt,
-                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, US, JS, BS)
+                                    of[s - 1], al[s - 1], of[s], al[s], cth, sth, P, FL, DR, US, JS, BS, BT)
             dr_ready = True
             if FL[F_DEBUG]:
                 b = first_outside(x, rad, P, FL)
@@ -167,6 +167,6 @@ def run_steps(start, phase, ow, of, al, dt, FA, IS, bounds,
         forces_all(bounds, IS[S_NCHUNK], x, v, w, vp, wp, rad, force, torque, hwall, hplug, nbr, ncnt, hist,
                    ow[s], dt, True, False, P, FL)
         IS[S_STEP] += 1
-    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, US, JS, BS)
+    final_kick(x, v, w, rad, force, torque, h2, of[nsteps - 1], al[nsteps - 1], P, FL, US, JS, BS, BT)
     seam_scatter(orig, JD, JS, FL)
     return OK, nsteps, e0, e1, e2

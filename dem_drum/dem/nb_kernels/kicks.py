@@ -21,24 +21,24 @@ KICK_BLOCK = 4096
 
 
 @nb.njit(parallel=True, **_FAST)
-def drag_all(x, rad, h2, P, FL, DR, BS):
+def drag_all(x, rad, h2, P, FL, DR, BS, BT):
     """DR[0, i], DR[1, i] = c, 1 − e^{−h2 c/m*} of every bead at its position (``drag_setup``):
     a loop of its own, so that the cores overlap the logarithms (Brenner) and exponentials of
     many beads instead of waiting for each inside the kick (−25 % on a wall monolayer)."""
     for i in nb.prange(x.shape[0]):
-        c, ome = drag_setup(i, x, rad[i], h2, P, FL, BS)
+        c, ome = drag_setup(i, x, rad[i], h2, P, FL, BS, BT)
         DR[0, i] = c
         DR[1, i] = ome
 
 
 @nb.njit(**_FAST)
 def kick_drift(two_kicks, fresh, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf, cth, sth,
-               P, FL, DR, US, JS, BS):
+               P, FL, DR, US, JS, BS, BT):
     """``drag_all`` (into the scratch DR, (2, N): when ``fresh``, and at every step with Brenner's
     factor, the only term by which the drag factors depend on the position), then the kicks and
     drift (C when FL[F_CROWS], else ``kick_drift_beads``); returns the skin-test counts."""
     if fresh or FL[F_BRENNER]:
-        drag_all(x, rad, h2, P, FL, DR, BS)
+        drag_all(x, rad, h2, P, FL, DR, BS, BT)
     if FL[F_CROWS]:
         m1, m2 = kick_drift_c(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h, omf0, alf0, omf, alf,
                               cth, sth, P, FL, DR, US, JS)
@@ -114,9 +114,9 @@ def kick_drift_beads(two_kicks, x, v, w, vp, wp, rad, force, torque, xref, h2, h
 
 
 @nb.njit(parallel=True, **_FAST)
-def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL, US, JS, BS):
+def final_kick(x, v, w, rad, force, torque, h2, omf, alf, P, FL, US, JS, BS, BT):
     for i in nb.prange(x.shape[0]):
-        c, ome = drag_setup(i, x, rad[i], h2, P, FL, BS)
+        c, ome = drag_setup(i, x, rad[i], h2, P, FL, BS, BT)
         kick(i, x, v, w, force, torque, rad[i], h2, omf, alf, c, ome, P, FL, US, JS)
 
 

@@ -12,7 +12,8 @@ import numba as nb
 import numpy as np
 
 from ...brenner import brenner_factor_nb as brenner_factor
-from .params import (F_AM, F_BR, F_BRENNER, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
+from ...brenner import table_eval_nb
+from .params import (F_AM, F_BR, F_BRENNER, F_BTAB, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
                      F_UF, F_WALLSPRING, P_CM, P_DELTA, P_ES, P_ETA, P_G, P_GNW, P_GS, P_GTW, P_HALFSKIN2, P_KN,
                      P_KT, P_L, P_MUW, P_R, P_RC, P_RHOF, P_RHOP, P_ZETAW, _JIT)
 
@@ -189,10 +190,13 @@ def separation(xi0, xi1, xi2, x, j, periodic, L, HL):
 
 # ---------------------------------------------------------------------------- drag, half kick, drift
 @nb.njit(inline="always", **_JIT)
-def drag_setup(i, x, r, h2, P, FL, BS):
+def drag_setup(i, x, r, h2, P, FL, BS, BT):
     """c = 6πηr(λ(x) + β_i) (seed eq. 5, λ Brenner's factor; β_i = BS[i] the seam's extra
     resistance of slot i when FL[F_BR], e.g. hindered settling, else 0) and
-    ome = 1 − e^{−h2 c/m*} (engine.drag_setup)."""
+    ome = 1 − e^{−h2 c/m*} (engine.drag_setup).  λ from the closed form, or with FL[F_BTAB]
+    from the table BT in t = r/d (``brenner.brenner_table``, relative error ≤ 2e-9), and with
+    FL[F_BTAB] = 2 (beads of one radius, the table's ome made for this h2) ome from it too
+    where FL[F_BR] adds no resistance to this bead (so that β_i = 0 gives the bits of no β)."""
     vol = bead_volume(r)
     minert = P[P_RHOP] * vol
     if FL[F_AM]:
@@ -203,7 +207,14 @@ def drag_setup(i, x, r, h2, P, FL, BS):
         lam = 1.0
         if FL[F_BRENNER]:
             rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-            lam = brenner_factor(max(P[P_R] - rho - r, P[P_DELTA]), r)
+            gap = max(P[P_R] - rho - r, P[P_DELTA])
+            if FL[F_BTAB]:
+                t = r / gap
+                lam = table_eval_nb(BT, t, 0)
+                if FL[F_BTAB] == 2 and not FL[F_SN] and (not FL[F_BR] or BS[i] == 0.0):
+                    return SIX_PI * P[P_ETA] * r * lam, table_eval_nb(BT, t, 4)
+            else:
+                lam = brenner_factor(gap, r)
         if FL[F_BR]:
             lam += BS[i]
         c = SIX_PI * P[P_ETA] * r * lam

@@ -9,8 +9,8 @@ the ``P_*`` and ``F_*`` indices as enums); the integer state ``IS`` and the grid
 N_P = 24
 # indices into FL
 (F_PERIODIC, F_HERTZ, F_DRAG, F_BRENNER, F_GRAV, F_CB, F_SN, F_AM, F_PRED, F_WALLSPRING,
- F_PAIRS, F_DEBUG, F_CROWS, F_UF, F_JD, F_CLAMP, F_BR) = range(17)
-N_FL = 17
+ F_PAIRS, F_DEBUG, F_CROWS, F_UF, F_JD, F_CLAMP, F_BR, F_BTAB) = range(18)
+N_FL = 18
 
 # status codes of run_steps
 OK, NEED_GROW, LEFT_TUBE = 0, 1, 2
