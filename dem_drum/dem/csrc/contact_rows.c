@@ -92,9 +92,8 @@ static inline __attribute__((always_inline)) tang_t tangential_law(double x0, do
     return t;
 }
 
-static inline void normal_law(double ov, double vn, double meff, double rstar, double gn, double zeta,
-                              const double *P, int64_t hertz, int64_t clamp, double *fn, double *kt,
-                              double *ct) {
+static inline __attribute__((always_inline)) void normal_law(double ov, double vn, double meff, double rstar,
+        double gn, double zeta, const double *P, int hertz, int clamp, double *fn, double *kt, double *ct) {
     if (hertz) {
         const double HD = 2.0 * sqrt(5.0 / 6.0);
         double sn = 2.0 * P[P_ES] * sqrt(rstar * ov);
@@ -109,29 +108,30 @@ static inline void normal_law(double ov, double vn, double meff, double rstar, d
     }
 }
 
-/* bead i on a moving surface; out: f[3], t[3]; h[3] in/out */
-static inline void boundary_law(int64_t i, double n0, double n1, double n2, double vw0, double vw1, double ov,
-                                double *h, const double *v, const double *w, const float *vp, const float *wp,
-                                double r, double m, double dt, int64_t upd, const double *P, const int64_t *FL,
-                                double *out) {
+/* bead i on a moving surface (normal n, surface velocity vw, overlap ov); out: f[3], t[3];
+ * h[3] in/out.  The flags (FL[F_HERTZ], FL[F_CLAMP], FL[F_PRED], FL[F_WALLSPRING]) are
+ * arguments, so that a loop over beads with constant flags vectorises (wall_block). */
+static inline __attribute__((always_inline)) void boundary_law(int64_t i, double n0, double n1, double n2,
+        double vw0, double vw1, double ov, double *h, const double *v, const double *w, const float *vp,
+        const float *wp, double r, double m, double dt, int64_t upd, const double *P, const int hertz,
+        const int clamp, const int pred, const int wspring, double *out) {
     cvel c = contact_velocity(n0, n1, n2, v[3 * i] - vw0, v[3 * i + 1] - vw1, v[3 * i + 2] - 0.0,
                               r * w[3 * i], r * w[3 * i + 1], r * w[3 * i + 2]);
     double vn = c.vn, d0 = c.t0, d1 = c.t1, d2 = c.t2;
-    if (FL[F_PRED]) {
+    if (pred) {
         cvel e = contact_velocity(n0, n1, n2, (double)vp[3 * i] - vw0, (double)vp[3 * i + 1] - vw1,
                                   (double)vp[3 * i + 2] - 0.0, r * (double)wp[3 * i], r * (double)wp[3 * i + 1],
                                   r * (double)wp[3 * i + 2]);
         vn = e.vn; d0 = e.t0; d1 = e.t1; d2 = e.t2;
     }
     double fn, kt, ct;
-    normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, FL[F_HERTZ], FL[F_CLAMP], &fn, &kt, &ct);
-    if (!FL[F_HERTZ]) ct = m * P[P_GTW];
-    if (!FL[F_WALLSPRING]) kt = 0.0;
+    normal_law(ov, vn, m, r, P[P_GNW], P[P_ZETAW], P, hertz, clamp, &fn, &kt, &ct);
+    if (!hertz) ct = m * P[P_GTW];
+    kt = wspring ? kt : 0.0;
     const tang_t tl = tangential_law(h[0], h[1], h[2], c.t0, c.t1, c.t2, d0, d1, d2, n0, n1, n2, kt, ct,
                                      P[P_MUW] * fabs(fn), dt, (int)upd);
     const double f[3] = {tl.f0, tl.f1, tl.f2};
-    h[0] = tl.x0; h[1] = tl.x1; h[2] = tl.x2;
-    if (!FL[F_WALLSPRING]) { h[0] = 0.0; h[1] = 0.0; h[2] = 0.0; }
+    h[0] = wspring ? tl.x0 : 0.0; h[1] = wspring ? tl.x1 : 0.0; h[2] = wspring ? tl.x2 : 0.0;
     out[0] = fn * n0 + f[0]; out[1] = fn * n1 + f[1]; out[2] = fn * n2 + f[2];
     out[3] = -r * (n1 * f[2] - n2 * f[1]);
     out[4] = -r * (n2 * f[0] - n0 * f[2]);
@@ -202,42 +202,53 @@ static inline void law_block(int64_t nc, const double *restrict D0, const double
         C0[q] = n1 * f2 - n2 * f1; C1[q] = n2 * f0 - n0 * f2; C2[q] = n0 * f1 - n1 * f0;
     }
 }
-/* the wall and the plugs on bead i (scalar), added to (f, t) */
-static inline void boundaries(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
-        const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hwall,
-        double *restrict hplug, double omw, double dt, int64_t upd, const double *restrict P,
-        const int64_t *restrict FL, double *acc) {
+/* the end plugs on bead i (scalar; closed tube only), added to (f, t) */
+static inline void plugs(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hplug,
+        double omw, double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL, double *acc) {
     const double xi0 = x[3 * i], xi1 = x[3 * i + 1], xi2 = x[3 * i + 2];
-    {
-        const double RC = P[P_RC];
-        const double rho = sqrt(xi0 * xi0 + xi1 * xi1);
-        const double ov = r + rho - RC;
+    for (int side = 0; side < 2; side++) {
+        double ov = side == 1 ? xi2 + r - P[P_L] : r - xi2;
         double out[6] = {0, 0, 0, 0, 0, 0};
         double h[3] = {0.0, 0.0, 0.0};
-        if (ov > 0.0 && rho > 0.0) {
-            const double irho = 1.0 / rho;
-            const double s = RC * irho;
-            h[0] = hwall[3 * i]; h[1] = hwall[3 * i + 1]; h[2] = hwall[3 * i + 2];
-            boundary_law(i, -xi0 * irho, -xi1 * irho, 0.0, -omw * xi1 * s, omw * xi0 * s, ov, h, v, w, vp, wp,
-                         r, m, dt, upd, P, FL, out);
+        double *hp = hplug + 6 * i + 3 * side;
+        if (ov > 0.0) {
+            h[0] = hp[0]; h[1] = hp[1]; h[2] = hp[2];
+            boundary_law(i, 0.0, 0.0, 1.0 - 2.0 * side, -omw * xi1, omw * xi0, ov, h, v, w, vp, wp,
+                         r, m, dt, upd, P, (int)FL[F_HERTZ], FL[F_CLAMP] != 0, (int)FL[F_PRED],
+                         FL[F_WALLSPRING] != 0, out);
         }
-        if (upd) { hwall[3 * i] = h[0]; hwall[3 * i + 1] = h[1]; hwall[3 * i + 2] = h[2]; }
+        if (upd) { hp[0] = h[0]; hp[1] = h[1]; hp[2] = h[2]; }
         for (int c = 0; c < 6; c++) acc[c] += out[c];
     }
-    if (!FL[F_PERIODIC]) {
-        for (int side = 0; side < 2; side++) {
-            double ov = side == 1 ? xi2 + r - P[P_L] : r - xi2;
-            double out[6] = {0, 0, 0, 0, 0, 0};
-            double h[3] = {0.0, 0.0, 0.0};
-            double *hp = hplug + 6 * i + 3 * side;
-            if (ov > 0.0) {
-                h[0] = hp[0]; h[1] = hp[1]; h[2] = hp[2];
-                boundary_law(i, 0.0, 0.0, 1.0 - 2.0 * side, -omw * xi1, omw * xi0, ov, h, v, w, vp, wp,
-                             r, m, dt, upd, P, FL, out);
-            }
-            if (upd) { hp[0] = h[0]; hp[1] = h[1]; hp[2] = h[2]; }
-            for (int c = 0; c < 6; c++) acc[c] += out[c];
-        }
+}
+
+/* phase B': the tube wall on the beads of a block (boundaries' first part), branch-free: the
+ * law (boundary_law, the same operations) is evaluated for every bead of the block and its
+ * force, torque and spring are selected where the bead touches the wall (zeros elsewhere, as
+ * the branch gives), so that gcc vectorises the loop over beads.  WO[c][q], WH[c][q]: the
+ * wall's force and torque (c = 0..5) and new spring (c = 0..2) of bead r0 + q. */
+static inline __attribute__((always_inline)) void wall_block(int64_t r0, int64_t nr, const double *restrict x,
+        const double *restrict v, const double *restrict w, const float *restrict vp, const float *restrict wp,
+        const double *restrict rad, const double *restrict hwall, double omw, double dt, int64_t upd,
+        const double *restrict P, const int hertz, const int clamp, const int pred, const int wspring,
+        double (*restrict WO)[BLKA], double (*restrict WH)[BLKA]) {
+    const double RC = P[P_RC], RHOP = P[P_RHOP];
+    for (int64_t q = 0; q < nr; q++) {
+        const int64_t i = r0 + q;
+        const double r = rad[i];
+        const double xi0 = x[3 * i], xi1 = x[3 * i + 1];
+        const double rho = sqrt(xi0 * xi0 + xi1 * xi1);
+        const double ov = r + rho - RC;
+        const int touch = (ov > 0.0) & (rho > 0.0);
+        const double irho = 1.0 / rho;
+        const double s = RC * irho;
+        double out[6] = {0, 0, 0, 0, 0, 0};
+        double h[3] = {hwall[3 * i], hwall[3 * i + 1], hwall[3 * i + 2]};
+        boundary_law(i, -xi0 * irho, -xi1 * irho, 0.0, -omw * xi1 * s, omw * xi0 * s, ov, h, v, w, vp, wp,
+                     r, RHOP * vol(r), dt, upd, P, hertz, clamp, pred, wspring, out);
+        for (int c = 0; c < 6; c++) WO[c][q] = touch ? out[c] : 0.0;
+        for (int c = 0; c < 3; c++) WH[c][q] = touch ? h[c] : 0.0;
     }
 }
 
@@ -247,6 +258,7 @@ typedef struct {
     double DP0[BLKA], DP1[BLKA], DP2[BLKA], WP0[BLKA], WP1[BLKA], WP2[BLKA];
     double H0[BLKA], H1[BLKA], H2[BLKA], G0[BLKA], G1[BLKA], G2[BLKA], C0[BLKA], C1[BLKA], C2[BLKA];
     int32_t J[BLKA]; int64_t HK[BLKA];
+    double WO[6][BLKA], WH[3][BLKA];       /* the wall on the block's beads (wall_block) */
 } block_t;
 
 static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t *restrict rowc,
@@ -271,6 +283,20 @@ static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t 
         default: LAW(1, 1, 1); break;
     }
 #undef LAW
+    const int wsp = FL[F_WALLSPRING] != 0;
+#define WALL(HZ, PR, UP) wall_block(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, UP, P, HZ, clamp, PR, wsp, \
+        B->WO, B->WH)
+    switch (hertz * 4 + pred * 2 + up) {
+        case 0: WALL(0, 0, 0); break;
+        case 1: WALL(0, 0, 1); break;
+        case 2: WALL(0, 1, 0); break;
+        case 3: WALL(0, 1, 1); break;
+        case 4: WALL(1, 0, 0); break;
+        case 5: WALL(1, 0, 1); break;
+        case 6: WALL(1, 1, 0); break;
+        default: WALL(1, 1, 1); break;
+    }
+#undef WALL
     /* phase C: in the order of the rows, as the scalar loop */
     const double RHOP = P[P_RHOP];
     int64_t q = 0;
@@ -291,7 +317,10 @@ static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t 
             force[3 * j] -= g0; force[3 * j + 1] -= g1; force[3 * j + 2] -= g2;
             torque[3 * j] += -rj * c0; torque[3 * j + 1] += -rj * c1; torque[3 * j + 2] += -rj * c2;
         }
-        boundaries(i, x, v, w, vp, wp, r, RHOP * vol(r), hwall, hplug, omw, dt, upd, P, FL, acc);
+        const int64_t q1 = i - r0;           /* the wall (wall_block), then the plugs */
+        for (int c = 0; c < 6; c++) acc[c] += B->WO[c][q1];
+        if (upd) { hwall[3 * i] = B->WH[0][q1]; hwall[3 * i + 1] = B->WH[1][q1]; hwall[3 * i + 2] = B->WH[2][q1]; }
+        if (!FL[F_PERIODIC]) plugs(i, x, v, w, vp, wp, r, RHOP * vol(r), hplug, omw, dt, upd, P, FL, acc);
         force[3 * i] += acc[0]; force[3 * i + 1] += acc[1]; force[3 * i + 2] += acc[2];
         torque[3 * i] += acc[3]; torque[3 * i + 1] += acc[4]; torque[3 * i + 2] += acc[5];
     }
