@@ -383,8 +383,13 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
                 nc++;
             }
             /* the springs of the row are zeroed (a separated pair forgets its spring); phase C
-             * stores the new springs of the touching pairs */
-            if (upd) memset(hrow, 0, (size_t)nk * 3 * sizeof(float));
+             * stores the new springs of the touching pairs.  A row of zeros (every bit) is only
+             * read: most rows of a sparse layer are, and a read costs half a write */
+            if (upd) {
+                uint32_t any = 0;
+                for (int64_t e = 0; e < 3 * nk; e++) { uint32_t u; memcpy(&u, hrow + e, sizeof u); any |= u; }
+                if (any) memset(hrow, 0, (size_t)nk * 3 * sizeof(float));
+            }
             rowc[i - r0] = (int32_t)(nc - nc0);
             i++;
         }
