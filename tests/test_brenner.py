@@ -213,6 +213,19 @@ def test_table_within_its_stated_error(t_max, kick):
     assert np.max(np.abs(_table_at(T, t, 0) / lam - 1)) < TABLE_REL_ERROR
     ome = -np.expm1(-kick * lam)
     assert np.max(np.abs(_table_at(T, t, 4) / ome - 1)) < TABLE_REL_ERROR
+    # the paired look-up gives the same bits as the single ones
+    import numba as nb
+
+    from dem_drum.brenner import table_eval2_nb
+
+    @nb.njit
+    def both(T, t, a, b):
+        for i in range(t.size):
+            a[i], b[i] = table_eval2_nb(T, t[i])
+
+    a, b = np.empty(t.size), np.empty(t.size)
+    both(T, t, a, b)
+    assert np.array_equal(a, _table_at(T, t, 0)) and np.array_equal(b, _table_at(T, t, 4))
     # and λ against the gap form the engines use: t = r/d
     r = 1.45e-4
     g = r / t[t > 0]

@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from ...brenner import brenner_factor_nb as brenner_factor
-from ...brenner import table_eval_nb
+from ...brenner import table_eval2_nb, table_eval_nb
 from .params import (F_AM, F_BR, F_BRENNER, F_BTAB, F_CB, F_CLAMP, F_DRAG, F_GRAV, F_HERTZ, F_JD, F_PAIRS, F_PERIODIC, F_PRED, F_SN,
                      F_UF, F_WALLSPRING, P_CM, P_DELTA, P_ES, P_ETA, P_G, P_GNW, P_GS, P_GTW, P_HALFSKIN2, P_KN,
                      P_KT, P_L, P_MUW, P_R, P_RC, P_RHOF, P_RHOP, P_ZETAW, _JIT)
@@ -210,9 +210,10 @@ def drag_setup(i, x, r, h2, P, FL, BS, BT):
             gap = max(P[P_R] - rho - r, P[P_DELTA])
             if FL[F_BTAB]:
                 t = r / gap
-                lam = table_eval_nb(BT, t, 0)
                 if FL[F_BTAB] == 2 and not FL[F_SN] and (not FL[F_BR] or BS[i] == 0.0):
-                    return SIX_PI * P[P_ETA] * r * lam, table_eval_nb(BT, t, 4)
+                    lam, ome = table_eval2_nb(BT, t)
+                    return SIX_PI * P[P_ETA] * r * lam, ome
+                lam = table_eval_nb(BT, t, 0)
             else:
                 lam = brenner_factor(gap, r)
         if FL[F_BR]:
