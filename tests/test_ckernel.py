@@ -69,6 +69,27 @@ def test_c_rows_give_the_bits_of_the_numba_rows(scene):
 
 
 @needs_c
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_c_wall_of_a_wall_layer_gives_the_bits_of_the_numba_rows(scene):
+    """A wall monolayer (most beads touch the wall: the C rows' SIMD wall loop, where a bed takes
+    the branch per bead) on every law, periodic and closed: the same bits as the numba rows."""
+    over = {k: v for k, v in SCENES[scene].items() if k != "tube.length"}
+    cfg = load_config(None, {"initial.kind": "monolayer", "initial.packing_fraction": 0.8, "tube.length": 0.004,
+                             "rotation.frequency": 3.5, **over})
+    st = initial_state(cfg)
+    eng = NumbaEngine(cfg, len(st["radius"]))
+    eng.set_state(st)
+    w = np.full(300, 7.0 * math.pi)
+    eng.advance(w, w)
+    rho = np.hypot(eng.x[:, 0], eng.x[:, 1])
+    assert np.mean(rho + eng.rad > cfg.tube.radius - cfg.tube.roughness) > 0.4       # the SIMD branch
+    a, b = _forces(eng, 1), _forces(eng, 0)
+    for name, x, y in zip(("force", "torque", "hist", "hwall", "hplug"), a, b):
+        assert np.array_equal(x, y), name
+    assert np.any(a[3] != 0) or not eng.model.wall_tangential_spring
+
+
+@needs_c
 def test_c_and_numba_rows_give_the_same_trajectory():
     """1500 steps with rebuilds and re-sorts: every array of the state agrees bit for bit."""
     over = dict(SCENES["hooke_periodic"], **{"neighbor.sort_every": 1})

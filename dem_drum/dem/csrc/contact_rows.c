@@ -202,6 +202,29 @@ static inline void law_block(int64_t nc, const double *restrict D0, const double
         C0[q] = n1 * f2 - n2 * f1; C1[q] = n2 * f0 - n0 * f2; C2[q] = n0 * f1 - n1 * f0;
     }
 }
+/* the tube wall on bead i (scalar, with the branch: a bed whose beads mostly do not touch the
+ * wall), added to (f, t) */
+static inline void wall(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hwall,
+        double omw, double dt, int64_t upd, const double *restrict P, const int hertz, const int clamp,
+        const int pred, const int wspring, double *acc) {
+    const double xi0 = x[3 * i], xi1 = x[3 * i + 1];
+    const double RC = P[P_RC];
+    const double rho = sqrt(xi0 * xi0 + xi1 * xi1);
+    const double ov = r + rho - RC;
+    double out[6] = {0, 0, 0, 0, 0, 0};
+    double h[3] = {0.0, 0.0, 0.0};
+    if (ov > 0.0 && rho > 0.0) {
+        const double irho = 1.0 / rho;
+        const double s = RC * irho;
+        h[0] = hwall[3 * i]; h[1] = hwall[3 * i + 1]; h[2] = hwall[3 * i + 2];
+        boundary_law(i, -xi0 * irho, -xi1 * irho, 0.0, -omw * xi1 * s, omw * xi0 * s, ov, h, v, w, vp, wp,
+                     r, m, dt, upd, P, hertz, clamp, pred, wspring, out);
+    }
+    if (upd) { hwall[3 * i] = h[0]; hwall[3 * i + 1] = h[1]; hwall[3 * i + 2] = h[2]; }
+    for (int c = 0; c < 6; c++) acc[c] += out[c];
+}
+
 /* the end plugs on bead i (scalar; closed tube only), added to (f, t) */
 static inline void plugs(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
         const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hplug,
@@ -223,7 +246,7 @@ static inline void plugs(int64_t i, const double *restrict x, const double *rest
     }
 }
 
-/* phase B': the tube wall on the beads of a block (boundaries' first part), branch-free: the
+/* phase B': the tube wall on the beads of a block, branch-free: the
  * law (boundary_law, the same operations) is evaluated for every bead of the block and its
  * force, torque and spring are selected where the bead touches the wall (zeros elsewhere, as
  * the branch gives), so that gcc vectorises the loop over beads.  WO[c][q], WH[c][q]: the
@@ -252,6 +275,19 @@ static inline __attribute__((always_inline)) void wall_block(int64_t r0, int64_t
     }
 }
 
+/* wall_block for each (Hertz, predicted dashpot, spring update): one function each, so that gcc
+ * inlines and vectorises every variant (eight inlined copies in one caller exceed its budget) */
+#define WALL_FN(HZ, PR, UP) \
+static __attribute__((noinline)) void wall_##HZ##PR##UP(int64_t r0, int64_t nr, const double *restrict x, \
+        const double *restrict v, const double *restrict w, const float *restrict vp, const float *restrict wp, \
+        const double *restrict rad, const double *restrict hwall, double omw, double dt, const double *restrict P, \
+        const int clamp, const int wspring, double (*restrict WO)[BLKA], double (*restrict WH)[BLKA]) { \
+    wall_block(r0, nr, x, v, w, vp, wp, rad, hwall, omw, dt, UP, P, HZ, clamp, PR, wspring, WO, WH); \
+}
+WALL_FN(0, 0, 0) WALL_FN(0, 0, 1) WALL_FN(0, 1, 0) WALL_FN(0, 1, 1)
+WALL_FN(1, 0, 0) WALL_FN(1, 0, 1) WALL_FN(1, 1, 0) WALL_FN(1, 1, 1)
+#undef WALL_FN
+
 typedef struct {
     double D0[BLKA], D1[BLKA], D2[BLKA], RI[BLKA], RJ[BLKA];
     double DV0[BLKA], DV1[BLKA], DV2[BLKA], W0[BLKA], W1[BLKA], W2[BLKA];
@@ -261,12 +297,13 @@ typedef struct {
     double WO[6][BLKA], WH[3][BLKA];       /* the wall on the block's beads (wall_block) */
 } block_t;
 
-static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t *restrict rowc,
+static inline __attribute__((always_inline)) void flush_body(block_t *B, int64_t nc, int64_t r0, int64_t r1,
+        const int32_t *restrict rowc,
         const double *restrict x, const double *restrict v, const double *restrict w,
         const float *restrict vp, const float *restrict wp, const double *restrict rad,
         double *restrict force, double *restrict torque, double *restrict hwall, double *restrict hplug,
         float *restrict hist, double omw, double dt, int64_t upd, const double *restrict P,
-        const int64_t *restrict FL) {
+        const int64_t *restrict FL, const int simd_wall) {
     const int hertz = (int)FL[F_HERTZ], clamp = (int)(FL[F_CLAMP] != 0), pred = (int)FL[F_PRED];
     const int up = (int)(upd != 0);
 #define LAW(HZ, PR, UP) law_block(nc, B->D0, B->D1, B->D2, B->RI, B->RJ, B->DV0, B->DV1, \
@@ -284,19 +321,18 @@ static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t 
     }
 #undef LAW
     const int wsp = FL[F_WALLSPRING] != 0;
-#define WALL(HZ, PR, UP) wall_block(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, UP, P, HZ, clamp, PR, wsp, \
-        B->WO, B->WH)
+    if (simd_wall) {
     switch (hertz * 4 + pred * 2 + up) {
-        case 0: WALL(0, 0, 0); break;
-        case 1: WALL(0, 0, 1); break;
-        case 2: WALL(0, 1, 0); break;
-        case 3: WALL(0, 1, 1); break;
-        case 4: WALL(1, 0, 0); break;
-        case 5: WALL(1, 0, 1); break;
-        case 6: WALL(1, 1, 0); break;
-        default: WALL(1, 1, 1); break;
+        case 0: wall_000(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 1: wall_001(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 2: wall_010(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 3: wall_011(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 4: wall_100(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 5: wall_101(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        case 6: wall_110(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
+        default: wall_111(r0, r1 - r0, x, v, w, vp, wp, rad, hwall, omw, dt, P, clamp, wsp, B->WO, B->WH); break;
     }
-#undef WALL
+    }
     /* phase C: in the order of the rows, as the scalar loop */
     const double RHOP = P[P_RHOP];
     int64_t q = 0;
@@ -317,13 +353,37 @@ static void flush(block_t *B, int64_t nc, int64_t r0, int64_t r1, const int32_t 
             force[3 * j] -= g0; force[3 * j + 1] -= g1; force[3 * j + 2] -= g2;
             torque[3 * j] += -rj * c0; torque[3 * j + 1] += -rj * c1; torque[3 * j + 2] += -rj * c2;
         }
-        const int64_t q1 = i - r0;           /* the wall (wall_block), then the plugs */
-        for (int c = 0; c < 6; c++) acc[c] += B->WO[c][q1];
-        if (upd) { hwall[3 * i] = B->WH[0][q1]; hwall[3 * i + 1] = B->WH[1][q1]; hwall[3 * i + 2] = B->WH[2][q1]; }
+        const int64_t q1 = i - r0;           /* the wall (wall_block, or here), then the plugs */
+        if (simd_wall) {
+            for (int c = 0; c < 6; c++) acc[c] += B->WO[c][q1];
+            if (upd) { hwall[3 * i] = B->WH[0][q1]; hwall[3 * i + 1] = B->WH[1][q1]; hwall[3 * i + 2] = B->WH[2][q1]; }
+        } else {
+            wall(i, x, v, w, vp, wp, r, RHOP * vol(r), hwall, omw, dt, upd, P, hertz, clamp, pred, wsp, acc);
+        }
         if (!FL[F_PERIODIC]) plugs(i, x, v, w, vp, wp, r, RHOP * vol(r), hplug, omw, dt, upd, P, FL, acc);
         force[3 * i] += acc[0]; force[3 * i + 1] += acc[1]; force[3 * i + 2] += acc[2];
         torque[3 * i] += acc[3]; torque[3 * i + 1] += acc[4]; torque[3 * i + 2] += acc[5];
     }
+}
+
+/* flush_body with the wall in SIMD (wall_block: the law for every bead of the block, for a wall
+ * layer) or with a branch per bead (a bed, whose beads mostly do not touch the wall): two
+ * functions, so that each is compiled for its case (one function with both was 20 % slower on a
+ * bed).  Both give the bits of the numba rows. */
+static __attribute__((noinline)) void flush_scalar_wall(block_t *B, int64_t nc, int64_t r0, int64_t r1,
+        const int32_t *restrict rowc, const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, const double *restrict rad, double *restrict force,
+        double *restrict torque, double *restrict hwall, double *restrict hplug, float *restrict hist, double omw,
+        double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) {
+    flush_body(B, nc, r0, r1, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL, 0);
+}
+
+static __attribute__((noinline)) void flush_simd_wall(block_t *B, int64_t nc, int64_t r0, int64_t r1,
+        const int32_t *restrict rowc, const double *restrict x, const double *restrict v, const double *restrict w,
+        const float *restrict vp, const float *restrict wp, const double *restrict rad, double *restrict force,
+        double *restrict torque, double *restrict hwall, double *restrict hplug, float *restrict hist, double omw,
+        double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) {
+    flush_body(B, nc, r0, r1, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL, 1);
 }
 
 int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const double *restrict v, const double *restrict w,
@@ -338,13 +398,16 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
     const int64_t periodic = FL[F_PERIODIC], pred = FL[F_PRED];
     int64_t i = b0;
     while (i < b1) {
-        int64_t nc = 0, r0 = i;
-        /* phase A: pack the contacts of whole rows while they fit */
+        int64_t nc = 0, r0 = i, ntouch = 0;
+        /* phase A: pack the contacts of whole rows while they fit; count the beads that touch
+         * the wall (|x_perp| > R_c - r, without the root) */
         while (i < b1 && i - r0 < BLK && nc + ncnt[i] <= BLK) {
             const double xi0 = x[3 * i], xi1 = x[3 * i + 1], xi2 = x[3 * i + 2];
             const double vi0 = v[3 * i], vi1 = v[3 * i + 1], vi2 = v[3 * i + 2];
             const double r = rad[i];
             const double wi0 = r * w[3 * i], wi1 = r * w[3 * i + 1], wi2 = r * w[3 * i + 2];
+            const double aw = P[P_RC] - r;
+            ntouch += xi0 * xi0 + xi1 * xi1 > aw * aw;
             const int32_t *row = nbr + i * cap;
             float *hrow = hist + 3 * i * cap;
             const int64_t nk = ncnt[i];
@@ -385,15 +448,15 @@ int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const do
             /* the springs of the row are zeroed (a separated pair forgets its spring); phase C
              * stores the new springs of the touching pairs.  A row of zeros (every bit) is only
              * read: most rows of a sparse layer are, and a read costs half a write */
-            if (upd) {
-                uint32_t any = 0;
-                for (int64_t e = 0; e < 3 * nk; e++) { uint32_t u; memcpy(&u, hrow + e, sizeof u); any |= u; }
-                if (any) memset(hrow, 0, (size_t)nk * 3 * sizeof(float));
-            }
+            if (upd) memset(hrow, 0, (size_t)nk * 3 * sizeof(float));
             rowc[i - r0] = (int32_t)(nc - nc0);
             i++;
         }
-        flush(&B, nc, r0, i, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL);
+        /* the wall in SIMD when at least 40 % of the block's beads touch it */
+        if (5 * ntouch >= 2 * (i - r0))
+            flush_simd_wall(&B, nc, r0, i, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL);
+        else
+            flush_scalar_wall(&B, nc, r0, i, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL);
     }
     return 0;
 }
