@@ -154,7 +154,7 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
     eq. (1) on t ≥ ``transient`` (module docstring).  Returns a JSON-ready dict: ``t``, ``A``,
     ``phase`` (arg of the mode, rad), ``fit`` (:class:`dem_drum.analysis.GrowthFit` as dict or
     None), ``fit_error``, ``A_start``/``A_end``, ``noise_floor`` (the Poisson mean |A| of N
-    independent beads, √(π/N))."""
+    independent beads, √(π/N)), ``spectrum`` (every mode's growth, :func:`mode_spectrum`)."""
     ts = data["timeseries"]
     L = an.output_length(data)
     t = np.asarray(ts["t"], dtype=np.float64)
@@ -170,7 +170,7 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
     A = np.asarray(an.mode_amplitude(prof, L, q, relative=True), dtype=np.float64).reshape(-1)
     if t.size > 1 and np.any(np.diff(t) <= 0):  # rows repeated by a resume: keep the last
         keep = np.concatenate([np.diff(t) > 0, [True]])
-        t, A, c, mean = t[keep], A[keep], c[keep], mean[keep]
+        t, A, c, mean, prof = t[keep], A[keep], c[keep], mean[keep], prof[keep]
     n_beads = float(np.median(prof.sum(axis=1))) if prof.size else math.nan
     out = {"q_per_m": float(q), "t": t.tolist(), "A": A.tolist(), "phase": np.angle(c).tolist(),
            "transient_s": float(transient), "fit": None, "fit_error": None,
@@ -182,7 +182,67 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
         out["fit"] = an.fit_growth_rate(t[sel], A[sel], min_rise=min_rise).to_dict()
     except ValueError as e:
         out["fit_error"] = str(e)
+    if prof.size and t.size:
+        out["spectrum"] = mode_spectrum(t, prof, L, transient=transient, min_rise=min_rise)
     return out
+
+
+#: the modes n = 1 … SPECTRUM_MODES (q = 2πn/L) whose growth every run reports
+SPECTRUM_MODES = 8
+
+
+def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPECTRUM_MODES,
+                  min_rise: float = 1.0) -> list:
+    """The growth of every axial mode n = 1 … n_max (q = 2πn/L) of a run's profiles, seeded or
+    not.  Per mode: the relative amplitude A_n at the transient's end (``A_transient``: the median
+    of the first fifth of the rows after it, robust to one sample) and at the last row, the growth
+    factor ``gain`` = A_end/A_transient, and ``sigma_late_per_s``: the least-squares slope of
+    ln A_n over the second half of the rows after the transient, with its standard error (the
+    rows are correlated in time, so it understates the error: read it with the gain).
+    ``grew``: gain ≥ 3, A_end ≥ 3× the noise level (``noise_level``: the median A_transient of
+    all the modes) and at least ``min_rise`` e-folds at σ_late over that half — an unseeded
+    mode that rises out of the lattice's noise late in a run is caught here, where
+    :func:`dem_drum.analysis.fit_growth_rate`'s automatic window (made for one seeded mode)
+    picks a short noisy stretch of a mode at the noise floor.  JSON-ready rows."""
+    t = np.asarray(t, dtype=np.float64)
+    prof = np.asarray(prof, dtype=np.float64)
+    sel = np.flatnonzero(t >= transient - 1e-9)
+    rows = []
+    for n in range(1, int(n_max) + 1):
+        q = 2.0 * math.pi * n / length
+        A = np.asarray(an.mode_amplitude(prof, length, q, relative=True), dtype=np.float64).reshape(-1)
+        row = {"n": n, "q_per_m": q, "wavelength_m": length / n, "A_transient": math.nan, "A_end": float(A[-1]),
+               "gain": math.nan, "sigma_late_per_s": None, "sigma_late_err_per_s": None, "late_window_s": None,
+               "grew": False}
+        if sel.size >= 10:
+            a0 = float(np.median(A[sel[: max(2, sel.size // 5)]]))
+            late = sel[sel.size // 2:]
+            tl, yl = t[late], np.log(np.maximum(A[late], 1e-300))
+            X = np.vstack([tl - tl.mean(), np.ones_like(tl)]).T
+            coef, res, *_ = np.linalg.lstsq(X, yl, rcond=None)
+            dof = max(tl.size - 2, 1)
+            s2 = float(((yl - X @ coef) ** 2).sum()) / dof
+            err = math.sqrt(s2 / float(((tl - tl.mean()) ** 2).sum()))
+            span = float(tl[-1] - tl[0])
+            gain = float(A[-1] / a0) if a0 > 0 else math.nan
+            row.update(A_transient=a0, gain=gain, sigma_late_per_s=float(coef[0]), sigma_late_err_per_s=err,
+                       late_window_s=[float(tl[0]), float(tl[-1])], _rise=float(coef[0] * span))
+        rows.append(row)
+    # the noise level: the median amplitude of the modes at the transient's end (one of them is seeded)
+    a_tr = [r["A_transient"] for r in rows if math.isfinite(r["A_transient"])]
+    floor = float(np.median(a_tr)) if a_tr else math.nan
+    for r in rows:
+        rise = r.pop("_rise", 0.0)
+        r["noise_level"] = floor
+        r["grew"] = bool(math.isfinite(r["gain"]) and r["gain"] >= 3.0 and r["A_end"] >= 3.0 * floor
+                         and rise >= min_rise)
+    return rows
+
+
+def fastest_mode(spectrum: Sequence[dict]) -> Optional[dict]:
+    """The row of :func:`mode_spectrum` that grew (``grew``) with the largest σ_late, or None."""
+    grow = [r for r in spectrum if r.get("grew")]
+    return max(grow, key=lambda r: r["sigma_late_per_s"]) if grow else None
 
 
 def transport_analysis(data: dict, *, q: float) -> dict:
@@ -390,6 +450,12 @@ def format_table(summary: dict) -> str:
                      + (f"{w[0]:>6.3g}-{w[1]:<6.3g} " if w else f"{'-':>13} ")
                      + f"{('yes' if r.get('significant') else 'no'):>4} {str(r.get('n_beads') or '-'):>7} "
                      + f"{r.get('wall_s') or 0.0:>8.1f}  {r['status']}" + (f" ({r['error']})" if r.get("error") else ""))
+    grown = [r for r in summary["runs"] if r.get("fastest_mode")]
+    for r in grown:
+        m = r["fastest_mode"]
+        lines.append(f"{r['fluid']} {r['f_hz']:.4g} Hz: fastest-growing mode n = {m['n']} (wavelength "
+                     f"{1e3 * m['wavelength_m']:.3g} mm, q = {m['q_per_m']:.4g} 1/m): x{m['gain']:.3g}, "
+                     f"sigma_late = {m['sigma_late_per_s']:.3g} 1/s")
     for fl, fc in summary["fluids"].items():
         if fc.get("f_c_hz") is not None:
             lines.append(f"{fl}: f_c = {fc['f_c_hz']:.4g} +- {fc['f_c_err_hz']:.2g} Hz "
@@ -450,6 +516,9 @@ def run_dispersion(cfg: Config, frequencies: Sequence[float], qs: Sequence[float
                 fit = ra["fit"]
                 row.update(n_beads=ra["n_beads"], A_start=ra["A_start"], A_end=ra["A_end"],
                            noise_floor=ra["noise_floor"])
+                fm = fastest_mode(ra.get("spectrum", []))
+                row["fastest_mode"] = None if fm is None else {k: fm[k] for k in (
+                    "n", "q_per_m", "wavelength_m", "gain", "sigma_late_per_s", "sigma_late_err_per_s")}
                 if fit:
                     row.update(sigma_per_s=fit["sigma"], sigma_err_per_s=fit["sigma_err"],
                                window_s=[fit["t_start"], fit["t_end"]], significant=fit["significant"])

@@ -79,6 +79,40 @@ def test_summary_notes_a_crossing_through_insignificant_rates():
 
 # ---------------------------------------------------------------------------- jobs
 
+def _profiles(t, L, nb, n_beads, modes, rng):
+    """Profiles (len(t), nb) of n_beads beads whose density is 1 + Σ a_n(t) cos(2πn z/L)."""
+    z = (np.arange(nb) + 0.5) * L / nb
+    rows = []
+    for k in range(t.size):
+        dens = np.ones(nb)
+        for n, a in modes.items():
+            dens += a[k] * np.cos(2 * np.pi * n * z / L + 0.3 * n)
+        rows.append(rng.poisson(n_beads / nb * dens))
+    return np.array(rows, dtype=float)
+
+
+def test_mode_spectrum_finds_the_mode_that_rises_out_of_the_noise():
+    """A seeded mode n = 1 decaying slowly, an unseeded n = 3 flat at the noise for 2 s and then
+    growing at σ = 0.6 1/s, the rest noise: only n = 3 grew, its σ_late within 10 % of 0.6, and it
+    is the fastest mode; with n = 3 flat too, no mode grew (rows every 20 ms in 512 bins as a
+    42 mm run writes them; Poisson noise of 200,000 beads, the noise level of a run's wall
+    lattice, ≈ 0.003, which is sub-Poisson for its 36,000 beads)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 6.0 + 1e-9, 0.02)
+    L, nb, N = 0.0422, 512, 200000
+    a1 = 0.1 * np.exp(-0.01 * t)
+    a3 = 0.004 * np.exp(0.6 * np.maximum(t - 2.0, 0.0))
+    spec = dp.mode_spectrum(t, _profiles(t, L, nb, N, {1: a1, 3: a3}, rng), L, transient=0.3)
+    assert [m["n"] for m in spec if m["grew"]] == [3]
+    m3 = spec[2]
+    assert m3["sigma_late_per_s"] == pytest.approx(0.6, rel=0.1) and m3["gain"] > 8
+    assert spec[0]["sigma_late_per_s"] == pytest.approx(-0.01, abs=0.01) and not spec[0]["grew"]
+    assert dp.fastest_mode(spec)["n"] == 3
+    assert 2 * np.pi * 3 / L == pytest.approx(m3["q_per_m"]) and m3["wavelength_m"] == pytest.approx(L / 3)
+    flat = dp.mode_spectrum(t, _profiles(t, L, nb, N, {1: a1, 3: np.full(t.size, 0.004)}, rng), L, transient=0.3)
+    assert not any(m["grew"] for m in flat) and dp.fastest_mode(flat) is None
+
+
 def test_jobs_configs(tmp_path):
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)
@@ -149,6 +183,10 @@ def test_cli_end_to_end_tiny_scene(tmp_path):
         assert abs(A0 - expect) < 4 * math.sqrt(2 / 400)
         c = load_config(run["files"]["config"])
         assert c.rotation.frequency == run["f_hz"] and c.initial.modulation.mode == run["mode"]
+        spec = per["analysis"]["spectrum"]                   # every mode's growth, in the run's JSON
+        assert [m["n"] for m in spec] == list(range(1, dp.SPECTRUM_MODES + 1))
+        assert spec[run["mode"] - 1]["A_transient"] > spec[0]["noise_level"] > 0     # 400 beads: noisy
+        assert "fastest_mode" in run
     assert "rigid" in s["fluids"] and set(s["fluids"]["rigid"]) >= {"f_c_hz", "f_c_err_hz", "reason"}
     assert (out / "dispersion.png").stat().st_size > 0
     r2 = _cli("dispersion", *args)
