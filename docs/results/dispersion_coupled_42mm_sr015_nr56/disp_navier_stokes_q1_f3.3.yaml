@@ -19,6 +19,7 @@ fluid:
     nr: 56
     ntheta: 96
     nz: 64
+    plug_cells: 8
     dt: auto
     cfl: 0.2
     velocity_scale: 0.0
@@ -87,7 +88,7 @@ initial:
 time:
   dt: auto
   safety: 0.05
-  duration: 3.0
+  duration: 6.0
   impact_velocity: 0.0
 neighbor:
   skin: 0.3

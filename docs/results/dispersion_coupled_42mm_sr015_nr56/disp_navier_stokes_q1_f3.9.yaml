@@ -19,6 +19,7 @@ fluid:
     nr: 56
     ntheta: 96
     nz: 64
+    plug_cells: 8
     dt: auto
     cfl: 0.2
     velocity_scale: 0.0
@@ -60,6 +61,7 @@ forces:
   gravity: true
   drag: true
   brenner: true
+  brenner_table: true
   centrifugal_buoyancy: true
   schiller_naumann: false
   added_mass: false
@@ -87,7 +89,7 @@ initial:
 time:
   dt: auto
   safety: 0.05
-  duration: 3.0
+  duration: 6.0
   impact_velocity: 0.0
 neighbor:
   skin: 0.3
