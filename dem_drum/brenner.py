@@ -455,30 +455,29 @@ def brenner_table(t_max, kick=None):
 
 
 @numba.njit(inline="always", cache=True)
-def table_eval_nb(T, t, col):
-    """The cubic of ``brenner_table`` T at t (0 ≤ t ≤ the table's t_max): col 0 λ, col 4 ome.
-    Written with selects and 2-D indexing (no row views, whose reference counting costs more
-    than the look-up)."""
+def _table_slot(T, t):
+    """(row, s ∈ [0, 1)) of t in ``brenner_table`` T: the segment chosen with selects."""
     sa = t * T[0, 2]
     sb = T[0, 5] + (t - T[0, 0]) * T[0, 3]
     sc = T[0, 6] + (t - T[0, 1]) * T[0, 4]
     s = sa if t < T[0, 0] else (sb if t < T[0, 1] else sc)
     k = min(int(s), int(T[0, 7]) - 1)
-    s = s - k
-    q = 1 + k
+    return 1 + k, s - k
+
+
+@numba.njit(inline="always", cache=True)
+def table_eval_nb(T, t, col):
+    """The cubic of ``brenner_table`` T at t (0 ≤ t ≤ the table's t_max): col 0 λ, col 4 ome.
+    Written with selects and 2-D indexing (no row views, whose reference counting costs more
+    than the look-up)."""
+    q, s = _table_slot(T, t)
     return ((T[q, col + 3] * s + T[q, col + 2]) * s + T[q, col + 1]) * s + T[q, col]
 
 
 @numba.njit(inline="always", cache=True)
 def table_eval2_nb(T, t):
     """(λ, ome) of ``brenner_table`` T at t: :func:`table_eval_nb` for both, one look-up."""
-    sa = t * T[0, 2]
-    sb = T[0, 5] + (t - T[0, 0]) * T[0, 3]
-    sc = T[0, 6] + (t - T[0, 1]) * T[0, 4]
-    s = sa if t < T[0, 0] else (sb if t < T[0, 1] else sc)
-    k = min(int(s), int(T[0, 7]) - 1)
-    s = s - k
-    q = 1 + k
+    q, s = _table_slot(T, t)
     lam = ((T[q, 3] * s + T[q, 2]) * s + T[q, 1]) * s + T[q, 0]
     ome = ((T[q, 7] * s + T[q, 6]) * s + T[q, 5]) * s + T[q, 4]
     return lam, ome
