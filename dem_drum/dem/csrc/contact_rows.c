@@ -370,21 +370,17 @@ static inline __attribute__((always_inline)) void flush_body(block_t *B, int64_t
  * layer) or with a branch per bead (a bed, whose beads mostly do not touch the wall): two
  * functions, so that each is compiled for its case (one function with both was 20 % slower on a
  * bed).  Both give the bits of the numba rows. */
-static __attribute__((noinline)) void flush_scalar_wall(block_t *B, int64_t nc, int64_t r0, int64_t r1,
-        const int32_t *restrict rowc, const double *restrict x, const double *restrict v, const double *restrict w,
-        const float *restrict vp, const float *restrict wp, const double *restrict rad, double *restrict force,
-        double *restrict torque, double *restrict hwall, double *restrict hplug, float *restrict hist, double omw,
-        double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) {
-    flush_body(B, nc, r0, r1, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL, 0);
+#define FLUSH_FN(NAME, SIMD) \
+static __attribute__((noinline)) void NAME(block_t *B, int64_t nc, int64_t r0, int64_t r1, \
+        const int32_t *restrict rowc, const double *restrict x, const double *restrict v, const double *restrict w, \
+        const float *restrict vp, const float *restrict wp, const double *restrict rad, double *restrict force, \
+        double *restrict torque, double *restrict hwall, double *restrict hplug, float *restrict hist, double omw, \
+        double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) { \
+    flush_body(B, nc, r0, r1, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL, SIMD); \
 }
-
-static __attribute__((noinline)) void flush_simd_wall(block_t *B, int64_t nc, int64_t r0, int64_t r1,
-        const int32_t *restrict rowc, const double *restrict x, const double *restrict v, const double *restrict w,
-        const float *restrict vp, const float *restrict wp, const double *restrict rad, double *restrict force,
-        double *restrict torque, double *restrict hwall, double *restrict hplug, float *restrict hist, double omw,
-        double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL) {
-    flush_body(B, nc, r0, r1, rowc, x, v, w, vp, wp, rad, force, torque, hwall, hplug, hist, omw, dt, upd, P, FL, 1);
-}
+FLUSH_FN(flush_scalar_wall, 0)
+FLUSH_FN(flush_simd_wall, 1)
+#undef FLUSH_FN
 
 int64_t dem_drum_rows(int64_t b0, int64_t b1, const double *restrict x, const double *restrict v, const double *restrict w,
               const float *restrict vp, const float *restrict wp, const double *restrict rad,
