@@ -20,8 +20,9 @@ compared with the variant of smallest step (the reference):
 The seeded mode's growth rate over a short window comes from ``dem-drum dispersion`` with the
 same overrides (``scripts/shortcut_errors.py`` lists the commands).  Differences below the
 statistical noise are not errors: the noise floor is measured as the difference that the
-smallest perturbation makes (the table's 2e-9 in the drag: by ~0.1 s the two runs' trajectories
-are as different as two independent ones, their statistics are not).
+smallest perturbation makes (the closed form of Brenner's factor against its table, ≤ 2e-9 apart
+in the drag: the wall layer is chaotic, so within the run the two trajectories part, while their
+statistics should not).
 """
 
 from __future__ import annotations
