@@ -219,20 +219,20 @@ def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPEC
             late = sel[sel.size // 2:]
             tl, yl = t[late], np.log(np.maximum(A[late], 1e-300))
             X = np.vstack([tl - tl.mean(), np.ones_like(tl)]).T
-            coef, res, *_ = np.linalg.lstsq(X, yl, rcond=None)
+            coef = np.linalg.lstsq(X, yl, rcond=None)[0]
             dof = max(tl.size - 2, 1)
             s2 = float(((yl - X @ coef) ** 2).sum()) / dof
             err = math.sqrt(s2 / float(((tl - tl.mean()) ** 2).sum()))
-            span = float(tl[-1] - tl[0])
             gain = float(A[-1] / a0) if a0 > 0 else math.nan
             row.update(A_transient=a0, gain=gain, sigma_late_per_s=float(coef[0]), sigma_late_err_per_s=err,
-                       late_window_s=[float(tl[0]), float(tl[-1])], _rise=float(coef[0] * span))
+                       late_window_s=[float(tl[0]), float(tl[-1])])
         rows.append(row)
     # the noise level: the median amplitude of the modes at the transient's end (one of them is seeded)
     a_tr = [r["A_transient"] for r in rows if math.isfinite(r["A_transient"])]
     floor = float(np.median(a_tr)) if a_tr else math.nan
     for r in rows:
-        rise = r.pop("_rise", 0.0)
+        w = r["late_window_s"]
+        rise = r["sigma_late_per_s"] * (w[1] - w[0]) if w else 0.0      # e-folds over the late half
         r["noise_level"] = floor
         r["grew"] = bool(math.isfinite(r["gain"]) and r["gain"] >= 3.0 and r["A_end"] >= 3.0 * floor
                          and rise >= min_rise)

@@ -39,16 +39,6 @@ DEFAULT_VARIANTS = [
 ]
 
 
-def _parse(spec: str) -> dict:
-    import yaml
-
-    out = {}
-    for item in spec.split():
-        k, _, v = item.partition("=")
-        out[k] = yaml.safe_load(v)
-    return out
-
-
 def _commit() -> str:
     try:
         return subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -69,12 +59,17 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="keep the variants already in --out")
     args = ap.parse_args(argv)
 
-    from dem_drum.config import load_config
+    from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError
     from dem_drum.shortcuts import COMPARED, relative_errors, wall_statistics
 
     variants = args.variant if args.variant else DEFAULT_VARIANTS
-    common = _parse(" ".join(args.set))
+    try:
+        common = parse_overrides(args.set)
+        specs = {spec: parse_overrides(spec.split()) for spec in variants}
+    except DemDrumError as e:
+        print(f"shortcut_errors: {e}", file=sys.stderr)
+        return 2
     doc = {"config": os.path.relpath(os.path.abspath(args.config), ROOT), "common_overrides": common,
            "transient_s": args.transient, "duration_s": args.duration, "cadence_s": args.cadence,
            "commit": _commit(), "date": date.today().isoformat(),
@@ -88,7 +83,7 @@ def main(argv=None) -> int:
         if spec in have:
             continue
         try:
-            cfg = load_config(args.config, {**common, **_parse(spec)})
+            cfg = load_config(args.config, {**common, **specs[spec]})
         except DemDrumError as e:
             print(f"shortcut_errors: {e}", file=sys.stderr)
             return 2

@@ -505,9 +505,9 @@ class NumbaEngine:
         kick = None
         if one:
             r0 = float(r[0])
-            vol = 4.0 / 3.0 * math.pi * r0 ** 3
+            vol = K.bead_volume(r0)
             minert = fm.bead_density * vol + (fm.added_mass_coefficient * fm.fluid_density * vol if fm.added_mass else 0.0)
-            kick = 0.5 * self.dt * 6.0 * math.pi * fm.viscosity * r0 / minert
+            kick = 0.5 * self.dt * K.SIX_PI * fm.viscosity * r0 / minert
         self._BT = brenner_table(t_max, kick)
         self._FL[K.F_BTAB] = 2 if one else 1
 
