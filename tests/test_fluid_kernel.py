@@ -126,3 +126,47 @@ def test_spreading_and_interpolation_do_not_depend_on_the_thread_count():
     finally:
         numba.set_num_threads(nt)
     assert np.array_equal(f1, fn) and np.array_equal(u1, un)
+
+
+def _dense_kernel(grid, xp):
+    """K_jln of one point on every node, straight from the module docstring's formula (each
+    factor cut at three widths), as an (nr, nt, nz) array."""
+    rp, tp, zp = math.hypot(xp[0], xp[1]), math.atan2(xp[1], xp[0]), xp[2]
+    kr = np.exp(-(grid.r - rp) ** 2 / (2 * grid.sigma_r ** 2)) * (np.abs(grid.r - rp) <= 3 * grid.sigma_r)
+    a = np.arange(grid.ntheta) * grid.dtheta - tp
+    a -= 2 * math.pi * np.floor(a / (2 * math.pi) + 0.5)
+    kt = np.exp(-(rp * a) ** 2 / (2 * grid.sigma ** 2)) * (np.abs(rp * a) <= 3 * grid.sigma)
+    d = grid.z - zp
+    if grid.periodic:
+        d -= grid.length * np.floor(d / grid.length + 0.5)
+    kz = np.exp(-d ** 2 / (2 * grid.sigma ** 2)) * (np.abs(d) <= 3 * grid.sigma)
+    return kr[:, None, None] * kt[None, :, None] * kz[None, None, :]
+
+
+@pytest.mark.parametrize("sigma, sigma_r, nt, nz, periodic", [(1.0e-3, None, 32, 40, True), (0.3e-3, 0.1e-3, 96, 64, True),
+                                                              (0.11e-3, None, 640, 40, True),
+                                                              (0.8e-3, 0.3e-3, 32, 24, False)])
+def test_spreading_and_interpolation_follow_the_kernel_formula(sigma, sigma_r, nt, nz, periodic):
+    """Against the dense formula: spreading gives F K/S, interpolation Σ K V u/S, to 1e-12
+    relative — for node spacings below the kernel width (the weights by recurrence), above the
+    recurrence's limit (Δz = 0.5 mm = 4.5 σ: each weight an exponential), and in the closed
+    tube."""
+    grid = _grid(sigma=sigma, sigma_r=sigma_r, nt=nt, nz=nz, nr=48, periodic=periodic)
+    V = grid.volumes()
+    x = _points(6, 0.01, 0.02, seed=11, rmax=0.0099)
+    x[0, 2] = 0.0199                              # beside the seam (or the end wall)
+    F = np.random.default_rng(3).normal(size=x.shape)
+    u = np.random.default_rng(4).normal(size=(3,) + grid.shape)
+    th = np.arange(grid.ntheta) * grid.dtheta
+    c, s = np.cos(th)[None, :, None], np.sin(th)[None, :, None]
+    ux, uy = u[0] * c - u[1] * s, u[0] * s + u[1] * c
+    for p in range(len(x)):
+        K = _dense_kernel(grid, x[p])
+        S = (K * V).sum()
+        f = spread(grid, x[p:p + 1], F[p:p + 1])
+        fx, fy = F[p, 0] * K / S, F[p, 1] * K / S
+        ref = np.array([fx * c + fy * s, -fx * s + fy * c, F[p, 2] * K / S])
+        assert np.allclose(f, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        ui = interpolate(grid, x[p:p + 1], u)[0]
+        want = np.array([(K * V * q).sum() / S for q in (ux, uy, u[2])])
+        assert np.allclose(ui, want, rtol=0, atol=1e-12 * np.abs(u).max())

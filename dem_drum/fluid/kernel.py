@@ -26,7 +26,14 @@ inside: no momentum leaves through the wall (Deen, van Sint Annaland & Kuipers, 
 ``docs/fluid.md``).  Vectors are transferred in Cartesian components of the tube's frame and
 converted to the cylindrical components (r, θ, z) at each node, so the Cartesian sum is exact.
 
-Kernels are numba functions over arrays; SI units.
+How it is computed: the weights are separable, so each point needs the 1-D weights of its
+window only (the radial nodes within the cut are one run; the uniform azimuthal and axial ones
+by the recurrence of fast Gaussian gridding, three exponentials per run).  The field is held
+in the kernel's node order (θ, z, r, component — the run of radial nodes and components
+contiguous, vectors in Cartesian components), so the sum over a point's window is, per
+azimuthal and axial node, one contiguous multiply-add over that run; spreading is its adjoint,
+onto per-chunk grids that cover only the radial nodes some point reaches (beads at the wall:
+a thin shell).  Kernels are numba functions over arrays; SI units.
 """
 
 from __future__ import annotations
@@ -88,9 +95,9 @@ def interpolate(grid: TransferGrid, x, u_cyl) -> np.ndarray:
     """The velocity (N, 3) [Cartesian, tube frame] at points x (N, 3) [tube frame] from the grid
     field u_cyl (3, nr, ntheta, nz) in cylindrical components (u_r, u_θ, u_z)."""
     rp, tp, zp = _cyl(x)
-    u = np.ascontiguousarray(u_cyl, dtype=np.float64)
+    g = _to_nodes(np.ascontiguousarray(u_cyl, dtype=np.float64), grid.ntheta, grid.dtheta, True)
     out = np.empty((rp.size, 3))
-    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, u, out)
+    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, g, 3, out)
     return out
 
 
@@ -98,9 +105,9 @@ def interpolate_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """The scalar field q (nr, ntheta, nz) at points x (N, 3) [tube frame], with the kernel of
     :func:`interpolate` (a weighted mean: a constant field is returned exactly)."""
     rp, tp, zp = _cyl(x)
+    g = _to_nodes(np.ascontiguousarray(q, dtype=np.float64)[None], grid.ntheta, grid.dtheta, False)
     out = np.empty((rp.size, 1))
-    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo,
-            np.ascontiguousarray(q, dtype=np.float64)[None], out)
+    _interp(rp, tp, zp, grid.r, grid.w_r, grid.ntheta, grid.z.size, grid._geo, g, 1, out)
     return out[:, 0]
 
 
@@ -110,46 +117,66 @@ def spread(grid: TransferGrid, x, force, out=None) -> np.ndarray:
     rp, tp, zp = _cyl(x)
     F = np.ascontiguousarray(force, dtype=np.float64)
     nr, nt, nz = grid.shape
-    cart = np.zeros((3, nr, nt, nz))
-    _spread(rp, tp, zp, F, grid.r, grid.w_r, nt, nz, grid._geo, cart)
-    th = np.arange(nt) * grid.dtheta
-    c, s = np.cos(th)[None, :, None], np.sin(th)[None, :, None]
-    f = np.empty_like(cart)
-    f[0] = cart[0] * c + cart[1] * s
-    f[1] = -cart[0] * s + cart[1] * c
-    f[2] = cart[2]
-    if out is not None:
-        out += f
-        return out
-    return f
+    g, j_lo = _spread(rp, tp, zp, F, grid.r, grid.w_r, nt, nz, grid._geo)
+    if out is None:
+        out = np.zeros((3, nr, nt, nz))
+    _from_nodes(g, j_lo, nr, 3, grid.dtheta, True, out)
+    return out
 
 
 def spread_scalar(grid: TransferGrid, x, q) -> np.ndarray:
     """Density (nr, ntheta, nz) [q per m³] of point amounts q (N,) at x (N, 3), with the kernel
     of :func:`spread` (Σ density·V = Σ q exactly); e.g. the beads' volume fraction."""
     rp, tp, zp = _cyl(x)
+    nr, nt, nz = grid.shape
+    g, j_lo = _spread(rp, tp, zp, np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 1), grid.r, grid.w_r, nt,
+                      nz, grid._geo)
     out = np.zeros((1,) + grid.shape)
-    _spread(rp, tp, zp, np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 1), grid.r, grid.w_r, grid.ntheta,
-            grid.z.size, grid._geo, out)
+    _from_nodes(g, j_lo, nr, 1, grid.dtheta, False, out)
     return out[0]
 
 
+#: uniform node spacings up to this many kernel widths take their Gaussian weights by the
+#: recurrence of :func:`_gauss_start` (over a run within the cut every factor lies within
+#: e^{±36}: no overflow or underflow); wider spacings evaluate each exponential
+RECURRENCE_SPACING = 4.0
+
+
+@nb.njit(inline="always", **_JIT)
+def _gauss_start(d, h, i2s2, rec):
+    """Fast Gaussian gridding (Greengard & Lee, SIAM Rev. 46, 443 (2004), §3): on nodes d + k h
+    (k = 0, 1, …) the weights e^{−(d + kh)²/2σ²} follow w_{k+1} = w_k q_k, q_{k+1} = q_k e^{−h²/σ²}
+    with w_0 = e^{−d²/2σ²}, q_0 = e^{−(2dh + h²)/2σ²}: three exponentials per run, each later
+    weight within ~4k ulp of the direct one.  Returns (w_0, q_0, e^{−h²/σ²}) (ones when not
+    ``rec``)."""
+    if not rec:
+        return 1.0, 1.0, 1.0
+    return math.exp(-d * d * i2s2), math.exp(-(2.0 * d * h + h * h) * i2s2), math.exp(-2.0 * h * h * i2s2)
+
+
 @nb.njit(**_JIT)
-def _window(rp, tp, zp, r, nt, nz, geo, wr, jr, wt, lt, wz, nzi):
-    """The 1-D weights of one point: radial (wr at indices jr), azimuthal (wt at lt), axial (wz at
-    nzi); returns their counts."""
+def _window(rp, tp, zp, r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi):
+    """The 1-D weights of one point: radial K_r (in wr) and K_r·w_j (in wv) at the contiguous
+    nodes j0 … j0 + a − 1, azimuthal at indices lt (wt), axial at indices nzi (wz); returns
+    (j0, a, b, c)."""
     dth, z0, dz, L, periodic, sig, sig_r = geo[0], geo[1], geo[2], geo[3], geo[4] > 0.5, geo[5], geo[6]
     cut = CUT * sig
     i2s2 = 0.5 / (sig * sig)
     cut_r = CUT * sig_r
     i2s2_r = 0.5 / (sig_r * sig_r)
-    nrr = 0
-    for j in range(r.size):
+    # radius: r ascending, so the nodes within the cut are one run around the bead's radius
+    jc = np.searchsorted(r, rp)
+    j0 = jc
+    while j0 > 0 and abs(r[j0 - 1] - rp) <= cut_r:
+        j0 -= 1
+    j1 = jc
+    while j1 < r.size and abs(r[j1] - rp) <= cut_r:
+        j1 += 1
+    for j in range(j0, j1):
         d = r[j] - rp
-        if abs(d) <= cut_r:
-            wr[nrr] = math.exp(-d * d * i2s2_r)
-            jr[nrr] = j
-            nrr += 1
+        k = math.exp(-d * d * i2s2_r)
+        wr[j - j0] = k
+        wv[j - j0] = k * w_r[j]
     # azimuth: the arc r_p Δθ, the nodes within the cut (all of them near the axis)
     ntt = 0
     half = int(math.floor(cut / max(rp * dth, 1e-300))) + 1 if rp * math.pi > cut else nt
@@ -163,14 +190,19 @@ def _window(rp, tp, zp, r, nt, nz, geo, wr, jr, wt, lt, wz, nzi):
             ntt += 1
     else:
         l0 = int(math.floor(tp / dth + 0.5))
+        h = rp * dth
+        rec = h <= RECURRENCE_SPACING * sig
+        v, q, r2 = _gauss_start(rp * ((l0 - half) * dth - tp), h, i2s2, rec)
         for k in range(-half, half + 1):
             l = l0 + k
             a = l * dth - tp
             s = rp * a
             if abs(s) <= cut:
-                wt[ntt] = math.exp(-s * s * i2s2)
+                wt[ntt] = v if rec else math.exp(-s * s * i2s2)
                 lt[ntt] = l % nt
                 ntt += 1
+            v *= q
+            q *= r2
     nzz = 0
     half = int(math.floor(cut / dz)) + 1
     if periodic and 2 * half + 1 >= nz:     # the window covers the period: every node once
@@ -181,36 +213,41 @@ def _window(rp, tp, zp, r, nt, nz, geo, wr, jr, wt, lt, wz, nzi):
                 wz[nzz] = math.exp(-d * d * i2s2)
                 nzi[nzz] = n
                 nzz += 1
-        return nrr, ntt, nzz
+        return j0, j1 - j0, ntt, nzz
     n0 = int(math.floor((zp - z0) / dz + 0.5))
+    rec = dz <= RECURRENCE_SPACING * sig
+    v, q, r2 = _gauss_start(z0 + (n0 - half) * dz - zp, dz, i2s2, rec)
     for k in range(-half, half + 1):
         n = n0 + k
         d = z0 + n * dz - zp
+        w = v if rec else math.exp(-d * d * i2s2)
+        v *= q
+        q *= r2
         if abs(d) > cut:
             continue
         if periodic:
             n = n % nz
         elif n < 0 or n >= nz:
             continue
-        wz[nzz] = math.exp(-d * d * i2s2)
+        wz[nzz] = w
         nzi[nzz] = n
         nzz += 1
-    return nrr, ntt, nzz
+    return j0, j1 - j0, ntt, nzz
 
 
 @nb.njit(**_JIT)
 def _scratch(cap):
     """The 1-D weight and index arrays of :func:`_window` for one point (cap entries each)."""
-    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.int64), np.empty(cap),
+    return (np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap, np.int64), np.empty(cap),
             np.empty(cap, np.int64))
 
 
 @nb.njit(inline="always", **_JIT)
-def _norm(a, b, c, wr, jr, w_r, wt, wz):
+def _norm(a, b, c, wv, wt, wz):
     """S_p / (Δθ Δz) = (Σ_j K_r w_j)(Σ_l K_θ)(Σ_n K_z): the kernel is separable."""
     sr = 0.0
     for ia in range(a):
-        sr += wr[ia] * w_r[jr[ia]]
+        sr += wv[ia]
     st = 0.0
     for ib in range(b):
         st += wt[ib]
@@ -220,104 +257,138 @@ def _norm(a, b, c, wr, jr, w_r, wt, wz):
     return sr * st * sz
 
 
-@nb.njit(parallel=True, **_JIT)
-def _interp(rp, tp, zp, r, w_r, nt, nz, geo, u, out):
-    """u_p = Σ K V u / S_p; the axial sums first (per radial and azimuthal node).  u (3, nr, nt,
-    nz) in cylindrical components: then the turn of (u_r, u_θ) into Cartesian components at that
-    azimuth, out (N, 3); u (1, nr, nt, nz), a scalar: out (N, 1)."""
-    th = np.arange(nt) * geo[0]
-    ct, st = np.cos(th), np.sin(th)
-    cap = max(r.size, nt, nz) + 3
-    vec = u.shape[0] == 3
-    for p in nb.prange(rp.size):
-        wr, jr, wt, lt, wz, nzi = _scratch(cap)
-        a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-        s = _norm(a, b, c, wr, jr, w_r, wt, wz)
-        ux = 0.0
-        uy = 0.0
-        uz = 0.0
-        for ia in range(a):
-            j = jr[ia]
-            wj = wr[ia] * w_r[j]
-            for ib in range(b):
-                l = lt[ib]
-                wjl = wj * wt[ib]
-                if vec:
-                    sr = 0.0
-                    sq = 0.0
-                    sz = 0.0
-                    for ic in range(c):
-                        n = nzi[ic]
-                        k = wz[ic]
-                        sr += k * u[0, j, l, n]
-                        sq += k * u[1, j, l, n]
-                        sz += k * u[2, j, l, n]
-                    ux += wjl * (sr * ct[l] - sq * st[l])
-                    uy += wjl * (sr * st[l] + sq * ct[l])
-                    uz += wjl * sz
-                else:
-                    sz = 0.0
-                    for ic in range(c):
-                        sz += wz[ic] * u[0, j, l, nzi[ic]]
-                    ux += wjl * sz
-        if vec:
-            if s > 0.0:
-                out[p, 0] = ux / s
-                out[p, 1] = uy / s
-                out[p, 2] = uz / s
-            else:
-                out[p, 0] = 0.0
-                out[p, 1] = 0.0
-                out[p, 2] = 0.0
-        else:
-            out[p, 0] = ux / s if s > 0.0 else 0.0
-
-
-#: the points are spread in this many fixed chunks, each onto a grid of its own, summed in
-#: chunk order: the result does not depend on the number of threads
+#: the points are taken in this many fixed chunks (interpolation: one scratch each; spreading:
+#: each onto a grid of its own, summed in chunk order): the results do not depend on the number
+#: of threads
+INTERP_CHUNKS = 64
 SPREAD_CHUNKS = 4
 
 
 @nb.njit(parallel=True, **_JIT)
-def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo, cart):
-    """cart[:, j, l, n] += F_p K/S_p for amounts F (npt, C) (C = 3: Cartesian force components;
-    C = 1: a scalar): SPREAD_CHUNKS contiguous ranges of points in parallel (points may share
-    nodes), each onto its own grid, then the grids summed in a fixed order."""
+def _to_nodes(u, nt, dth, vec):
+    """The grid field u (C, nr, nt, nz), cylindrical components, as (nt, nz, nr·C): the kernel's
+    node order (radius, then component, fastest), vectors turned into Cartesian components."""
+    C, nr, _, nz = u.shape
+    out = np.empty((nt, nz, nr * C))
+    for l in nb.prange(nt):
+        c, s = math.cos(l * dth), math.sin(l * dth)
+        for n in range(nz):
+            for j in range(nr):
+                if vec:
+                    ur, uq = u[0, j, l, n], u[1, j, l, n]
+                    out[l, n, 3 * j] = ur * c - uq * s
+                    out[l, n, 3 * j + 1] = ur * s + uq * c
+                    out[l, n, 3 * j + 2] = u[2, j, l, n]
+                else:
+                    out[l, n, j] = u[0, j, l, n]
+    return out
+
+
+@nb.njit(parallel=True, **_JIT)
+def _from_nodes(g, j_lo, nr, C, dth, vec, out):
+    """out (C, nr, nt, nz) += the kernel-ordered g (nt, nz, (nr − j_lo)·C) of the radial nodes
+    j_lo … nr − 1, vectors turned from Cartesian into cylindrical components."""
+    nt, nz = g.shape[0], g.shape[1]
+    for l in nb.prange(nt):
+        c, s = math.cos(l * dth), math.sin(l * dth)
+        for n in range(nz):
+            for j in range(j_lo, nr):
+                i = (j - j_lo) * C
+                if vec:
+                    fx, fy = g[l, n, i], g[l, n, i + 1]
+                    out[0, j, l, n] += fx * c + fy * s
+                    out[1, j, l, n] += -fx * s + fy * c
+                    out[2, j, l, n] += g[l, n, i + 2]
+                else:
+                    out[0, j, l, n] += g[l, n, i]
+
+
+@nb.njit(parallel=True, **_JIT)
+def _interp(rp, tp, zp, r, w_r, nt, nz, geo, g, C, out):
+    """u_p = Σ K V u / S_p for the kernel-ordered field g (nt, nz, nr·C) (:func:`_to_nodes`):
+    per azimuthal and axial node, the run of radial nodes (and components) is added with that
+    node's weight into a per-point accumulator, which the radial weights then reduce; out
+    (N, C)."""
     npt = rp.size
-    ncomp = F.shape[1]
+    cap = max(r.size, nt, nz) + 3
+    nch = min(INTERP_CHUNKS, max(npt, 1))
+    M = g.shape[2]
+    gf = g.reshape(g.size)
+    for ch in nb.prange(nch):
+        wr, wv, wt, lt, wz, nzi = _scratch(cap)
+        acc = np.empty(C * r.size)
+        for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
+            j0, a, b, c = _window(rp[p], tp[p], zp[p], r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi)
+            s = _norm(a, b, c, wv, wt, wz)
+            m = a * C
+            mu = nb.uint64(m)        # unsigned indices: no wrap-around test, the loops vectorise
+            base = j0 * C
+            for k in range(m):
+                acc[k] = 0.0
+            for ib in range(b):
+                l = lt[ib]
+                wl = wt[ib]
+                for ic in range(c):
+                    w = wl * wz[ic]
+                    o = nb.uint64((l * nz + nzi[ic]) * M + base)
+                    for k in range(mu):
+                        acc[k] += w * gf[o + k]
+            for q in range(C):
+                v = 0.0
+                for ia in range(a):
+                    v += wv[ia] * acc[ia * C + q]
+                out[p, q] = v / s if s > 0.0 else 0.0
+
+
+@nb.njit(parallel=True, **_JIT)
+def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo):
+    """The kernel-ordered density (nt, nz, (nr − j_lo)·C) of amounts F (npt, C) (C = 3:
+    Cartesian force components; C = 1: a scalar) on the radial nodes j_lo … nr − 1 that any
+    point reaches, f = F_p K/S_p, and j_lo: SPREAD_CHUNKS contiguous ranges of points in
+    parallel (points may share nodes), each onto its own grid, then the grids summed in a fixed
+    order."""
+    npt = rp.size
+    C = F.shape[1]
     nch = SPREAD_CHUNKS if npt >= 4 * SPREAD_CHUNKS else 1
-    part = np.zeros((nch,) + cart.shape)
+    # the innermost radial node any point's window reaches (beads at the wall: a thin shell)
+    j_lo = r.size
+    cut_r = CUT * geo[6]
+    for p in range(npt):
+        j = np.searchsorted(r, rp[p])
+        while j > 0 and abs(r[j - 1] - rp[p]) <= cut_r:
+            j -= 1
+        j_lo = min(j_lo, j)
+    j_lo = min(j_lo, r.size - 1)
+    M = (r.size - j_lo) * C
+    part = np.zeros((nch, nt, nz, M))
     cap = max(r.size, nt, nz) + 3
     vol = geo[0] * geo[2]
     for ch in nb.prange(nch):
-        wr, jr, wt, lt, wz, nzi = _scratch(cap)
-        g = part[ch]
-        p0 = (npt * ch) // nch
-        p1 = (npt * (ch + 1)) // nch
-        for p in range(p0, p1):
-            a, b, c = _window(rp[p], tp[p], zp[p], r, nt, nz, geo, wr, jr, wt, lt, wz, nzi)
-            s = _norm(a, b, c, wr, jr, w_r, wt, wz)
+        wr, wv, wt, lt, wz, nzi = _scratch(cap)
+        v = np.empty(C * r.size)
+        gf = part[ch].reshape(nt * nz * M)
+        for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
+            j0, a, b, c = _window(rp[p], tp[p], zp[p], r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi)
+            s = _norm(a, b, c, wv, wt, wz)
             if s <= 0.0:
                 continue
-            # f V summed over the nodes is F_p: f = F_p K / (S_p) with S_p = Σ K V (V = w_r Δθ Δz)
-            q = 1.0 / (s * vol)
+            # f V summed over the nodes is F_p: f = F_p K / S_p with S_p = Σ K V (V = w_r Δθ Δz)
+            qn = 1.0 / (s * vol)
+            m = a * C
+            mu = nb.uint64(m)        # unsigned indices: no wrap-around test, the loops vectorise
+            base = (j0 - j_lo) * C
             for ia in range(a):
-                j = jr[ia]
-                kj = wr[ia] * q
-                for ib in range(b):
-                    l = lt[ib]
-                    kjl = kj * wt[ib]
-                    if ncomp == 3:
-                        f0, f1, f2 = F[p, 0], F[p, 1], F[p, 2]
-                        for ic in range(c):
-                            n = nzi[ic]
-                            k = kjl * wz[ic]
-                            g[0, j, l, n] += f0 * k
-                            g[1, j, l, n] += f1 * k
-                            g[2, j, l, n] += f2 * k
-                    else:
-                        f0 = F[p, 0]
-                        for ic in range(c):
-                            g[0, j, l, nzi[ic]] += f0 * (kjl * wz[ic])
-    for ch in range(nch):
-        cart += part[ch]
+                for q in range(C):
+                    v[ia * C + q] = wr[ia] * qn * F[p, q]
+            for ib in range(b):
+                l = lt[ib]
+                wl = wt[ib]
+                for ic in range(c):
+                    w = wl * wz[ic]
+                    o = nb.uint64((l * nz + nzi[ic]) * M + base)
+                    for k in range(mu):
+                        gf[o + k] += w * v[k]
+    tot = part[0]
+    for ch in range(1, nch):
+        tot += part[ch]
+    return tot, j_lo
