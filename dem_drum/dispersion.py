@@ -53,7 +53,8 @@ from .errors import DemDrumError, InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis", "zero_crossing",
+__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis",
+           "water_axial_spectrum", "zero_crossing",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
@@ -321,6 +322,47 @@ def transport_analysis(data: dict, *, q: float) -> dict:
         out["sigma_water"].append(sw)
         out["sigma_seen"].append(ss)
         out["sigma_seen_film"].append(sf)
+    return out
+
+
+def water_axial_spectrum(data: dict, *, depths: Sequence[float] = (), n_max: Optional[int] = None) -> dict:
+    """Where along the axis the coupled water's motion lives, snapshot by snapshot of a run's
+    output ``data`` (:func:`dem_drum.analysis.read_output` with the fluid's snapshots): at the
+    radial node nearest each depth below the wall (default: one bead radius, where the beads
+    ride, and 2 mm), the axial velocity u_z(θ, z) (relative to the wall's rigid rotation, which
+    has no axial part) is Fourier-transformed along z and its power averaged over θ, giving each
+    axial mode's share E_n / Σ E of the energy for n = 0 … n_max (default: the solver's retained
+    K = ⌊n_z/3⌋).  A numerical instability of the grid shows at its shortest retained modes; a
+    physical one at the scales it selects: ``share_upper_half`` is the share of the modes
+    n > n_max/2.  Returns ``t``, ``nodes`` ({label: r [m]}) and per label lists over snapshots of
+    ``rms`` [m/s], ``share`` (n_max + 1 values) and ``share_upper_half``."""
+    fs = data.get("fluid_snapshots") or {}
+    if "velocity" not in fs or len(fs["velocity"]) == 0:
+        raise InputError(f"{data.get('path', 'output')}: no snapshots of the water's velocity to analyse")
+    R = float(data["attrs"]["tube_radius"])
+    r = np.asarray(fs["r"], dtype=np.float64)
+    nz = len(fs["z"])
+    K = nz // 3 if n_max is None else int(n_max)
+    if not 1 <= K <= nz // 2:
+        raise InputError(f"n_max must be in 1 … {nz // 2}, got {K}")
+    if not depths:
+        depths = (float(data["config"].bead.radius), 2.0e-3)
+    nodes = {}
+    for dpt in depths:
+        j = int(np.argmin(np.abs(r - (R - float(dpt)))))
+        nodes[f"{dpt * 1e3:g} mm"] = j
+    out = {"t": [float(x) for x in fs["t"]], "n_max": K, "nodes": {k: float(r[j]) for k, j in nodes.items()}}
+    for lab, j in nodes.items():
+        rms, share, up = [], [], []
+        for k in range(len(fs["velocity"])):
+            uz = np.asarray(fs["velocity"][k][2, j], dtype=np.float64)      # (ntheta, nz)
+            E = (np.abs(np.fft.rfft(uz, axis=1)) ** 2).mean(axis=0)[: K + 1]
+            tot = float(E.sum())
+            rms.append(float(np.sqrt((uz ** 2).mean())))
+            sh = E / tot if tot > 0 else np.zeros_like(E)
+            share.append([float(x) for x in sh])
+            up.append(float(sh[K // 2 + 1:].sum()))
+        out[lab] = {"rms": rms, "share": share, "share_upper_half": up}
     return out
 
 

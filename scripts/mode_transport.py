@@ -7,8 +7,9 @@ For each run (a DEM output with bead snapshots; a coupled run adds the water's):
 :func:`dem_drum.dispersion.transport_analysis` — σ_inst = Re(ṅ/n̂) of the mode from one snapshot (a
 kinematic identity), its wall / lifted parts, σ_water from the θ-mean u_z beside the wall, and
 σ_seen / σ_seen_film from the water the beads see through the coupling kernel (times each bead's
-Stokes share 1/λ).  Writes DIR/transport.json and DIR/transport.png (one panel per run) and, for
-each coupled run, DIR/<run>_meridional.png: the beads' axial line density over the section and the
+Stokes share 1/λ); for a coupled run also the axial spectrum of the water's u_z beside the wall and
+2 mm inside (:func:`dem_drum.dispersion.water_axial_spectrum`, ``water_spectrum``).  Writes
+DIR/transport.json and DIR/transport.png (one panel per run) and, for each coupled run, DIR/<run>_meridional.png: the beads' axial line density over the section and the
 water's θ-mean axial velocity ū_z(r, z) with the meridional flow (ū_z, ū_r) in the outer 4 mm, at the
 snapshots given by --at (default: the last).
 """
@@ -24,7 +25,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     from dem_drum import analysis as an
-    from dem_drum.dispersion import transport_analysis
+    from dem_drum.dispersion import transport_analysis, water_axial_spectrum
     from dem_drum.errors import DemDrumError
     from dem_drum.protocols import _jsonable
 
@@ -43,12 +44,15 @@ def main(argv=None) -> int:
         for path in a.runs:
             d = an.read_output(path)
             if d.get("fluid_snapshots") and len(d["fluid_snapshots"].get("mean_velocity", [])):
-                maps.append((os.path.basename(path), d))
+                maps.append((_key(path, out["runs"]).replace(os.sep, "_"), d))
             L = float(d["attrs"]["tube_length"])
             q = 2.0 * math.pi * a.q_mode / L
             r = transport_analysis(d, q=q)
-            out["runs"][os.path.basename(path)] = {"q_per_m": q, "fluid": d["config"].fluid.model,
-                                                   "f_hz": d["config"].rotation.frequency, **r}
+            key = _key(path, out["runs"])
+            out["runs"][key] = {"q_per_m": q, "fluid": d["config"].fluid.model,
+                                "f_hz": d["config"].rotation.frequency, **r}
+            if len((d.get("fluid_snapshots") or {}).get("velocity", [])):
+                out["runs"][key]["water_spectrum"] = water_axial_spectrum(d)
     except DemDrumError as e:
         print(f"mode_transport.py: error: {e}", file=sys.stderr)
         return 2
@@ -84,6 +88,12 @@ def main(argv=None) -> int:
         _meridional(plt, np, d, a.at, os.path.join(a.output, os.path.splitext(name)[0] + "_meridional.png"))
     print(os.path.join(a.output, "transport.json"))
     return 0
+
+
+def _key(path, runs):
+    """A run's name in the output: its file name, or folder/file name when another run has it."""
+    name = os.path.basename(path)
+    return name if name not in runs else os.path.join(os.path.basename(os.path.dirname(os.path.abspath(path))), name)
 
 
 def _meridional(plt, np, d, at, path):

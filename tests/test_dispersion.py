@@ -113,6 +113,39 @@ def test_mode_spectrum_finds_the_mode_that_rises_out_of_the_noise():
     assert not any(m["grew"] for m in flat) and dp.fastest_mode(flat) is None
 
 
+def test_water_axial_spectrum_places_the_energy_at_the_modes_it_holds():
+    """Synthetic water snapshots: u_z beside the wall made of axial modes 2 (amplitude 3) and 9
+    (amplitude 1) with a θ dependence, and a field only at mode 20 deeper in: the shares are
+    9/10 and 1/10 (Parseval, exact to round-off), nothing in the upper half of the modes beside
+    the wall, everything there at 2 mm; a run without the water's snapshots is an error."""
+    from types import SimpleNamespace
+
+    R, L, nr, nt, nz = 0.011865, 0.0422, 12, 16, 64
+    r = np.linspace(0.0, R, nr)
+    th = np.arange(nt) * 2 * np.pi / nt
+    z = np.arange(nz) * L / nz
+    u = np.zeros((2, 3, nr, nt, nz))
+    jw = int(np.argmin(np.abs(r - (R - 145e-6))))
+    jd = int(np.argmin(np.abs(r - (R - 2e-3))))
+    assert jw != jd
+    kz = 2 * np.pi / L
+    u[:, 2, jw] = (3 * np.cos(2 * kz * z)[None, :] * np.ones(nt)[:, None]
+                   + np.cos(9 * kz * z)[None, :] * np.sqrt(2) * np.cos(th)[:, None])
+    u[:, 2, jd] = 1e-3 * np.sin(20 * kz * z)[None, :] * np.ones(nt)[:, None]
+    data = {"attrs": {"tube_radius": R}, "config": SimpleNamespace(bead=SimpleNamespace(radius=145e-6)),
+            "fluid_snapshots": {"velocity": u, "r": r, "z": z, "theta": th, "t": np.array([0.5, 1.0])}}
+    out = dp.water_axial_spectrum(data)
+    assert out["n_max"] == 21 and out["t"] == [0.5, 1.0]
+    w, d = out["0.145 mm"], out["2 mm"]
+    sh = np.asarray(w["share"][1])
+    assert sh[2] == pytest.approx(0.9, abs=1e-12) and sh[9] == pytest.approx(0.1, abs=1e-12)
+    assert w["share_upper_half"][0] == pytest.approx(0.0, abs=1e-12)
+    assert w["rms"][0] == pytest.approx(np.sqrt(9 / 2 + 1 / 2), rel=1e-12)
+    assert d["share_upper_half"][1] == pytest.approx(1.0, abs=1e-12) and d["share"][1][20] == pytest.approx(1.0)
+    with pytest.raises(InputError, match="no snapshots of the water"):
+        dp.water_axial_spectrum({"attrs": {"tube_radius": R}, "fluid_snapshots": {}})
+
+
 def test_jobs_configs(tmp_path):
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)

@@ -351,3 +351,29 @@ def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
     two_omega = 2.0 * 2.0 * math.pi * 0.5
     assert (two_omega + fl.flow.last_lambda) * 32 * eng.dt / 1.7320508 < 0.2
     assert (two_omega + lam[-2]) * 32 * eng.dt / 1.7320508 >= 0.2
+
+
+@pytest.mark.parametrize("g", [0.05, 0.48, 3.0])
+def test_exchange_map_conserves_momentum_and_is_stable_below_coth(g):
+    """The one-step map of a bead and its water (coupled.exchange_map): at λ = 1 the pair's
+    momentum m_p v + m_f u is kept exactly and the relative mode is multiplied by E − μ(1 − E),
+    so the map's spectral radius crosses 1 at μ = coth(h/2) (to 1e-9 in μ); with a wall film
+    (λ > 1) the water gets only the Stokes part, and for the ring runs' fluid step (Δt_f/τ_p ≈
+    0.48) every loading up to 3 and every λ from 1 to 150 is stable."""
+    from dem_drum.fluid.coupled import exchange_map
+
+    for mu in (0.3, 1.4, 2.5):
+        A = exchange_map(mu, g)
+        assert np.allclose(np.array([1.0, 1.0 / mu]) @ A, [1.0, 1.0 / mu], rtol=0, atol=1e-14)
+        E = math.exp(-g)
+        assert sorted(np.linalg.eigvals(A).real) == pytest.approx(sorted([1.0, E - mu * (1 - E)]), abs=1e-13)
+    mu_c = 1.0 / math.tanh(g / 2)
+
+    def worst(mu):
+        return max(abs(np.linalg.eigvals(exchange_map(mu, g))))
+
+    assert worst(mu_c * (1 - 1e-9)) <= 1.0 + 1e-12 and worst(mu_c * (1 + 1e-6)) > 1.0
+    if g == 0.48:
+        for mu in (0.5, 1.4, 3.0):
+            for lam in (1.0, 1.5, 3.0, 10.0, 150.0):
+                assert max(abs(np.linalg.eigvals(exchange_map(mu, g, lam)))) <= 1.0 + 1e-12

@@ -75,6 +75,7 @@ inside a fluid step: the impulses so far and the velocities at the beads are par
 from __future__ import annotations
 
 import logging
+import math
 from typing import Optional
 
 import numpy as np
@@ -84,7 +85,31 @@ from .frames import rotation_matrix
 log = logging.getLogger(__name__)
 from .kernel import TransferGrid, interpolate, interpolate_scalar, spread, spread_scalar
 
-__all__ = ["CoupledFluid"]
+__all__ = ["CoupledFluid", "exchange_map"]
+
+
+def exchange_map(mass_loading: float, step_over_response: float, lam: float = 1.0) -> np.ndarray:
+    r"""The 2×2 map of one fluid step of this scheme on a bead and its share of water, at rest
+    otherwise (wall frame, one velocity component; the model behind the sub-cycling's stability):
+    the bead's velocity v relaxes exactly towards v_eff = u/λ with the rate λ/τ_p over Δt_f (the
+    exponential kicks, u frozen), h = λΔt_f/τ_p, E = e^{−h}:
+
+        v′ = E v + (1 − E) u/λ,
+
+    and the water of mass m_p/μ (μ the local mass loading, ρ_p φ/(ρ_f(1 − φ)) for a volume
+    fraction φ) takes back the Stokes part of the impulse, J_f = J/λ + c_s(1 − 1/λ) u Δt_f with
+    J = m_p (v′ − v), c_s Δt_f/m_p = g = Δt_f/τ_p (τ_p = m_p/(6πηr), ``step_over_response`` = g):
+
+        u′ = u − μ (J_f/m_p).
+
+    Returns the matrix A with (v′, u′) = A (v, u).  At λ = 1 its eigenvalues are 1 (the pair's
+    momentum) and E − μ(1 − E), so the exchange is stable for μ < coth(h/2): every loading for
+    a step shorter than the bead's response, and μ < 1 only in the limit h → ∞ (a point-force
+    coupling of heavy particles over long fluid steps overshoots)."""
+    mu, g, lam = float(mass_loading), float(step_over_response), float(lam)
+    E = math.exp(-lam * g)
+    return np.array([[E, (1.0 - E) / lam],
+                     [mu * (1.0 - E) / lam, 1.0 - mu * (1.0 - E) / lam ** 2 - mu * g * (1.0 - 1.0 / lam)]])
 
 
 def _points_to_tube(x_lab, phi):
