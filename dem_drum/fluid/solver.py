@@ -268,14 +268,20 @@ class TubeFlow:
         z transform is done on the retained m only."""
         F = sfft.rfft(f, axis=-2, norm="forward", workers=self.workers)[..., : self.M + 1, :]
         F = sfft.fft(F, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
-        return F[..., self._kidx]
+        K = self.K
+        out = np.empty(F.shape[:-1] + (2 * K + 1,), dtype=complex)   # F[..., _kidx] by two slices
+        out[..., : K + 1] = F[..., : K + 1]
+        out[..., K + 1:] = F[..., self.nz - K:]
+        return out
 
     def _to_phys(self, fh: np.ndarray) -> np.ndarray:
         """Compact spectral (…, M+1, 2K+1) → physical (…, ntheta, nz)."""
-        G = np.zeros(fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz), dtype=complex)
-        G[..., : self.M + 1, self._kidx] = fh
-        G[..., : self.M + 1, :] = sfft.ifft(G[..., : self.M + 1, :], axis=-1, norm="forward",
-                                            workers=self.workers, overwrite_x=True)
+        K = self.K
+        G = np.zeros(fh.shape[:-1] + (self.nz,), dtype=complex)     # the retained m only
+        G[..., : K + 1] = fh[..., : K + 1]                         # G[..., _kidx] = fh by two slices
+        G[..., self.nz - K:] = fh[..., K + 1:]
+        G = sfft.ifft(G, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
+        # irfft pads the modes m > M with zeros itself (n = ntheta)
         return sfft.irfft(G, n=self.ntheta, axis=-2, norm="forward", workers=self.workers, overwrite_x=True)
 
     def _apply_r(self, mats: dict, fh: np.ndarray, comp: int) -> np.ndarray:
