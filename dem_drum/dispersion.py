@@ -54,7 +54,7 @@ from .errors import DemDrumError, InputError
 log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis",
-           "water_axial_spectrum", "zero_crossing",
+           "water_axial_spectrum", "zero_crossing", "growth_bracket",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
@@ -411,7 +411,8 @@ def zero_crossing(f: Sequence[float], sigma: Sequence[float], sigma_err: Sequenc
 def dispersion_summary(runs: Sequence[dict]) -> dict:
     """``runs`` (one dict per finished run, with f_hz, q_per_m, fluid, sigma_per_s,
     sigma_err_per_s) → per fluid model the zero crossing of σ(q_low, f), q_low the smallest q
-    of that model's runs."""
+    of that model's runs, and the frequencies between which the modes stop growing
+    (:func:`growth_bracket`)."""
     fluids = {}
     for fl in sorted({r["fluid"] for r in runs}):
         rr = [r for r in runs if r["fluid"] == fl and r.get("sigma_per_s") is not None]
@@ -428,8 +429,43 @@ def dispersion_summary(runs: Sequence[dict]) -> dict:
             # a crossing through rates that show less than one e-fold is no evidence of a threshold
             zc["note"] = ("rests on growth rates marked not significant (less than one e-fold in the fit window) at "
                           + ", ".join(f"{f:g}" for f in weak) + " Hz: not evidence of an instability threshold")
-        fluids[fl] = {"q_low_per_m": qlow, **zc}
+        fluids[fl] = {"q_low_per_m": qlow, **zc, **growth_bracket([r for r in runs if r["fluid"] == fl])}
     return fluids
+
+
+def growth_bracket(runs: Sequence[dict]) -> dict:
+    """Where the axial modes stop growing, from the runs of one fluid model whose mode spectrum
+    was taken (:func:`mode_spectrum`; seeded or not; each run's ``modes_grew``: whether any mode
+    grew, and ``t_end_s``: its last time): ``growth_bracket_hz`` = [the highest frequency at
+    which some mode grew, the lowest above it at which none did] when every frequency with
+    growth lies below every frequency without (the seed's sense: rings below f_c), else None with
+    ``growth_bracket_note`` saying why.  A frequency counts as growing when any of its runs had a
+    mode that grew.  A run without growth is evidence only over its own length:
+    ``no_growth_within_s`` is the shortest of those runs at or above the bracket's upper end."""
+    by_f = {}
+    for r in runs:
+        if r.get("modes_grew") is None:
+            continue
+        f = float(r["f_hz"])
+        g, e = by_f.get(f, (False, []))
+        by_f[f] = (g or bool(r["modes_grew"]), e + ([float(r["t_end_s"])] if r.get("t_end_s") is not None else []))
+    out = {"growth_bracket_hz": None, "no_growth_within_s": None, "growth_bracket_note": None}
+    if not by_f:
+        out["growth_bracket_note"] = "no run with a mode spectrum"
+        return out
+    up = sorted(f for f, (g, _) in by_f.items() if g)
+    none = sorted(f for f, (g, _) in by_f.items() if not g)
+    if not up or not none:
+        out["growth_bracket_note"] = ("a mode grew at every frequency run" if up else "no mode grew at any frequency run")
+        return out
+    if up[-1] > none[0]:
+        out["growth_bracket_note"] = (f"growth at {', '.join(f'{f:g}' for f in up)} Hz and none at "
+                                      f"{', '.join(f'{f:g}' for f in none)} Hz interleave: no single threshold")
+        return out
+    out["growth_bracket_hz"] = [up[-1], none[0]]
+    ends = [e for f in none if f >= up[-1] for e in by_f[f][1]]
+    out["no_growth_within_s"] = min(ends) if ends else None
+    return out
 
 
 def plot_dispersion(runs: Sequence[dict], fluids: dict, path) -> str:
@@ -505,6 +541,10 @@ def format_table(summary: dict) -> str:
                          + (f"; {fc['note']}" if fc.get("note") else ""))
         else:
             lines.append(f"{fl}: f_c = null ({fc.get('reason')})")
+        if fc.get("growth_bracket_hz"):
+            lo, hi = fc["growth_bracket_hz"]
+            lines.append(f"{fl}: modes grow at {lo:g} Hz and none at {hi:g} Hz and above (within "
+                         f"{fc['no_growth_within_s']:.3g} s): the threshold lies between")
     return "\n".join(lines)
 
 
@@ -558,9 +598,14 @@ def run_dispersion(cfg: Config, frequencies: Sequence[float], qs: Sequence[float
                 fit = ra["fit"]
                 row.update(n_beads=ra["n_beads"], A_start=ra["A_start"], A_end=ra["A_end"],
                            noise_floor=ra["noise_floor"])
-                fm = fastest_mode(ra.get("spectrum", []))
+                spec = ra.get("spectrum") or []
+                fm = fastest_mode(spec)
                 row["fastest_mode"] = None if fm is None else {k: fm[k] for k in (
                     "n", "q_per_m", "wavelength_m", "gain", "sigma_late_per_s", "sigma_late_err_per_s")}
+                late = [m["late_window_s"] for m in spec if m.get("late_window_s")]
+                if late:
+                    row["modes_grew"] = fm is not None
+                    row["t_end_s"] = float(late[0][1])
                 if fit:
                     row.update(sigma_per_s=fit["sigma"], sigma_err_per_s=fit["sigma_err"],
                                window_s=[fit["t_start"], fit["t_end"]], significant=fit["significant"])

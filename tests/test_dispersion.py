@@ -146,6 +146,29 @@ def test_water_axial_spectrum_places_the_energy_at_the_modes_it_holds():
         dp.water_axial_spectrum({"attrs": {"tube_radius": R}, "fluid_snapshots": {}})
 
 
+def test_growth_bracket_from_the_mode_spectra():
+    """Growth at 3.3 Hz (two runs, one without), none at 3.6 and 3.9 Hz: the threshold lies in
+    [3.3, 3.6] Hz, within the shortest non-growing run at or above 3.6 Hz; interleaved growth, growth
+    everywhere and runs without a spectrum give no bracket and say why; the summary and the
+    printed table carry it."""
+    def run(f, grew, end=6.0, fluid="navier_stokes"):
+        return {"f_hz": f, "fluid": fluid, "q_per_m": 148.9, "modes_grew": grew, "t_end_s": end,
+                "sigma_per_s": 0.01, "sigma_err_per_s": 0.001, "significant": False}
+
+    rr = [run(3.3, True), run(3.3, False, 2.0), run(3.6, False, 5.0), run(3.9, False, 6.0)]
+    b = dp.growth_bracket(rr)
+    assert b["growth_bracket_hz"] == [3.3, 3.6] and b["no_growth_within_s"] == 5.0 and b["growth_bracket_note"] is None
+    assert "interleave" in dp.growth_bracket([run(3.3, False), run(3.6, True)])["growth_bracket_note"]
+    assert dp.growth_bracket([run(3.3, True)])["growth_bracket_hz"] is None
+    assert dp.growth_bracket([{"f_hz": 3.3, "fluid": "rigid"}])["growth_bracket_note"] == "no run with a mode spectrum"
+    summ = dp.dispersion_summary(rr + [run(3.3, False, fluid="rigid")])
+    assert summ["navier_stokes"]["growth_bracket_hz"] == [3.3, 3.6]
+    assert summ["rigid"]["growth_bracket_hz"] is None
+    runs = [{**r, "mode": 1, "window_s": [0.3, r["t_end_s"]], "n_beads": 10, "wall_s": 1.0, "status": "done"} for r in rr]
+    txt = dp.format_table({"runs": runs, "fluids": dp.dispersion_summary(runs)})
+    assert "modes grow at 3.3 Hz and none at 3.6 Hz and above (within 5 s)" in txt
+
+
 def test_jobs_configs(tmp_path):
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)
