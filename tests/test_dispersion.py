@@ -169,6 +169,33 @@ def test_growth_bracket_from_the_mode_spectra():
     assert "modes grow at 3.3 Hz and none at 3.6 Hz and above (within 5 s)" in txt
 
 
+def test_growth_summary_script(tmp_path):
+    """scripts/growth_summary.py on two synthetic run files (a mode grew at 3.3 Hz, none at
+    3.9 Hz): the bracket [3.3, 3.9], the largest unseeded mode over the noise level, the figure;
+    a file that is not a run's JSON exits 2 with one line."""
+    def mode(n, a0, a1, grew):
+        return {"n": n, "q_per_m": 2 * np.pi * n / 0.0422, "wavelength_m": 0.0422 / n, "A_transient": a0,
+                "A_end": a1, "gain": a1 / a0, "sigma_late_per_s": 0.5 if grew else 0.0,
+                "sigma_late_err_per_s": 0.01, "late_window_s": [3.0, 6.0], "grew": grew, "noise_level": 0.003}
+
+    files = []
+    for f, grew in ((3.3, True), (3.9, False)):
+        spec = [mode(1, 0.1, 0.1, False), mode(2, 0.003, 0.03 if grew else 0.003, grew), mode(3, 0.003, 0.004, False)]
+        p = tmp_path / f"run_{f}.json"
+        p.write_text(json.dumps({"fluid": "navier_stokes", "f_hz": f, "mode": 1, "analysis": {"spectrum": spec}}))
+        files.append(str(p))
+    script = Path(__file__).resolve().parents[1] / "scripts" / "growth_summary.py"
+    out = tmp_path / "gs"
+    r = subprocess.run([sys.executable, str(script), *files, "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    d = json.loads((out / "growth_summary.json").read_text())
+    assert d["brackets"]["navier_stokes 42.2 mm"]["growth_bracket_hz"] == [3.3, 3.9]
+    assert [round(x["max_unseeded_over_noise"], 6) for x in d["runs"]] == [10.0, pytest.approx(4 / 3)]
+    assert (out / "growth_summary.png").stat().st_size > 0
+    bad = subprocess.run([sys.executable, str(script), str(script), "-o", str(out)], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
 def test_jobs_configs(tmp_path):
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)

@@ -1,0 +1,96 @@
+"""The axial modes' growth against the rotation frequency, rigid and coupled water side by side,
+from the per-run JSON files that `dem-drum dispersion` writes (each with its mode spectrum,
+:func:`dem_drum.dispersion.mode_spectrum`).
+
+    python scripts/growth_summary.py RUN.json [RUN.json …] -o DIR
+
+Writes DIR/growth_summary.json (one row per run: fluid, f, section length, duration, the seeded
+mode, each mode's amplitudes, gain and late rate, the fastest mode that grew, and per fluid the
+bracket of :func:`dem_drum.dispersion.growth_bracket`) and DIR/growth_summary.png: the largest
+unseeded mode at the end over the noise level (the modes' median amplitude after the transient;
+a gain alone misleads for a mode that starts near zero) and the fastest mode's late rate against f, one line per fluid model and section,
+with the seed's f_c = 3.641 ± 0.035 Hz shaded.
+"""
+
+import argparse
+import json
+import os
+import sys
+
+SEED_FC_HZ, SEED_FC_ERR_HZ = 3.641, 0.035
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="per-run JSON files of dem-drum dispersion")
+    ap.add_argument("-o", "--output", required=True)
+    a = ap.parse_args(argv)
+    from dem_drum.dispersion import fastest_mode, growth_bracket
+
+    rows = []
+    for path in a.runs:
+        try:
+            with open(path) as fh:
+                d = json.load(fh)
+            spec = d["analysis"]["spectrum"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"growth_summary.py: error: {path}: not a dispersion run's JSON with a mode spectrum ({e})",
+                  file=sys.stderr)
+            return 2
+        seeded = d.get("mode")
+        L = spec[0]["wavelength_m"] * spec[0]["n"]
+        unseeded = [m for m in spec if m["n"] != seeded and m["gain"] is not None]
+        fm = fastest_mode(spec)
+        late = [m["late_window_s"] for m in spec if m.get("late_window_s")]
+        rows.append({"file": os.path.relpath(path), "fluid": d["fluid"], "f_hz": d["f_hz"], "length_m": L,
+                     "seeded_mode": seeded, "t_end_s": late[0][1] if late else None,
+                     "max_unseeded_gain": max((m["gain"] for m in unseeded), default=None),
+                     # the largest unseeded mode at the end over the modes' noise level at the start
+                     "max_unseeded_over_noise": max((m["A_end"] / m["noise_level"] for m in unseeded), default=None),
+                     "fastest_mode": None if fm is None else {k: fm[k] for k in (
+                         "n", "wavelength_m", "gain", "sigma_late_per_s", "sigma_late_err_per_s")},
+                     "modes": [{k: m[k] for k in ("n", "wavelength_m", "A_transient", "A_end", "gain",
+                                                  "sigma_late_per_s", "grew")}
+                               for m in spec],
+                     "modes_grew": fm is not None})
+    groups = sorted({(r["fluid"], round(r["length_m"], 6)) for r in rows})
+    brackets = {f"{fl} {1e3 * L:.1f} mm": growth_bracket([r for r in rows if (r["fluid"], round(r["length_m"], 6))
+                                                          == (fl, L)]) for fl, L in groups}
+    os.makedirs(a.output, exist_ok=True)
+    out = {"seed_f_c_hz": SEED_FC_HZ, "seed_f_c_err_hz": SEED_FC_ERR_HZ, "runs": rows, "brackets": brackets}
+    jpath = os.path.join(a.output, "growth_summary.json")
+    with open(jpath, "w") as fh:
+        json.dump(out, fh, indent=1)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    for fl, L in groups:
+        sel = sorted((r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)), key=lambda r: r["f_hz"])
+        lab = f"{'coupled' if fl == 'navier_stokes' else fl} water, {1e3 * L:.1f} mm"
+        st = "o-" if fl == "navier_stokes" else "s--"
+        axs[0].plot([r["f_hz"] for r in sel], [r["max_unseeded_over_noise"] for r in sel], st, label=lab)
+        axs[1].plot([r["f_hz"] for r in sel], [r["fastest_mode"]["sigma_late_per_s"] if r["fastest_mode"] else 0.0
+                                              for r in sel], st, label=lab)
+    for ax in axs:
+        ax.axvspan(SEED_FC_HZ - SEED_FC_ERR_HZ, SEED_FC_HZ + SEED_FC_ERR_HZ, color="0.85", label="seed's f_c")
+        ax.set_xlabel("rotation frequency [Hz]")
+    axs[0].axhline(3.0, color="0.5", lw=0.8, ls=":")
+    axs[0].set_yscale("log")
+    axs[0].set_ylabel("largest unseeded mode at the end / noise level")
+    axs[1].axhline(0.0, color="0.5", lw=0.8)
+    axs[1].set_ylabel("σ_late of the fastest mode that grew [1/s] (0: none)")
+    axs[0].legend(fontsize=7)
+    fig.tight_layout()
+    ppath = os.path.join(a.output, "growth_summary.png")
+    fig.savefig(ppath, dpi=110)
+    plt.close(fig)
+    print(jpath)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
