@@ -257,6 +257,22 @@ def _norm(a, b, c, wv, wt, wz):
     return sr * st * sz
 
 
+@nb.njit(inline="always", **_JIT)
+def _rows(b, c, lt, wt, nzi, wz, nz, M, base, offs, ws):
+    """The rows of one point's window in a kernel-ordered field (nt, nz, M) taken flat: for each
+    azimuthal and axial node, the offset of its run of radial nodes (``base`` into the row) and
+    the weight K_θ K_z, into offs and ws; returns their count b·c."""
+    t = 0
+    for ib in range(b):
+        l = lt[ib]
+        wl = wt[ib]
+        for ic in range(c):
+            ws[t] = wl * wz[ic]
+            offs[t] = nb.uint64((l * nz + nzi[ic]) * M + base)
+            t += 1
+    return t
+
+
 #: the points are taken in this many fixed chunks (interpolation: one scratch each; spreading:
 #: each onto a grid of its own, summed in chunk order): the results do not depend on the number
 #: of threads
@@ -316,6 +332,7 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, g, C, out):
     gf = g.reshape(g.size)
     for ch in nb.prange(nch):
         wr, wv, wt, lt, wz, nzi = _scratch(cap)
+        offs, ws = np.empty(nt * nz, np.uint64), np.empty(nt * nz)
         acc = np.empty(C * r.size)
         for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
             j0, a, b, c = _window(rp[p], tp[p], zp[p], r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi)
@@ -325,14 +342,10 @@ def _interp(rp, tp, zp, r, w_r, nt, nz, geo, g, C, out):
             base = j0 * C
             for k in range(m):
                 acc[k] = 0.0
-            for ib in range(b):
-                l = lt[ib]
-                wl = wt[ib]
-                for ic in range(c):
-                    w = wl * wz[ic]
-                    o = nb.uint64((l * nz + nzi[ic]) * M + base)
-                    for k in range(mu):
-                        acc[k] += w * gf[o + k]
+            for t in range(_rows(b, c, lt, wt, nzi, wz, nz, M, base, offs, ws)):
+                o, w = offs[t], ws[t]
+                for k in range(mu):
+                    acc[k] += w * gf[o + k]
             for q in range(C):
                 v = 0.0
                 for ia in range(a):
@@ -365,6 +378,7 @@ def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo):
     vol = geo[0] * geo[2]
     for ch in nb.prange(nch):
         wr, wv, wt, lt, wz, nzi = _scratch(cap)
+        offs, ws = np.empty(nt * nz, np.uint64), np.empty(nt * nz)
         v = np.empty(C * r.size)
         gf = part[ch].reshape(nt * nz * M)
         for p in range((npt * ch) // nch, (npt * (ch + 1)) // nch):
@@ -380,14 +394,10 @@ def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo):
             for ia in range(a):
                 for q in range(C):
                     v[ia * C + q] = wr[ia] * qn * F[p, q]
-            for ib in range(b):
-                l = lt[ib]
-                wl = wt[ib]
-                for ic in range(c):
-                    w = wl * wz[ic]
-                    o = nb.uint64((l * nz + nzi[ic]) * M + base)
-                    for k in range(mu):
-                        gf[o + k] += w * v[k]
+            for t in range(_rows(b, c, lt, wt, nzi, wz, nz, M, base, offs, ws)):
+                o, w = offs[t], ws[t]
+                for k in range(mu):
+                    gf[o + k] += w * v[k]
     tot = part[0]
     for ch in range(1, nch):
         tot += part[ch]
