@@ -70,7 +70,9 @@ def main(argv=None) -> int:
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     for fl, L in groups:
         sel = sorted((r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)), key=lambda r: r["f_hz"])
-        lab = f"{'coupled' if fl == 'navier_stokes' else fl} water, {1e3 * L:.1f} mm"
+        ends = sorted({round(r["t_end_s"], 1) for r in sel if r["t_end_s"] is not None})
+        lab = (f"{'coupled' if fl == 'navier_stokes' else fl} water, {1e3 * L:.1f} mm, "
+               + "/".join(f"{e:g}" for e in ends) + " s")
         st = "o-" if fl == "navier_stokes" else "s--"
         axs[0].plot([r["f_hz"] for r in sel], [r["max_unseeded_over_noise"] for r in sel], st, label=lab)
         axs[1].plot([r["f_hz"] for r in sel], [r["fastest_mode"]["sigma_late_per_s"] if r["fastest_mode"] else 0.0
@@ -82,7 +84,8 @@ def main(argv=None) -> int:
     axs[0].set_yscale("log")
     axs[0].set_ylabel("largest unseeded mode at the end / noise level")
     axs[1].axhline(0.0, color="0.5", lw=0.8)
-    axs[1].set_ylabel("σ_late of the fastest mode that grew [1/s] (0: none)")
+    axs[1].set_title("0: no mode grew", fontsize=8)
+    axs[1].set_ylabel("σ_late, fastest grown mode [1/s]")
     axs[0].legend(fontsize=7)
     fig.tight_layout()
     ppath = os.path.join(a.output, "growth_summary.png")
