@@ -54,7 +54,7 @@ from .errors import DemDrumError, InputError
 log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis",
-           "water_axial_spectrum", "zero_crossing", "growth_bracket",
+           "water_axial_spectrum", "zero_crossing", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
@@ -244,6 +244,16 @@ def fastest_mode(spectrum: Sequence[dict]) -> Optional[dict]:
     """The row of :func:`mode_spectrum` that grew (``grew``) with the largest σ_late, or None."""
     grow = [r for r in spectrum if r.get("grew")]
     return max(grow, key=lambda r: r["sigma_late_per_s"]) if grow else None
+
+
+def spectrum_verdict(spectrum: Sequence[dict]) -> dict:
+    """What :func:`growth_bracket` needs of one run's :func:`mode_spectrum`: ``modes_grew``
+    (whether any mode grew) and ``t_end_s`` (the run's last time); empty when the spectrum has
+    no late window (a run too short to judge)."""
+    late = [m["late_window_s"] for m in spectrum if m.get("late_window_s")]
+    if not late:
+        return {}
+    return {"modes_grew": any(m.get("grew") for m in spectrum), "t_end_s": float(late[0][1])}
 
 
 def transport_analysis(data: dict, *, q: float) -> dict:
@@ -543,8 +553,9 @@ def format_table(summary: dict) -> str:
             lines.append(f"{fl}: f_c = null ({fc.get('reason')})")
         if fc.get("growth_bracket_hz"):
             lo, hi = fc["growth_bracket_hz"]
-            lines.append(f"{fl}: modes grow at {lo:g} Hz and none at {hi:g} Hz and above (within "
-                         f"{fc['no_growth_within_s']:.3g} s): the threshold lies between")
+            within = fc.get("no_growth_within_s")
+            lines.append(f"{fl}: modes grow at {lo:g} Hz and none at {hi:g} Hz and above"
+                         + (f" (within {within:.3g} s)" if within is not None else "") + ": the threshold lies between")
     return "\n".join(lines)
 
 
@@ -602,10 +613,7 @@ def run_dispersion(cfg: Config, frequencies: Sequence[float], qs: Sequence[float
                 fm = fastest_mode(spec)
                 row["fastest_mode"] = None if fm is None else {k: fm[k] for k in (
                     "n", "q_per_m", "wavelength_m", "gain", "sigma_late_per_s", "sigma_late_err_per_s")}
-                late = [m["late_window_s"] for m in spec if m.get("late_window_s")]
-                if late:
-                    row["modes_grew"] = fm is not None
-                    row["t_end_s"] = float(late[0][1])
+                row.update(spectrum_verdict(spec))
                 if fit:
                     row.update(sigma_per_s=fit["sigma"], sigma_err_per_s=fit["sigma_err"],
                                window_s=[fit["t_start"], fit["t_end"]], significant=fit["significant"])

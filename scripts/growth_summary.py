@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", help="per-run JSON files of dem-drum dispersion")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
-    from dem_drum.dispersion import fastest_mode, growth_bracket
+    from dem_drum.dispersion import fastest_mode, growth_bracket, spectrum_verdict
 
     rows = []
     for path in a.runs:
@@ -41,9 +41,9 @@ def main(argv=None) -> int:
         L = spec[0]["wavelength_m"] * spec[0]["n"]
         unseeded = [m for m in spec if m["n"] != seeded and m["gain"] is not None]
         fm = fastest_mode(spec)
-        late = [m["late_window_s"] for m in spec if m.get("late_window_s")]
+        verdict = spectrum_verdict(spec)
         rows.append({"file": os.path.relpath(path), "fluid": d["fluid"], "f_hz": d["f_hz"], "length_m": L,
-                     "seeded_mode": seeded, "t_end_s": late[0][1] if late else None,
+                     "seeded_mode": seeded, "t_end_s": verdict.get("t_end_s"),
                      "max_unseeded_gain": max((m["gain"] for m in unseeded), default=None),
                      # the largest unseeded mode at the end over the modes' noise level at the start
                      "max_unseeded_over_noise": max((m["A_end"] / m["noise_level"] for m in unseeded), default=None),
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
                      "modes": [{k: m[k] for k in ("n", "wavelength_m", "A_transient", "A_end", "gain",
                                                   "sigma_late_per_s", "grew")}
                                for m in spec],
-                     "modes_grew": fm is not None})
+                     "modes_grew": verdict.get("modes_grew")})
     groups = sorted({(r["fluid"], round(r["length_m"], 6)) for r in rows})
     brackets = {f"{fl} {1e3 * L:.1f} mm": growth_bracket([r for r in rows if (r["fluid"], round(r["length_m"], 6))
                                                           == (fl, L)]) for fl, L in groups}

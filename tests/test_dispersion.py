@@ -167,6 +167,9 @@ def test_growth_bracket_from_the_mode_spectra():
     runs = [{**r, "mode": 1, "window_s": [0.3, r["t_end_s"]], "n_beads": 10, "wall_s": 1.0, "status": "done"} for r in rr]
     txt = dp.format_table({"runs": runs, "fluids": dp.dispersion_summary(runs)})
     assert "modes grow at 3.3 Hz and none at 3.6 Hz and above (within 5 s)" in txt
+    nolen = [{**r, "t_end_s": None} for r in runs]
+    assert "none at 3.6 Hz and above: the threshold" in dp.format_table({"runs": nolen, "fluids": dp.dispersion_summary(nolen)})
+    assert dp.spectrum_verdict([{"late_window_s": None, "grew": False}]) == {}
 
 
 def test_growth_summary_script(tmp_path):
