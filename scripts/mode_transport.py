@@ -9,7 +9,8 @@ kinematic identity), its wall / lifted parts, σ_water from the θ-mean u_z besi
 σ_seen / σ_seen_film from the water the beads see through the coupling kernel (times each bead's
 Stokes share 1/λ); for a coupled run also the axial spectrum of the water's u_z beside the wall and
 2 mm inside (:func:`dem_drum.dispersion.water_axial_spectrum`, ``water_spectrum``).  Writes
-DIR/transport.json and DIR/transport.png (one panel per run) and, for each coupled run, DIR/<run>_meridional.png: the beads' axial line density over the section and the
+DIR/transport.json and DIR/transport.png (one panel per run) and, for each coupled run,
+DIR/<run>_meridional.png: the beads' axial line density over the section and the
 water's θ-mean axial velocity ū_z(r, z) with the meridional flow (ū_z, ū_r) in the outer 4 mm, at the
 snapshots given by --at (default: the last).
 """

@@ -154,6 +154,16 @@ def _gauss_start(d, h, i2s2, rec):
     return math.exp(-d * d * i2s2), math.exp(-(2.0 * d * h + h * h) * i2s2), math.exp(-2.0 * h * h * i2s2)
 
 
+@nb.njit(inline="always", **_JIT)
+def _radial_start(r, rp, cut_r):
+    """The first of the ascending radial nodes r within cut_r of rp (the start of its run; the
+    index of the first node above rp when none is)."""
+    j = np.searchsorted(r, rp)
+    while j > 0 and abs(r[j - 1] - rp) <= cut_r:
+        j -= 1
+    return j
+
+
 @nb.njit(**_JIT)
 def _window(rp, tp, zp, r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi):
     """The 1-D weights of one point: radial K_r (in wr) and K_r·w_j (in wv) at the contiguous
@@ -165,11 +175,8 @@ def _window(rp, tp, zp, r, w_r, nt, nz, geo, wr, wv, wt, lt, wz, nzi):
     cut_r = CUT * sig_r
     i2s2_r = 0.5 / (sig_r * sig_r)
     # radius: r ascending, so the nodes within the cut are one run around the bead's radius
-    jc = np.searchsorted(r, rp)
-    j0 = jc
-    while j0 > 0 and abs(r[j0 - 1] - rp) <= cut_r:
-        j0 -= 1
-    j1 = jc
+    j0 = _radial_start(r, rp, cut_r)
+    j1 = np.searchsorted(r, rp)           # the run above rp
     while j1 < r.size and abs(r[j1] - rp) <= cut_r:
         j1 += 1
     for j in range(j0, j1):
@@ -367,10 +374,7 @@ def _spread(rp, tp, zp, F, r, w_r, nt, nz, geo):
     j_lo = r.size
     cut_r = CUT * geo[6]
     for p in range(npt):
-        j = np.searchsorted(r, rp[p])
-        while j > 0 and abs(r[j - 1] - rp[p]) <= cut_r:
-            j -= 1
-        j_lo = min(j_lo, j)
+        j_lo = min(j_lo, _radial_start(r, rp[p], cut_r))
     j_lo = min(j_lo, r.size - 1)
     M = (r.size - j_lo) * C
     part = np.zeros((nch, nt, nz, M))
