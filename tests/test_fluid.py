@@ -223,6 +223,54 @@ def test_unstable_dt_is_an_error():
         TubeFlow.from_config(cfg)
 
 
+def test_non_finite_velocity_is_an_error_and_lambda_is_the_bound():
+    """The step's check: λ_adv = max |u_r|/h_r + |u_θ|M/r + |u_z|·2πK/L on the grid, as
+    written out with numpy; one NaN node anywhere (followed by finite ones) stops the step."""
+    fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, 1e-3, omega_max=OM), 1e-3, seed=3)
+    fl.step(OM)
+    u = fl.velocity()
+    fl2 = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, 1e-3, omega_max=OM), 1e-3, seed=3)
+    u0 = fl2.velocity()
+    lam = np.max(np.abs(u0[0]) / fl._hr[:, None, None] + np.abs(u0[1]) * fl.M / fl.r[:, None, None]
+                 + np.abs(u0[2]) * (2 * np.pi * fl.K / fl.length))
+    assert lam > 0 and abs(fl.last_lambda - lam) <= 1e-12 * lam
+    assert np.all(np.isfinite(u))
+    bad = fl2.uh.copy()
+    bad[2, 3, 1, 2] = np.nan
+    fl2.uh = bad
+    with pytest.raises(UnstableError, match="non-finite"):
+        fl2.step(OM)
+
+
+@pytest.mark.parametrize("grid", [(10, 12, 10), (9, 16, 1)])
+def test_mode_solve_against_dense_solve(grid):
+    """The stored inverses applied through the gather/scatter of the modes equal a direct dense
+    solve of each mode's coupled system (velocity, pressure) to 1e-12: the scaling u_θ = ib,
+    u_z = i sgn(k) c, the columns ±k, the wall rows and the mean mode."""
+    nr, nt, nz = grid
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, nr, nt, nz, 2e-3, omega_max=OM)
+    rng = np.random.default_rng(5)
+    rhs = rng.standard_normal(fl.uh.shape) + 1j * rng.standard_normal(fl.uh.shape)
+    got = fl._solve(1, rhs)
+    n, K = fl.nr, fl.K
+    c = 1.0 / 15.0 * fl.dt * fl.nu                     # β_2 Δt ν
+    want = np.zeros_like(rhs)
+    qs = 2 * np.pi * np.arange(K + 1) / fl.length
+    for m in range(fl.M + 1):
+        A = fl._mode_matrices(m, qs, c)
+        for col, k in enumerate(fl.kn):
+            sg = 1.0 if k >= 0 else -1.0
+            y = np.zeros(4 * n, dtype=complex)
+            y[:n], y[n:2 * n], y[2 * n:3 * n] = rhs[0, :, m, col], -1j * rhs[1, :, m, col], -1j * sg * rhs[2, :, m, col]
+            y[[n - 1, 2 * n - 1, 3 * n - 1]] = 0.0                 # the wall rows
+            x = np.linalg.solve(A[abs(k)], y)
+            if m == 0 and k == 0:
+                x[:n] = 0.0                                        # u_r ≡ 0 in the mean mode
+            x[[n - 1, 2 * n - 1, 3 * n - 1]] = 0.0
+            want[0, :, m, col], want[1, :, m, col], want[2, :, m, col] = x[:n], 1j * x[n:2 * n], 1j * sg * x[2 * n:3 * n]
+    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
+
+
 def test_frames_roundtrip():
     rng = np.random.default_rng(1)
     x = rng.standard_normal((5, 3)) * 0.01

@@ -65,6 +65,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+import numba as nb
 import numpy as np
 import scipy.fft as sfft
 
@@ -80,6 +81,98 @@ _ALPHA = (4.0 / 15.0, 1.0 / 15.0, 1.0 / 6.0)
 _BETA = _ALPHA
 _GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
 _ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
+
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+
+
+@nb.njit(**_JIT)
+def _gather_modes(rhs, V):
+    """The right-hand sides of the real mode systems: rhs (3, nr, M+1, 2K+1) compact spectral
+    (columns k = 0 … K, then −K … −1) → V (M+1, K+1, 3nr, 4), per (m, q = |k|) the rows of
+    (a, b, c) = (u_r, −iu_θ, −i sgn(k) u_z) and the columns Re(+q), Im(+q), Re(−q), Im(−q)
+    (zero for q = 0).  The products with ±i are exchanges and sign flips, exact."""
+    n = rhs.shape[1]
+    nk = rhs.shape[3]
+    for m in range(V.shape[0]):
+        for q in range(V.shape[1]):
+            kn = nk - q
+            for i in range(n):
+                x = rhs[0, i, m, q]
+                V[m, q, i, 0] = x.real
+                V[m, q, i, 1] = x.imag
+                x = rhs[1, i, m, q]                 # −i x
+                V[m, q, n + i, 0] = x.imag
+                V[m, q, n + i, 1] = -x.real
+                x = rhs[2, i, m, q]                 # −i x (sgn = +1, q = 0 included)
+                V[m, q, 2 * n + i, 0] = x.imag
+                V[m, q, 2 * n + i, 1] = -x.real
+                if q == 0:
+                    V[m, q, i, 2] = 0.0
+                    V[m, q, i, 3] = 0.0
+                    V[m, q, n + i, 2] = 0.0
+                    V[m, q, n + i, 3] = 0.0
+                    V[m, q, 2 * n + i, 2] = 0.0
+                    V[m, q, 2 * n + i, 3] = 0.0
+                else:
+                    x = rhs[0, i, m, kn]
+                    V[m, q, i, 2] = x.real
+                    V[m, q, i, 3] = x.imag
+                    x = rhs[1, i, m, kn]            # −i x
+                    V[m, q, n + i, 2] = x.imag
+                    V[m, q, n + i, 3] = -x.real
+                    x = rhs[2, i, m, kn]            # −i sgn(k) x = i x (k < 0)
+                    V[m, q, 2 * n + i, 2] = -x.imag
+                    V[m, q, 2 * n + i, 3] = x.real
+
+
+@nb.njit(**_JIT)
+def _scatter_modes(W, out):
+    """The inverse of :func:`_gather_modes` for the solutions: W (M+1, K+1, 3nr, 4) → out
+    (3, nr, M+1, 2K+1), u_r = a, u_θ = ib, u_z = i sgn(k) c."""
+    n = out.shape[1]
+    nk = out.shape[3]
+    for m in range(W.shape[0]):
+        for q in range(W.shape[1]):
+            kn = nk - q
+            for i in range(n):
+                out[0, i, m, q] = complex(W[m, q, i, 0], W[m, q, i, 1])
+                out[1, i, m, q] = complex(-W[m, q, n + i, 1], W[m, q, n + i, 0])
+                out[2, i, m, q] = complex(-W[m, q, 2 * n + i, 1], W[m, q, 2 * n + i, 0])
+                if q > 0:
+                    out[0, i, m, kn] = complex(W[m, q, i, 2], W[m, q, i, 3])
+                    out[1, i, m, kn] = complex(-W[m, q, n + i, 3], W[m, q, n + i, 2])
+                    out[2, i, m, kn] = complex(W[m, q, 2 * n + i, 3], -W[m, q, 2 * n + i, 2])
+
+
+@nb.njit(**_JIT)
+def _cross_lambda(P, hr, r, kz, M, check, nl):
+    """nl = u × ω on the grid from P (6, nr, ntheta, nz) = (u_r, u_θ, u_z, ω_r, ω_θ, ω_z), and,
+    when ``check``, the advective rate λ_adv = max |u_r|/h_r + |u_θ|M/r + |u_z|k_max (returned;
+    NaN if any velocity is not finite, 0 when not ``check``)."""
+    lam = 0.0
+    bad = False
+    for i in range(P.shape[1]):
+        for l in range(P.shape[2]):
+            for n in range(P.shape[3]):
+                ur = P[0, i, l, n]
+                ut = P[1, i, l, n]
+                uz = P[2, i, l, n]
+                wr = P[3, i, l, n]
+                wt = P[4, i, l, n]
+                wz = P[5, i, l, n]
+                nl[0, i, l, n] = ut * wz - uz * wt
+                nl[1, i, l, n] = uz * wr - ur * wz
+                nl[2, i, l, n] = ur * wt - ut * wr
+                if check:
+                    v = abs(ur) / hr[i] + abs(ut) * M / r[i] + abs(uz) * kz
+                    if v > lam:
+                        lam = v
+                    elif v != v:
+                        bad = True
+    if bad:
+        return math.nan
+    return lam
 
 
 def _retained(ntheta: int, nz: int):
@@ -142,8 +235,8 @@ class TubeFlow:
         self.z = self.length * np.arange(self.nz) / self.nz
         self._D1 = {s: d1[s] / R for s in (1, -1)}
         self._D2 = {s: d2[s] / R ** 2 for s in (1, -1)}
-        self._D1c = {s: self._D1[s].astype(complex) for s in (1, -1)}
-        self._D2c = {s: self._D2[s].astype(complex) for s in (1, -1)}
+        # the radial part of the Laplacian, ∂_r² + (1/r)∂_r, one matrix per parity
+        self._Lr = {s: self._D2[s] + self._D1[s] / self.r[:, None] for s in (1, -1)}
         self._wr = radial_weights(x) * R ** 2          # Σ w g(r_i) = ∫_0^R g r dr
         self.cell_volume = (self._wr[:, None, None] * (2.0 * np.pi / self.ntheta)
                             * (self.length / self.nz)) * np.ones((1, 1, 1))
@@ -155,10 +248,6 @@ class TubeFlow:
         self.kn = np.concatenate([np.arange(K + 1), np.arange(-K, 0)])   # compact fft order
         self.kwave = 2.0 * np.pi * self.kn / self.length
         self._kidx = np.concatenate([np.arange(K + 1), np.arange(self.nz - K, self.nz)])
-        # compact index of +q and −q for q = 0..K (−0 → a dummy column)
-        self._pos = np.arange(K + 1)
-        self._neg = np.concatenate([[0], 2 * K + 1 - np.arange(1, K + 1)])
-        self._sgn = np.where(self.kn >= 0, 1.0, -1.0)
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._proj_ops = None                # the projection's operators (c = 0), built when first needed
@@ -285,20 +374,22 @@ class TubeFlow:
         return sfft.irfft(G, n=self.ntheta, axis=-2, norm="forward", workers=self.workers, overwrite_x=True)
 
     def _apply_r(self, mats: dict, fh: np.ndarray, comp: int) -> np.ndarray:
-        """Apply a parity-reduced radial matrix (mats[s]) to one component's profiles
-        (nr, M+1, nk); comp 0, 1 (u_r, u_θ: parity (−1)^{m+1}) or 2 (u_z, p: (−1)^m)."""
+        """Apply a parity-reduced real radial matrix (mats[s]) to one component's profiles
+        (nr, M+1, nk); comp 0, 1 (u_r, u_θ: parity (−1)^{m+1}) or 2 (u_z, p: (−1)^m).  The
+        complex profiles are multiplied as their real and imaginary parts side by side."""
         out = np.empty_like(fh)
         n = self.nr
         for par in (0, 1):
             sv = -1 if par == 0 else 1
             s = sv if comp < 2 else -sv
-            blk = fh[:, par::2, :]
-            out[:, par::2, :] = (mats[s] @ blk.reshape(n, -1)).reshape(blk.shape)
+            blk = np.ascontiguousarray(fh[:, par::2, :])
+            out[:, par::2, :] = (mats[s] @ blk.reshape(n, -1).view(np.float64)).view(complex).reshape(blk.shape)
         return out
 
     def _apply_r3(self, mats: dict, uh: np.ndarray) -> np.ndarray:
-        """Apply a parity-reduced radial matrix to all three components (3, nr, M+1, nk) at once:
-        one product per parity, u_r and u_θ of even m sharing D[−1] with u_z of odd m."""
+        """Apply a parity-reduced real radial matrix to all three components (3, nr, M+1, nk) at
+        once: one product per parity, u_r and u_θ of even m sharing D[−1] with u_z of odd m (the
+        complex profiles multiplied as their real and imaginary parts side by side)."""
         out = np.empty_like(uh)
         n = self.nr
         for s, vp, zp in ((-1, 0, 1), (1, 1, 0)):
@@ -306,21 +397,21 @@ class TubeFlow:
             B = uh[2, :, zp::2, :]
             na = A.size // n
             X = np.concatenate([A.transpose(1, 0, 2, 3).reshape(n, -1), B.reshape(n, -1)], axis=1)
-            Y = mats[s] @ X
+            Y = (mats[s] @ X.view(np.float64)).view(complex)
             out[0:2, :, vp::2, :] = Y[:, :na].reshape((n, 2) + A.shape[2:]).transpose(1, 0, 2, 3)
             out[2, :, zp::2, :] = Y[:, na:].reshape(B.shape)
         return out
 
     def _dr(self, fh: np.ndarray, comp: int) -> np.ndarray:
         """∂_r of one component's spectral profiles."""
-        return self._apply_r(self._D1c, fh, comp)
+        return self._apply_r(self._D1, fh, comp)
 
     # ------------------------------------------------------------------ operators
     def _laplacian(self, uh: np.ndarray) -> np.ndarray:
         r = self.r[:, None, None]
         m = self.m[None, :, None]
         k2 = (self.kwave ** 2)[None, None, :]
-        out = self._apply_r3(self._D2c, uh) + self._apply_r3(self._D1c, uh) / r - (m * m / r ** 2 + k2) * uh
+        out = self._apply_r3(self._Lr, uh) - (m * m / r ** 2 + k2) * uh
         ur, ut = uh[0], uh[1]
         out[0] += -ur / r ** 2 - 2j * m * ut / r ** 2
         out[1] += -ut / r ** 2 + 2j * m * ur / r ** 2
@@ -338,18 +429,16 @@ class TubeFlow:
         r = self.r[:, None, None]
         im = 1j * self.m[None, :, None]
         ik = 1j * self.kwave[None, None, :]
-        dr = self._apply_r3(self._D1c, uh)
+        dr = self._apply_r3(self._D1, uh)
         stack = np.empty((6,) + uh.shape[1:], dtype=complex)
         stack[0:3] = uh
         stack[3] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
         stack[4] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
         stack[5] = dr[1] + uh[1] / r - im * uh[0] / r            # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
         P = self._to_phys(stack)
-        rr = self.r[:, None, None]
-        ur, ut, uz = P[0], P[1], P[2]
+        nl = np.empty((3,) + P.shape[1:])
+        lam = _cross_lambda(P, self._hr, self.r, 2.0 * np.pi * self.K / self.length, float(self.M), check, nl)
         if check:
-            lam = float(np.max(np.abs(ur) / self._hr[:, None, None] + np.abs(ut) * self.M / rr
-                               + np.abs(uz) * (2.0 * np.pi * self.K / self.length)))
             if not math.isfinite(lam):
                 raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
             self.last_lambda = lam
@@ -358,11 +447,6 @@ class TubeFlow:
                     f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
                     f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
                     f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
-        wr, wt, wz = P[3], P[4], P[5]
-        nl = np.empty((3,) + ur.shape)
-        nl[0] = ut * wz - uz * wt
-        nl[1] = uz * wr - ur * wz
-        nl[2] = ur * wt - ut * wr
         N = self._to_spec(nl)
         N[0] += 2.0 * omega * uh[1]
         N[1] -= 2.0 * omega * uh[0]
@@ -375,26 +459,11 @@ class TubeFlow:
     def _solve(self, j: int, rhs: np.ndarray, ops: Optional[np.ndarray] = None) -> np.ndarray:
         """Apply the stored inverse of substep j (or the operators ``ops``) to the momentum
         right-hand side (compact layout)."""
-        n = self.nr
-        sg = self._sgn[None, None, :]
-        sc = np.empty_like(rhs)
-        sc[0] = rhs[0]
-        sc[1] = -1j * rhs[1]
-        sc[2] = -1j * sg * rhs[2]
-        # (3, nr, M+1, nk) → (M+1, K+1, 3nr, 2): columns +q, −q
-        t = sc.transpose(2, 3, 0, 1).reshape(self.M + 1, -1, 3 * n)
-        V = np.empty((self.M + 1, self.K + 1, 3 * n, 4))   # Re(+q), Im(+q), Re(−q), Im(−q)
-        tp = t[:, self._pos, :]
-        tn = t[:, self._neg, :]
-        V[..., 0], V[..., 1], V[..., 2], V[..., 3] = tp.real, tp.imag, tn.real, tn.imag
-        V[:, 0, :, 2:] = 0.0
+        V = np.empty((self.M + 1, self.K + 1, 3 * self.nr, 4))   # Re(+q), Im(+q), Re(−q), Im(−q)
+        _gather_modes(np.ascontiguousarray(rhs), V)
         W = np.matmul(self._ops[j] if ops is None else ops, V)
-        out_t = np.empty_like(t)
-        out_t[:, self._pos, :] = W[..., 0] + 1j * W[..., 1]
-        out_t[:, self._neg[1:], :] = W[:, 1:, :, 2] + 1j * W[:, 1:, :, 3]
-        out = out_t.reshape(self.M + 1, -1, 3, n).transpose(2, 3, 0, 1).copy()
-        out[1] *= 1j
-        out[2] *= 1j * sg
+        out = np.empty_like(rhs)
+        _scatter_modes(W, out)
         return out
 
     # ------------------------------------------------------------------ public API
