@@ -53,7 +53,7 @@ from .errors import DemDrumError, InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "transport_analysis",
+__all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "zero_crossing", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
 
@@ -184,12 +184,22 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
     except ValueError as e:
         out["fit_error"] = str(e)
     if prof.size and t.size:
-        out["spectrum"] = mode_spectrum(t, prof, L, transient=transient, min_rise=min_rise)
+        out["spectrum"] = mode_spectrum(t, prof, L, transient=transient, n_max=spectrum_modes(L),
+                                        min_rise=min_rise)
     return out
 
 
-#: the modes n = 1 … SPECTRUM_MODES (q = 2πn/L) whose growth every run reports
+#: every run reports the growth of the axial modes n = 1 … max(SPECTRUM_MODES, ⌊L/SPECTRUM_MIN_WAVELENGTH_M⌋)
+#: (q = 2πn/L): at least eight, and in a longer section every wavelength down to the 42.2 mm
+#: section's eighth mode, so that sections of different lengths report the same wavelengths
 SPECTRUM_MODES = 8
+SPECTRUM_MIN_WAVELENGTH_M = 0.0422 / 8
+
+
+def spectrum_modes(length: float) -> int:
+    """The number of axial modes a run of section length ``length`` [m] reports."""
+    return max(SPECTRUM_MODES, int(length / SPECTRUM_MIN_WAVELENGTH_M + 1e-9))
+
 
 
 def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPECTRUM_MODES,

@@ -113,6 +113,25 @@ def test_mode_spectrum_finds_the_mode_that_rises_out_of_the_noise():
     assert not any(m["grew"] for m in flat) and dp.fastest_mode(flat) is None
 
 
+def test_spectrum_reports_the_same_wavelengths_in_a_longer_section():
+    """At least eight modes; a section twice as long reports twice as many, down to the same
+    shortest wavelength (42.2 mm / 8), and a mode of 8.5 mm growing in an 84.6 mm run (n = 10,
+    beyond the first eight) is found by the run's analysis."""
+    assert dp.spectrum_modes(0.0422) == 8 and dp.spectrum_modes(0.006) == 8
+    assert dp.spectrum_modes(0.0846) == 16 and dp.spectrum_modes(0.400) == 75
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 5.0 + 1e-9, 0.02)
+    L, nb, N = 0.0846, 512, 400000
+    a10 = 0.003 * np.exp(0.8 * np.maximum(t - 1.5, 0.0))
+    prof = _profiles(t, L, nb, N, {2: np.full(t.size, 0.1), 10: a10}, rng)
+    ra = dp.run_analysis({"timeseries": {"t": t, "profile": prof}, "attrs": {"tube_length": L}},
+                         q=2 * np.pi * 2 / L, transient=0.3)
+    spec = ra["spectrum"]
+    assert [m["n"] for m in spec] == list(range(1, 17))
+    assert [m["n"] for m in spec if m["grew"]] == [10]
+    assert spec[9]["wavelength_m"] == pytest.approx(0.00846)
+
+
 def test_water_axial_spectrum_places_the_energy_at_the_modes_it_holds():
     """Synthetic water snapshots: u_z beside the wall made of axial modes 2 (amplitude 3) and 9
     (amplitude 1) with a θ dependence, and a field only at mode 20 deeper in: the shares are
