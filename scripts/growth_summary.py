@@ -9,15 +9,21 @@ mode, each mode's amplitudes, gain and late rate, the fastest mode that grew, an
 bracket of :func:`dem_drum.dispersion.growth_bracket`) and DIR/growth_summary.png: the largest
 unseeded mode at the end over the noise level (the modes' median amplitude after the transient;
 a gain alone misleads for a mode that starts near zero) and the fastest mode's late rate against f, one line per fluid model and section,
-with the seed's f_c = 3.641 ± 0.035 Hz shaded.
+with the seed's f_c = 3.641 ± 0.035 Hz shaded; and, for the coupled runs, the dispersion relation
+from the noise: every unseeded mode's late rate σ_late against its wavenumber q (filled: the
+modes that grew), with the seed's q_low and q_high and the wavenumbers of the inertial modes
+resonant with gravity's m = 1 forcing (:func:`dem_drum.fluid.theory.resonant_wavelengths`, the
+tube radius from the run's config beside its JSON).
 """
 
 import argparse
 import json
+import math
 import os
 import sys
 
 SEED_FC_HZ, SEED_FC_ERR_HZ = 3.641, 0.035
+SEED_Q_LOW, SEED_Q_HIGH = 149.0, 319.0          # the seed's ring wavenumbers [1/m]
 
 
 def main(argv=None) -> int:
@@ -25,7 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", help="per-run JSON files of dem-drum dispersion")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
+    from dem_drum.config import ConfigError, load_config
     from dem_drum.dispersion import fastest_mode, growth_bracket, spectrum_verdict
+    from dem_drum.fluid.theory import resonant_wavelengths
 
     rows = []
     for path in a.runs:
@@ -42,7 +50,16 @@ def main(argv=None) -> int:
         unseeded = [m for m in spec if m["n"] != seeded and m["gain"] is not None]
         fm = fastest_mode(spec)
         verdict = spectrum_verdict(spec)
+        radius = None
+        cpath = os.path.splitext(path)[0] + ".yaml"
+        if os.path.exists(cpath):
+            try:
+                radius = float(load_config(cpath).tube.radius)
+            except ConfigError as e:
+                print(f"growth_summary.py: error: {cpath}: {e}", file=sys.stderr)
+                return 2
         rows.append({"file": os.path.relpath(path), "fluid": d["fluid"], "f_hz": d["f_hz"], "length_m": L,
+                     "tube_radius_m": radius,
                      "seeded_mode": seeded, "t_end_s": verdict.get("t_end_s"),
                      "max_unseeded_gain": max((m["gain"] for m in unseeded), default=None),
                      # the largest unseeded mode at the end over the modes' noise level at the start
@@ -57,7 +74,10 @@ def main(argv=None) -> int:
     brackets = {f"{fl} {1e3 * L:.1f} mm": growth_bracket([r for r in rows if (r["fluid"], round(r["length_m"], 6))
                                                           == (fl, L)]) for fl, L in groups}
     os.makedirs(a.output, exist_ok=True)
-    out = {"seed_f_c_hz": SEED_FC_HZ, "seed_f_c_err_hz": SEED_FC_ERR_HZ, "runs": rows, "brackets": brackets}
+    radii = sorted({r["tube_radius_m"] for r in rows if r["tube_radius_m"]})
+    q_inertial = [2 * math.pi / (lam * radii[0]) for lam in resonant_wavelengths(2)] if len(radii) == 1 else []
+    out = {"seed_f_c_hz": SEED_FC_HZ, "seed_f_c_err_hz": SEED_FC_ERR_HZ, "seed_q_low_per_m": SEED_Q_LOW,
+           "seed_q_high_per_m": SEED_Q_HIGH, "inertial_mode_q_per_m": q_inertial, "runs": rows, "brackets": brackets}
     jpath = os.path.join(a.output, "growth_summary.json")
     with open(jpath, "w") as fh:
         json.dump(out, fh, indent=1)
@@ -67,7 +87,7 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axs = plt.subplots(1, 3, figsize=(15, 3.8))
     for fl, L in groups:
         sel = sorted((r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)), key=lambda r: r["f_hz"])
         ends = sorted({round(r["t_end_s"], 1) for r in sel if r["t_end_s"] is not None})
@@ -77,14 +97,33 @@ def main(argv=None) -> int:
         axs[0].plot([r["f_hz"] for r in sel], [r["max_unseeded_over_noise"] for r in sel], st, label=lab)
         axs[1].plot([r["f_hz"] for r in sel], [r["fastest_mode"]["sigma_late_per_s"] if r["fastest_mode"] else 0.0
                                               for r in sel], st, label=lab)
-    for ax in axs:
+    coupled = sorted((r for r in rows if r["fluid"] == "navier_stokes"), key=lambda r: (r["length_m"], r["f_hz"]))
+    ax = axs[2]
+    for i, r in enumerate(coupled):
+        ms = [m for m in r["modes"] if m["n"] != r["seeded_mode"] and m["sigma_late_per_s"] is not None]
+        q = [2 * math.pi * m["n"] / r["length_m"] for m in ms]
+        col = f"C{i % 10}"
+        ax.plot(q, [m["sigma_late_per_s"] for m in ms], "-", color=col, lw=0.8,
+                label=f"{r['f_hz']:g} Hz, {1e3 * r['length_m']:.1f} mm, {r['t_end_s']:.1f} s" if r["t_end_s"] else None)
+        for qq, m in zip(q, ms):
+            ax.plot(qq, m["sigma_late_per_s"], "o", color=col, mfc=col if m["grew"] else "none", ms=4)
+    for qv, lab in ((SEED_Q_LOW, "seed q_low, q_high"), (SEED_Q_HIGH, None)):
+        ax.axvline(qv, color="k", lw=0.8, ls="--", label=lab)
+    for j, qv in enumerate(q_inertial):
+        ax.axvline(qv, color="C3", lw=0.8, ls=":", label="inertial modes (3.98 R, 1.91 R)" if j == 0 else None)
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("q [1/m]")
+    ax.set_ylabel("σ_late of each unseeded mode [1/s]")
+    ax.set_title("coupled water: every mode's late rate (filled: grew)", fontsize=8)
+    ax.legend(fontsize=6)
+    for ax in axs[:2]:
         ax.axvspan(SEED_FC_HZ - SEED_FC_ERR_HZ, SEED_FC_HZ + SEED_FC_ERR_HZ, color="0.85", label="seed's f_c")
         ax.set_xlabel("rotation frequency [Hz]")
     axs[0].axhline(3.0, color="0.5", lw=0.8, ls=":")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("largest unseeded mode at the end / noise level")
     axs[1].axhline(0.0, color="0.5", lw=0.8)
-    axs[1].set_title("0: no mode grew", fontsize=8)
+    axs[1].set_title("a point at 0: no mode grew", fontsize=8)
     axs[1].set_ylabel("σ_late, fastest grown mode [1/s]")
     axs[0].legend(fontsize=7)
     fig.tight_layout()

@@ -206,6 +206,8 @@ def test_growth_summary_script(tmp_path):
         p = tmp_path / f"run_{f}.json"
         p.write_text(json.dumps({"fluid": "navier_stokes", "f_hz": f, "mode": 1, "analysis": {"spectrum": spec}}))
         files.append(str(p))
+        # the run's config beside its JSON gives the tube radius (the seed's, 11.865 mm)
+        (tmp_path / f"run_{f}.yaml").write_text((ROOT / "configs" / "dispersion_section.yaml").read_text())
     script = Path(__file__).resolve().parents[1] / "scripts" / "growth_summary.py"
     out = tmp_path / "gs"
     r = subprocess.run([sys.executable, str(script), *files, "-o", str(out)], capture_output=True, text=True)
@@ -214,6 +216,9 @@ def test_growth_summary_script(tmp_path):
     assert d["brackets"]["navier_stokes 42.2 mm"]["growth_bracket_hz"] == [3.3, 3.9]
     assert [round(x["max_unseeded_over_noise"], 6) for x in d["runs"]] == [10.0, pytest.approx(4 / 3)]
     assert (out / "growth_summary.png").stat().st_size > 0
+    # the inertial modes resonant with the m = 1 forcing: λ = 3.98 R and 1.91 R (47.2 and 22.7 mm)
+    assert [x["tube_radius_m"] for x in d["runs"]] == [0.011865, 0.011865]
+    assert d["inertial_mode_q_per_m"] == pytest.approx([2 * np.pi / 0.0472, 2 * np.pi / 0.0227], rel=3e-3)
     bad = subprocess.run([sys.executable, str(script), str(script), "-o", str(out)], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
 
