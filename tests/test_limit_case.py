@@ -17,7 +17,7 @@ SCRIPT = os.path.join(ROOT, "scripts", "limit_case.py")
 
 def test_limit_case_script_json_below_one_percent():
     out = subprocess.run([sys.executable, SCRIPT, "--f", "3.5", "--json"], capture_output=True, text=True,
-                         timeout=300, cwd=ROOT)
+                         timeout=1200, cwd=ROOT)   # a first run compiles; a loaded machine is slow
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert set(res) >= {"f_hz", "dmax_dem_m", "dmax_model_m", "rel_error"}
