@@ -86,63 +86,40 @@ _ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 
 
-@nb.njit(**_JIT)
-def _gather_modes(rhs, V):
-    """The right-hand sides of the real mode systems: rhs (3, nr, M+1, 2K+1) compact spectral
-    (columns k = 0 … K, then −K … −1) → V (M+1, K+1, 3nr, 4), per (m, q = |k|) the rows of
-    (a, b, c) = (u_r, −iu_θ, −i sgn(k) u_z) and the columns Re(+q), Im(+q), Re(−q), Im(−q)
-    (zero for q = 0).  The products with ±i are exchanges and sign flips, exact."""
-    n = rhs.shape[1]
-    nk = rhs.shape[3]
-    for m in range(V.shape[0]):
-        for q in range(V.shape[1]):
-            kn = nk - q
-            for i in range(n):
-                x = rhs[0, i, m, q]
-                V[m, q, i, 0] = x.real
-                V[m, q, i, 1] = x.imag
-                x = rhs[1, i, m, q]                 # −i x
-                V[m, q, n + i, 0] = x.imag
-                V[m, q, n + i, 1] = -x.real
-                x = rhs[2, i, m, q]                 # −i x (sgn = +1, q = 0 included)
-                V[m, q, 2 * n + i, 0] = x.imag
-                V[m, q, 2 * n + i, 1] = -x.real
-                if q == 0:
-                    V[m, q, i, 2] = 0.0
-                    V[m, q, i, 3] = 0.0
-                    V[m, q, n + i, 2] = 0.0
-                    V[m, q, n + i, 3] = 0.0
-                    V[m, q, 2 * n + i, 2] = 0.0
-                    V[m, q, 2 * n + i, 3] = 0.0
-                else:
-                    x = rhs[0, i, m, kn]
-                    V[m, q, i, 2] = x.real
-                    V[m, q, i, 3] = x.imag
-                    x = rhs[1, i, m, kn]            # −i x
-                    V[m, q, n + i, 2] = x.imag
-                    V[m, q, n + i, 3] = -x.real
-                    x = rhs[2, i, m, kn]            # −i sgn(k) x = i x (k < 0)
-                    V[m, q, 2 * n + i, 2] = -x.imag
-                    V[m, q, 2 * n + i, 3] = x.real
+#: the unit factors that make each mode's system real: (a, b, c) = (u_r, −iu_θ, −i sgn(k) u_z),
+#: per component (rows) for the columns +q and −q (q = |k|)
+_MODE_FACTORS = np.array([[1.0, 1.0], [-1j, -1j], [-1j, 1j]])
 
 
 @nb.njit(**_JIT)
-def _scatter_modes(W, out):
-    """The inverse of :func:`_gather_modes` for the solutions: W (M+1, K+1, 3nr, 4) → out
-    (3, nr, M+1, 2K+1), u_r = a, u_θ = ib, u_z = i sgn(k) c."""
-    n = out.shape[1]
-    nk = out.shape[3]
-    for m in range(W.shape[0]):
-        for q in range(W.shape[1]):
-            kn = nk - q
-            for i in range(n):
-                out[0, i, m, q] = complex(W[m, q, i, 0], W[m, q, i, 1])
-                out[1, i, m, q] = complex(-W[m, q, n + i, 1], W[m, q, n + i, 0])
-                out[2, i, m, q] = complex(-W[m, q, 2 * n + i, 1], W[m, q, 2 * n + i, 0])
-                if q > 0:
-                    out[0, i, m, kn] = complex(W[m, q, i, 2], W[m, q, i, 3])
-                    out[1, i, m, kn] = complex(-W[m, q, n + i, 3], W[m, q, n + i, 2])
-                    out[2, i, m, kn] = complex(W[m, q, 2 * n + i, 3], -W[m, q, 2 * n + i, 2])
+def _mode_columns(spec, cols, factors, forward):
+    """Between the compact spectral layout spec (3, nr, M+1, 2K+1) (columns k = 0 … K, then
+    −K … −1) and the real columns of the mode systems cols (M+1, K+1, 3nr, 4): per (m, q = |k|)
+    the rows of (a, b, c) (the component times its factor, :data:`_MODE_FACTORS`) and the columns
+    Re(+q), Im(+q), Re(−q), Im(−q) (zero for q = 0).  ``forward``: spec → cols (the right-hand
+    sides); otherwise cols → spec (the solutions, times the conjugate factors).  The factors are
+    ±1, ±i: the products are exchanges and sign flips, exact."""
+    n = spec.shape[1]
+    nk = spec.shape[3]
+    for m in range(cols.shape[0]):
+        for q in range(cols.shape[1]):
+            for side in range(2):
+                if side == 1 and q == 0:
+                    if forward:
+                        cols[m, 0, :, 2:] = 0.0
+                    continue
+                k = q if side == 0 else nk - q
+                for c in range(3):
+                    f = factors[c, side]
+                    for i in range(n):
+                        row = c * n + i
+                        if forward:
+                            y = spec[c, i, m, k] * f
+                            cols[m, q, row, 2 * side] = y.real
+                            cols[m, q, row, 2 * side + 1] = y.imag
+                        else:
+                            spec[c, i, m, k] = complex(cols[m, q, row, 2 * side],
+                                                       cols[m, q, row, 2 * side + 1]) * f.conjugate()
 
 
 @nb.njit(**_JIT)
@@ -460,10 +437,10 @@ class TubeFlow:
         """Apply the stored inverse of substep j (or the operators ``ops``) to the momentum
         right-hand side (compact layout)."""
         V = np.empty((self.M + 1, self.K + 1, 3 * self.nr, 4))   # Re(+q), Im(+q), Re(−q), Im(−q)
-        _gather_modes(np.ascontiguousarray(rhs), V)
+        _mode_columns(np.ascontiguousarray(rhs), V, _MODE_FACTORS, True)
         W = np.matmul(self._ops[j] if ops is None else ops, V)
         out = np.empty_like(rhs)
-        _scatter_modes(W, out)
+        _mode_columns(out, W, _MODE_FACTORS, False)
         return out
 
     # ------------------------------------------------------------------ public API
