@@ -23,7 +23,6 @@ import os
 import sys
 
 SEED_FC_HZ, SEED_FC_ERR_HZ = 3.641, 0.035
-SEED_Q_LOW, SEED_Q_HIGH = 149.0, 319.0          # the seed's ring wavenumbers [1/m]
 
 
 def main(argv=None) -> int:
@@ -31,6 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", help="per-run JSON files of dem-drum dispersion")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
+    from dem_drum.analysis import SEED_Q_HIGH, SEED_Q_LOW
     from dem_drum.config import ConfigError, load_config
     from dem_drum.dispersion import fastest_mode, growth_bracket, spectrum_verdict
     from dem_drum.fluid.theory import resonant_wavelengths
