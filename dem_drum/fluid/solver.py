@@ -224,7 +224,6 @@ class TubeFlow:
         self.m = np.arange(M + 1)
         self.kn = np.concatenate([np.arange(K + 1), np.arange(-K, 0)])   # compact fft order
         self.kwave = 2.0 * np.pi * self.kn / self.length
-        self._kidx = np.concatenate([np.arange(K + 1), np.arange(self.nz - K, self.nz)])
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._proj_ops = None                # the projection's operators (c = 0), built when first needed
@@ -335,7 +334,7 @@ class TubeFlow:
         F = sfft.rfft(f, axis=-2, norm="forward", workers=self.workers)[..., : self.M + 1, :]
         F = sfft.fft(F, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
         K = self.K
-        out = np.empty(F.shape[:-1] + (2 * K + 1,), dtype=complex)   # F[..., _kidx] by two slices
+        out = np.empty(F.shape[:-1] + (2 * K + 1,), dtype=complex)   # the retained k by two slices
         out[..., : K + 1] = F[..., : K + 1]
         out[..., K + 1:] = F[..., self.nz - K:]
         return out
@@ -344,7 +343,7 @@ class TubeFlow:
         """Compact spectral (…, M+1, 2K+1) → physical (…, ntheta, nz)."""
         K = self.K
         G = np.zeros(fh.shape[:-1] + (self.nz,), dtype=complex)     # the retained m only
-        G[..., : K + 1] = fh[..., : K + 1]                         # G[..., _kidx] = fh by two slices
+        G[..., : K + 1] = fh[..., : K + 1]                         # the retained k by two slices
         G[..., self.nz - K:] = fh[..., K + 1:]
         G = sfft.ifft(G, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
         # irfft pads the modes m > M with zeros itself (n = ntheta)
