@@ -271,6 +271,56 @@ def test_mode_solve_against_dense_solve(grid):
     assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
 
 
+@pytest.mark.parametrize("grid", [(5, 12, 10), (4, 15, 7), (4, 16, 1)])
+def test_transforms_against_the_direct_sum(grid):
+    """The inverse transform equals the direct sum u = Σ_{m ≥ 0, k} c_m Re(û e^{i(mθ + kz)})
+    (c_0 = 1, c_m = 2) over the retained modes to 1e-13, odd n_θ and a single axial plane
+    included, and the forward transform returns the retained modes."""
+    nr, nt, nz = grid
+    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, nr, nt, nz, 2e-3, omega_max=OM)
+    rng = np.random.default_rng(7)
+    fh = rng.standard_normal((2,) + fl.uh.shape[1:]) + 1j * rng.standard_normal((2,) + fl.uh.shape[1:])
+    fh[:, :, 0, 0] = fh[:, :, 0, 0].real                 # a real field's mean mode is real
+    for n in range(1, fl.K + 1):                           # … and its m = 0 modes pair ±k
+        fh[:, :, 0, len(fl.kn) - n] = np.conj(fh[:, :, 0, n])
+    th, z = fl.theta[:, None], fl.z[None, :]
+    want = np.zeros((2, nr, nt, nz))
+    for m in range(fl.M + 1):
+        for col, k in enumerate(fl.kwave):
+            e = np.exp(1j * (m * th + k * z))
+            want += (1.0 if m == 0 else 2.0) * np.real(fh[:, :, m, col][..., None, None] * e)
+    got = fl._to_phys(fh)
+    assert np.max(np.abs(got - want)) <= 1e-13 * np.max(np.abs(want))
+    assert np.max(np.abs(fl._to_spec(got) - fh)) <= 1e-13 * np.max(np.abs(fh))
+
+
+def test_cached_velocity_and_shell_force_change_nothing():
+    """The physical velocity kept with the state (read-only, recomputed after each step) and the
+    body force transformed only from its first non-zero radial node: two runs, one reading
+    the velocity before each step (so its steps reuse it) and one not, agree bit for bit, and
+    the shell's spectrum is that of the whole force."""
+    mk = lambda: _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, 1e-3, omega_max=OM), 1e-3, seed=4)
+    a, b = mk(), mk()
+    rng = np.random.default_rng(8)
+    force = 1e-2 * rng.standard_normal((3, 12, 16, 12))
+    force[:, :7] = 0.0
+    force[:, -1] = 0.0
+    assert np.array_equal(a._force_spec(force), a._to_spec(force))
+    assert np.array_equal(a._force_spec(np.zeros_like(force)), np.zeros_like(a.uh))
+    full = 1e-2 * rng.standard_normal((3, 12, 16, 12))
+    assert np.array_equal(a._force_spec(full), a._to_spec(full))
+    for i in range(6):
+        v = a.velocity()
+        assert not v.flags.writeable and v is a.velocity()
+        a.step(OM, 0.2 if i < 2 else 0.0, force if i % 2 == 0 else None)
+        b.step(OM, 0.2 if i < 2 else 0.0, force if i % 2 == 0 else None)
+        assert a.velocity() is not v
+    assert np.array_equal(a.uh, b.uh)
+    assert np.array_equal(a.velocity(), b._to_phys(b.uh))
+    with pytest.raises(ValueError):
+        a.velocity()[0, 0, 0, 0] = 1.0
+
+
 def test_frames_roundtrip():
     rng = np.random.default_rng(1)
     x = rng.standard_normal((5, 3)) * 0.01

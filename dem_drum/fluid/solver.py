@@ -123,21 +123,22 @@ def _mode_columns(spec, cols, factors, forward):
 
 
 @nb.njit(**_JIT)
-def _cross_lambda(P, hr, r, kz, M, check, nl):
-    """nl = u × ω on the grid from P (6, nr, ntheta, nz) = (u_r, u_θ, u_z, ω_r, ω_θ, ω_z), and,
+def _cross_lambda(U, W, hr, r, kz, M, check, nl):
+    """nl = u × ω on the grid from U = (u_r, u_θ, u_z) and W = (ω_r, ω_θ, ω_z), each
+    (3, nr, ntheta, nz), and,
     when ``check``, the advective rate λ_adv = max |u_r|/h_r + |u_θ|M/r + |u_z|k_max (returned;
     NaN if any velocity is not finite, 0 when not ``check``)."""
     lam = 0.0
     bad = False
-    for i in range(P.shape[1]):
-        for l in range(P.shape[2]):
-            for n in range(P.shape[3]):
-                ur = P[0, i, l, n]
-                ut = P[1, i, l, n]
-                uz = P[2, i, l, n]
-                wr = P[3, i, l, n]
-                wt = P[4, i, l, n]
-                wz = P[5, i, l, n]
+    for i in range(U.shape[1]):
+        for l in range(U.shape[2]):
+            for n in range(U.shape[3]):
+                ur = U[0, i, l, n]
+                ut = U[1, i, l, n]
+                uz = U[2, i, l, n]
+                wr = W[0, i, l, n]
+                wt = W[1, i, l, n]
+                wz = W[2, i, l, n]
                 nl[0, i, l, n] = ut * wz - uz * wt
                 nl[1, i, l, n] = uz * wr - ur * wz
                 nl[2, i, l, n] = ur * wt - ut * wr
@@ -150,6 +151,19 @@ def _cross_lambda(P, hr, r, kz, M, check, nl):
     if bad:
         return math.nan
     return lam
+
+
+@nb.njit(**_JIT)
+def _first_nonzero_row(f):
+    """The first radial index j at which f (C, nr, ntheta, nz) is not zero everywhere (nr when f
+    is zero); reads only up to that row."""
+    for j in range(f.shape[1]):
+        for c in range(f.shape[0]):
+            for l in range(f.shape[2]):
+                for n in range(f.shape[3]):
+                    if f[c, j, l, n] != 0.0:
+                        return j
+    return f.shape[1]
 
 
 def _retained(ntheta: int, nz: int):
@@ -229,6 +243,7 @@ class TubeFlow:
         self._proj_ops = None                # the projection's operators (c = 0), built when first needed
         self._last_wall = (0.0, 0.0)
         self._lap_cache = (None, None)
+        self._phys_cache = (None, None)      # (the spectral state, its physical velocity)
         #: λ_adv of the field at the start of the last step [1/s] (the advective part of the bound)
         self.last_lambda = 0.0
 
@@ -340,14 +355,30 @@ class TubeFlow:
         return out
 
     def _to_phys(self, fh: np.ndarray) -> np.ndarray:
-        """Compact spectral (…, M+1, 2K+1) → physical (…, ntheta, nz)."""
-        K = self.K
-        G = np.zeros(fh.shape[:-1] + (self.nz,), dtype=complex)     # the retained m only
-        G[..., : K + 1] = fh[..., : K + 1]                         # the retained k by two slices
-        G[..., self.nz - K:] = fh[..., K + 1:]
-        G = sfft.ifft(G, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
-        # irfft pads the modes m > M with zeros itself (n = ntheta)
+        """Compact spectral (…, M+1, 2K+1) → physical (…, ntheta, nz).  The z transform is done
+        on the retained m only, in place in the θ-padded array that the θ transform takes whole
+        (n_θ/2 + 1 rows, the modes m > M zero)."""
+        K, M = self.K, self.M
+        G = np.zeros(fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz), dtype=complex)
+        Gm = G[..., : M + 1, :]
+        Gm[..., : K + 1] = fh[..., : K + 1]                         # the retained k by two slices
+        Gm[..., self.nz - K:] = fh[..., K + 1:]
+        H = sfft.ifft(Gm, axis=-1, norm="forward", workers=self.workers, overwrite_x=True)
+        if not np.shares_memory(H, G):                             # not done in place: copy it in
+            Gm[...] = H
         return sfft.irfft(G, n=self.ntheta, axis=-2, norm="forward", workers=self.workers, overwrite_x=True)
+
+    def _force_spec(self, force: np.ndarray) -> np.ndarray:
+        """The body force's spectrum: transformed on the radial nodes from the first one where it
+        is not zero (the beads' reaction reaches only the nodes near them: at the wall a thin
+        shell); zero inside (exactly what the transform of zeros gives)."""
+        j0 = _first_nonzero_row(force)
+        if j0 == 0:
+            return self._to_spec(force)
+        fh = np.zeros((3, self.nr, self.M + 1, 2 * self.K + 1), dtype=complex)
+        if j0 < self.nr:
+            fh[:, j0:] = self._to_spec(force[:, j0:])
+        return fh
 
     def _apply_r(self, mats: dict, fh: np.ndarray, comp: int) -> np.ndarray:
         """Apply a parity-reduced real radial matrix (mats[s]) to one component's profiles
@@ -406,14 +437,18 @@ class TubeFlow:
         im = 1j * self.m[None, :, None]
         ik = 1j * self.kwave[None, None, :]
         dr = self._apply_r3(self._D1, uh)
-        stack = np.empty((6,) + uh.shape[1:], dtype=complex)
-        stack[0:3] = uh
-        stack[3] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
-        stack[4] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
-        stack[5] = dr[1] + uh[1] / r - im * uh[0] / r            # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
+        U = self._phys_cache[1] if self._phys_cache[0] is uh else None
+        stack = np.empty((3 if U is not None else 6,) + uh.shape[1:], dtype=complex)
+        stack[0] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
+        stack[1] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
+        stack[2] = dr[1] + uh[1] / r - im * uh[0] / r            # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
+        if U is None:
+            stack[3:6] = uh
         P = self._to_phys(stack)
+        if U is None:
+            U = P[3:6]
         nl = np.empty((3,) + P.shape[1:])
-        lam = _cross_lambda(P, self._hr, self.r, 2.0 * np.pi * self.K / self.length, float(self.M), check, nl)
+        lam = _cross_lambda(U, P[0:3], self._hr, self.r, 2.0 * np.pi * self.K / self.length, float(self.M), check, nl)
         if check:
             if not math.isfinite(lam):
                 raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
@@ -451,7 +486,7 @@ class TubeFlow:
             force = np.asarray(force, dtype=float)
             if force.shape != (3, self.nr, self.ntheta, self.nz):
                 raise InputError(f"fluid force must have shape {(3, self.nr, self.ntheta, self.nz)}, got {force.shape}")
-            fh = self._to_spec(force)
+            fh = self._force_spec(force)
         u = self.uh
         n_prev = None
         dt, nu = self.dt, self.nu
@@ -491,8 +526,14 @@ class TubeFlow:
         return self._wr.copy()
 
     def velocity(self) -> np.ndarray:
-        """(u_r, u_θ, u_z) [m/s] on the physical grid, shape (3, nr, ntheta, nz)."""
-        return self._to_phys(self.uh)
+        """(u_r, u_θ, u_z) [m/s] on the physical grid, shape (3, nr, ntheta, nz), read-only.  It is
+        kept with the state it belongs to, and the next step's first explicit terms use it
+        instead of transforming the velocity again."""
+        if self._phys_cache[0] is not self.uh:
+            P = self._to_phys(self.uh)
+            P.flags.writeable = False
+            self._phys_cache = (self.uh, P)
+        return self._phys_cache[1]
 
     def set_velocity(self, u: np.ndarray) -> None:
         """Set the state from physical values (3, nr, ntheta, nz); the field is truncated to the
