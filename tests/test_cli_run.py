@@ -78,6 +78,11 @@ def test_missing_config_and_missing_resume(tmp_path, capsys):
     one_line_error(capsys, ["run", str(tmp_path / "none.yaml")], 2, "file not found")
     one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(tmp_path / "x.h5"), "--resume"], 2, "not found")
     one_line_error(capsys, ["export", str(tmp_path / "x.h5")], 2, "not found")
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(tmp_path / "y.h5"), "--branch-from",
+                            str(tmp_path / "none.ckpt.h5")], 2, "not found")
+    one_line_error(capsys, ["run", write(tmp_path, SMALL), "-o", str(tmp_path / "y.h5"), "--resume", "--branch-from",
+                            str(tmp_path / "none.ckpt.h5")], 2, "--branch-from")
+    assert not (tmp_path / "y.h5").exists()
 
 
 def test_existing_output_is_not_overwritten(tmp_path, capsys):

@@ -172,6 +172,46 @@ def test_coupled_axial_momentum_balance_with_the_navier_stokes_fluid():
         assert fl.flow.max_divergence() < 1e-8
 
 
+def test_coupled_branch_continues_the_water(tmp_path):
+    """A coupled run branched at a checkpoint (inside a fluid step) into a schedule that holds its
+    frequency to that time and then steps up ends bit-identical to that schedule's run from
+    t = 0: the beads, the water, the impulses of the unfinished fluid step.  A branch into the
+    rigid water is refused, naming the key."""
+    from dem_drum.dem.io import read_checkpoint
+    from dem_drum.dem.runner import run
+    from dem_drum.errors import InputError
+
+    over = {"tube.periodic": True, "tube.length": 0.003, "initial.kind": "bed", "initial.n_beads": 150,
+            "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 12, "fluid.grid.nz": 6,
+            "fluid.coupling.substeps": 30, "output.cadence": 0.001, "output.snapshot_cadence": 0.004,
+            "output.checkpoint_cadence": 0.0035}
+    child = load_config(None, {**over, "rotation.kind": "steps", "rotation.steps": [[3.0, 0.0036], [3.4, 0.0034]],
+                               "time.duration": 0.007})
+    parent = load_config(None, {**over, "rotation.frequency": 3.0, "time.duration": 0.0035})
+    a = run(child, tmp_path / "a.h5")
+    run(parent, tmp_path / "p.h5")
+    ck = read_checkpoint(tmp_path / "p.ckpt.h5")
+    assert ck["step"] % 30 != 0                                     # inside a fluid step
+    b = run(child, tmp_path / "b.h5", branch_from=tmp_path / "p.ckpt.h5")
+    ca, cb = read_checkpoint(tmp_path / "a.ckpt.h5"), read_checkpoint(tmp_path / "b.ckpt.h5")
+    assert ca["step"] == cb["step"]
+    for k in ("position", "velocity", "angular_velocity"):
+        assert np.array_equal(ca["state"][k], cb["state"][k]), k
+    for k in ("uh",):
+        assert np.array_equal(ca["state"]["fluid"]["flow"][k], cb["state"]["fluid"]["flow"][k])
+    assert np.array_equal(ca["state"]["fluid"]["drag_impulse"], cb["state"]["fluid"]["drag_impulse"])
+    import h5py
+
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        sa, sb = fa["timeseries/step"][()], fb["timeseries/step"][()]
+        assert sb[0] == ck["step"] and set(sb[1:]) == set(sa[sa > ck["step"]])     # + the branch's first row
+        assert np.array_equal(fa["fluid_series/kinetic_energy"][()][sa > ck["step"]],
+                              fb["fluid_series/kinetic_energy"][()][1:])
+        assert fb["timeseries/frequency"][-1] == pytest.approx(3.4)
+    with pytest.raises(InputError, match="fluid.model"):
+        run(child.replace(**{"fluid.model": "rigid"}), tmp_path / "c.h5", branch_from=tmp_path / "p.ckpt.h5")
+
+
 @pytest.mark.parametrize("hindered", ["none", "richardson_zaki"])
 def test_coupled_run_resumes_exactly(tmp_path, hindered):
     """dem-drum's run loop with the coupled fluid: a run stopped at a checkpoint that falls inside a

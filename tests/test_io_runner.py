@@ -375,3 +375,63 @@ def test_run_jobs_extends_a_finished_run_exactly(tmp_path):
     r = pr.run_jobs([short], run_fn, serial=True)[0]
     assert r.status == "failed" and "no more simulated time" in r.error and "time.duration" in r.error
     assert pathlib.Path(path).read_bytes() == before
+
+
+def _steps_scene(steps, duration, **over):
+    return scene(duration=duration, **{"rotation.kind": "steps", "rotation.steps": steps, **over})
+
+
+def test_branch_from_a_checkpoint_is_the_run_of_the_new_schedule(tmp_path):
+    """A run under one schedule to t₀, branched at its checkpoint into a schedule that agrees
+    with it up to t₀ and then changes frequency, ends bit-identical to the new schedule's run
+    from t = 0: states, checkpoint and the time-series rows from t₀ on; the output records where
+    it branched from, and the branch itself resumes like any run."""
+    child_steps = ((4.0, 0.005), (3.8, 0.005), (3.95, 0.01))
+    full = run(_steps_scene(child_steps, 0.02), tmp_path / "full.h5", engine_factory=fake)
+    parent = run(_steps_scene(((4.0, 0.005), (3.8, 0.005)), 0.01), tmp_path / "parent.h5", engine_factory=fake)
+    ck = dio.checkpoint_path(parent)
+    br = run(_steps_scene(child_steps, 0.02), tmp_path / "br.h5", engine_factory=fake, branch_from=ck)
+    d1, ck1 = _final(full)
+    d2, ck2 = _final(br)
+    assert ck1["step"] == ck2["step"] == 200
+    for k in ck1["state"]:
+        assert np.array_equal(ck1["state"][k], ck2["state"][k]), k
+    ts1, ts2 = d1["timeseries"], d2["timeseries"]
+    assert ts2["step"][0] == 100 and ts2["t"][0] == pytest.approx(0.01)
+    sel = ts1["step"] >= 100
+    for k in ts2:
+        if k == "bin_edges":
+            continue
+        assert np.array_equal(ts1[k][sel], ts2[k]), k
+    assert d2["snapshots"]["step"][0] == 100
+    assert d2["attrs"]["branched_from"] == str(ck) and d2["attrs"]["branched_at_step"] == 100
+    assert d2["attrs"]["branched_at_t"] == pytest.approx(0.01)
+    assert d1["timeseries"]["frequency"][-1] == pytest.approx(3.95)
+    # the branch resumes like any run
+    part = run(_steps_scene(child_steps, 0.015), tmp_path / "br2.h5", engine_factory=fake, branch_from=ck)
+    run(_steps_scene(child_steps, 0.02), part, resume=True, engine_factory=fake)
+    ck3 = dio.read_checkpoint(dio.checkpoint_path(part))
+    for k in ck1["state"]:
+        assert np.array_equal(ck1["state"][k], ck3["state"][k]), k
+
+
+def test_branch_refuses_what_would_not_continue_the_same_run(tmp_path):
+    parent = run(_steps_scene(((4.0, 0.005), (3.8, 0.005)), 0.01), tmp_path / "parent.h5", engine_factory=fake)
+    ck = dio.checkpoint_path(parent)
+    before = parent.read_bytes()
+    cases = [
+        (_steps_scene(((4.0, 0.004), (3.8, 0.006), (3.95, 0.01)), 0.02), "differs from the checkpoint's before"),
+        (_steps_scene(((4.0, 0.005), (3.8, 0.005), (3.95, 0.01)), 0.02, **{"bead.radius": 2.0e-4}), "bead.radius"),
+        (_steps_scene(((4.0, 0.005), (3.8, 0.005)), 0.01), "nothing to run"),
+    ]
+    for i, (cfg, msg) in enumerate(cases):
+        with pytest.raises(InputError, match=msg):
+            run(cfg, tmp_path / f"b{i}.h5", engine_factory=fake, branch_from=ck)
+        assert not (tmp_path / f"b{i}.h5").exists()
+    with pytest.raises(InputError, match="own checkpoint"):
+        run(_steps_scene(((4.0, 0.005), (3.8, 0.005), (3.95, 0.01)), 0.02), parent, engine_factory=fake,
+            branch_from=ck, overwrite=True)
+    with pytest.raises(InputError, match="not found"):
+        run(_steps_scene(((4.0, 0.005), (3.8, 0.005), (3.95, 0.01)), 0.02), tmp_path / "c.h5", engine_factory=fake,
+            branch_from=tmp_path / "nope.ckpt.h5")
+    assert parent.read_bytes() == before

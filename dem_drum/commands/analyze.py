@@ -71,7 +71,7 @@ def analyze(path, *, rebin: int = 1, average: float = 0.8, q_mode: float = 149.0
     cfg = data.get("config")
     out = {
         "path": str(path), "n_beads": n_beads, "length": L, "periodic": periodic, "bins": prof.shape[1],
-        "rows": int(t.size), "t_end": float(t[-1]), "complete": bool(data["attrs"].get("complete", False)),
+        "rows": int(t.size), "t_start": float(t[0]), "t_end": float(t[-1]), "complete": bool(data["attrs"].get("complete", False)),
         "rotation": cfg.rotation.kind if cfg else None, "q_mode": q,
         "homogeneous_level": an.poisson_a_rms(n_beads, prof.shape[1], relative=True) if n_beads else math.nan,
         "final": an.profile_summary(prof[-1], L, periodic=periodic, q_mode=q),

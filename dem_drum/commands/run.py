@@ -36,6 +36,11 @@ def register(sub) -> None:
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="continue from OUT.ckpt.h5, appending to OUT.h5")
     mode.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5 (never done otherwise)")
+    p.add_argument("--branch-from", metavar="CKPT.h5", default=None,
+                   help="start OUT.h5 from another run's checkpoint (beads, springs, water) at its time, under "
+                        "CONFIG, which may differ from that run's only in rotation.* (agreeing with it up to the "
+                        "checkpoint's time), time.duration and the output cadences: e.g. a state grown at one "
+                        "frequency continued at another")
     p.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar (it shows simulated time, steps/s and particle-steps/s)")
     p.add_argument("--no-summary", dest="summary", action="store_false",
@@ -82,8 +87,12 @@ def _run(args) -> int:
     cfg = load_from_args(args)
     out = pathlib.Path(args.output) if args.output else _default_output(args.config)
     try:
+        if args.branch_from is not None and args.resume:
+            from ..errors import InputError
+            raise InputError("--branch-from starts a new output: it cannot be combined with --resume "
+                             "(resume the branch itself with --resume alone)")
         path = run(cfg, out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
-                   progress=args.progress, debug=args.debug)
+                   progress=args.progress, debug=args.debug, branch_from=args.branch_from)
     except ConfigError as e:  # raised while building the scene: name the config file too
         raise (e.with_source(args.config) if not e.source else e) from None
     print(f"wrote {path}")
@@ -99,7 +108,7 @@ def _summary(path) -> None:
     res = analyze(path)
     ts = res["timeseries"]
     gap = res["_mean_wall_gap"]
-    lines = [f"summary of {path} (t = 0 … {res['t_end']:.4g} s, {int(res['n_beads'])} beads):",
+    lines = [f"summary of {path} (t = {res.get('t_start', 0.0):.4g} … {res['t_end']:.4g} s, {int(res['n_beads'])} beads):",
              f"  A_rms/mean {ts['a_rms_relative'][0]:.3g} -> {ts['a_rms_relative'][-1]:.3g} "
              f"(Poisson level {res['homogeneous_level']:.3g})",
              f"  mode q = {res['q_mode'] / 100:.3g} cm^-1: amplitude/mean {ts['mode_amplitude_relative'][0]:.3g} -> "

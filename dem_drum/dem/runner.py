@@ -22,6 +22,19 @@
    result is identical to an uninterrupted run.  The config must equal the checkpoint's except
    for the keys in :data:`RESUME_MUTABLE` (e.g. a longer ``time.duration`` extends a finished
    run); anything else is refused with the differing keys named.
+7. ``branch_from=CKPT`` starts a *new* output from another run's checkpoint (at its step k₀,
+   t₀ = k₀·dt) under a config that may differ from that run's in the rotation schedule and the
+   keys of :data:`RESUME_MUTABLE`: e.g. the state grown at one frequency continued at another
+   (a hysteresis step of the seed's sweeps without re-running the first part).  The new
+   schedule must agree with the old one up to t₀ — the wall rate of every step before k₀
+   equal, the wall's angle at t₀ equal to 1e-12 rad — and nothing else of the config may
+   differ (the differing keys are named).  The beads, their contact springs and the water are
+   the checkpoint's, the water's step included (the sub-cycling's rule goes on adapting it from
+   there; ``dt: auto`` of the new schedule, which may be smaller when it holds a frequency
+   step, is not applied), so the branch is exactly the run that the new config would have given
+   from t = 0 with the rigid water, and with the coupled water whenever both configs give the
+   same fluid step.  The output starts at k₀ and records the checkpoint it branched from
+   (``branched_from``, ``branched_at_step``, ``branched_at_t``).
 
 Files: ``OUT.h5`` (``docs/hdf5_schema.md``), ``OUT.ckpt.h5`` (atomic), ``OUT.yaml`` (the
 resolved config).  An existing ``OUT.h5`` or checkpoint is never overwritten unless
@@ -85,6 +98,44 @@ def config_differences(a: Config, b: Config, ignore=RESUME_MUTABLE) -> list[str]
     return diff
 
 
+def _branch_state(cfg: Config, schedule: RotationSchedule, path, out: pathlib.Path):
+    """(bead state, fluid state or None, step k₀, the checkpoint's dict) of a branch from the
+    checkpoint ``path`` (module docstring, item 7); every mismatch is an InputError naming it."""
+    import yaml
+
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: --branch-from needs a checkpoint (file not found)")
+    if path.resolve() == checkpoint_path(out).resolve():
+        raise InputError(f"{path}: is this output's own checkpoint; give --resume to continue it")
+    ck = read_checkpoint(path)
+    old = config_from_dict(yaml.safe_load(ck["config_yaml"]), f"{path}:config_yaml")
+    diff = config_differences(old, cfg, ignore=RESUME_MUTABLE + ("rotation",))
+    if diff:
+        shown = ", ".join(diff[:6]) + (" …" if len(diff) > 6 else "")
+        raise InputError(f"{path}: cannot branch with a different config (differs in: {shown}; only rotation.* "
+                         f"and {', '.join(RESUME_MUTABLE)} may change)")
+    step0, dt = int(ck["step"]), float(ck["dt"])
+    t0 = step0 * dt
+    if int(round(cfg.time.duration / dt)) <= step0:
+        raise InputError(f"{path}: the checkpoint (t = {t0:.6g} s) is not before time.duration = "
+                         f"{cfg.time.duration:g} s; nothing to run")
+    before = RotationSchedule.from_config(old.rotation)
+    w_old, w_new = before.step_omegas(0, step0, dt), schedule.step_omegas(0, step0, dt)
+    if not np.array_equal(w_old, w_new):
+        k = int(np.flatnonzero(w_old != w_new)[0])
+        raise InputError(f"rotation: the new schedule differs from the checkpoint's before its time t = {t0:.6g} s "
+                         f"(first at t = {(k + 0.5) * dt:.6g} s: {w_new[k] / (2 * math.pi):.6g} Hz against "
+                         f"{w_old[k] / (2 * math.pi):.6g} Hz); a branch continues the same run from there")
+    a_old, a_new = float(before.angle(t0)), float(schedule.angle(t0))
+    if abs(a_old - a_new) > 1e-12 * max(1.0, abs(a_old)):
+        raise InputError(f"rotation: the wall's angle at t = {t0:.6g} s differs from the checkpoint's "
+                         f"({a_new!r} against {a_old!r} rad)")
+    state = dict(ck["state"])
+    fluid_state = state.pop("fluid", None)
+    return state, fluid_state, step0, ck
+
+
 def _steps(cadence: float, dt: float) -> int:
     return max(1, int(round(cadence / dt)))
 
@@ -121,14 +172,15 @@ def _default_engine(cfg, n, arch, debug):
 
 
 def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
-        progress: bool = False, debug: bool = False,
+        progress: bool = False, debug: bool = False, branch_from=None,
         callback: Optional[Callable[[int, float], None]] = None,
         engine_factory: Optional[Callable] = None) -> pathlib.Path:
     """Run the scene ``cfg`` and write ``out_path`` (see the module docstring).
 
     ``callback(step, t)`` is called after every chunk (a hook for tests and drivers; raising
     KeyboardInterrupt from it behaves like Ctrl-C).  ``engine_factory(cfg, n, arch, debug)``
-    replaces the Taichi engine (tests).  Returns the output path."""
+    replaces the Taichi engine (tests).  ``branch_from``: a checkpoint to start a new output
+    from (item 7 of the module docstring).  Returns the output path."""
     out = pathlib.Path(out_path)
     ckpt = checkpoint_path(out)
     yml = config_path(out)
@@ -176,19 +228,31 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         existing = [p for p in (out, ckpt) if p.exists()]
         if existing and not overwrite:
             raise InputError(f"{existing[0]}: exists; give --overwrite to replace it or --resume to continue")
-        state = initial_state(cfg, schedule)
+        fluid_state, step0, extra_attrs = None, 0, {}
+        if branch_from is not None:
+            state, fluid_state, step0, src = _branch_state(cfg, schedule, branch_from, out)
+            extra_attrs = {"branched_from": str(pathlib.Path(branch_from)), "branched_at_step": int(step0)}
+        else:
+            state = initial_state(cfg, schedule)
         n = len(state["radius"])
         eng = factory(cfg, n, arch, debug)
         eng.set_state(state)
         dt = eng.dt
+        if branch_from is not None:
+            if not math.isclose(eng.dt, src["dt"], rel_tol=0, abs_tol=0):
+                raise InputError(f"{branch_from}: the engine's time step {eng.dt!r} differs from the checkpoint's "
+                                 f"{src['dt']!r}")
+            extra_attrs["branched_at_t"] = float(step0 * dt)
         fluid = make_fluid(cfg, schedule, dt)     # before any file is touched: a bad fluid config fails here
+        if fluid_state is not None:
+            fluid.set_state(fluid_state)
         out.parent.mkdir(parents=True, exist_ok=True)
         for p in existing:
             p.unlink()
         coupled = hasattr(fluid, "observables")
-        writer = OutputWriter(out, cfg, state["radius"], mode="create", dt=dt, attrs={"arch": arch},
+        writer = OutputWriter(out, cfg, state["radius"], mode="create", dt=dt, attrs={"arch": arch, **extra_attrs},
                               fluid_grid=(fluid.flow.r, fluid.flow.theta, fluid.flow.z) if coupled else None)
-        step0 = 0
+    fresh = not resume
     yml.write_text(dump_config(cfg), encoding="utf-8")
 
     n_total = int(round(cfg.time.duration / dt))
@@ -230,9 +294,9 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
     k = step0
     wall0 = _time.perf_counter()
     try:
-        if step0 == 0:
-            record(0)
-            snapshot(0)
+        if fresh:
+            record(step0)
+            snapshot(step0)
             writer.flush()
         if progress:
             from tqdm import tqdm
