@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "zero_crossing", "growth_bracket", "spectrum_verdict",
-           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table"]
+           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -247,6 +247,55 @@ def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPEC
         r["noise_level"] = floor
         r["grew"] = bool(math.isfinite(r["gain"]) and r["gain"] >= 3.0 and r["A_end"] >= 3.0 * floor
                          and rise >= min_rise)
+    return rows
+
+
+def branch_modes(t, prof, length: float, *, t_branch: float, settle: float = 0.2,
+                 n_max: int = SPECTRUM_MODES, t_before: float = 1.0) -> list:
+    """What the axial modes do after a change of schedule at ``t_branch`` (a run continued at
+    another frequency, e.g. by ``dem-drum run --branch-from``): per mode n = 1 … n_max the
+    relative amplitude at the branch (``A_branch``: the median of the rows in the last 0.1 s
+    before it) and at the last row, ``ratio`` = A_end/A_branch, and two least-squares rates of
+    ln A_n with their standard errors: ``sigma_before_per_s`` over the ``t_before`` seconds
+    before the branch and ``sigma_after_per_s`` from ``settle`` seconds after it (the ramp and
+    the water's spin-up) to the end, with ``e_folds_after`` = σ_after × that window.  ``t`` and
+    ``prof`` cover both parts (the rows of the run before the branch, then the branch's).
+    A mode *decays* after the branch when it lost at least one e-fold at σ_after < 0; it
+    *persists* otherwise.  JSON-ready rows."""
+    t = np.asarray(t, dtype=np.float64)
+    prof = np.asarray(prof, dtype=np.float64)
+
+    def fit(sel):
+        if sel.size < 5:
+            return None, None
+        tl = t[sel]
+        yl = np.log(np.maximum(A[sel], 1e-300))
+        X = np.vstack([tl - tl.mean(), np.ones_like(tl)]).T
+        coef = np.linalg.lstsq(X, yl, rcond=None)[0]
+        s2 = float(((yl - X @ coef) ** 2).sum()) / max(tl.size - 2, 1)
+        return float(coef[0]), math.sqrt(s2 / float(((tl - tl.mean()) ** 2).sum()))
+
+    pre = np.flatnonzero((t <= t_branch + 1e-12) & (t >= t_branch - t_before))
+    at = np.flatnonzero((t <= t_branch + 1e-12) & (t >= t_branch - 0.1))
+    post = np.flatnonzero(t >= t_branch + settle - 1e-12)
+    if at.size == 0 or post.size < 5:
+        raise ValueError(f"branch_modes: need rows up to t = {t_branch:g} s and at least 5 rows after "
+                         f"t = {t_branch + settle:g} s")
+    window = float(t[post[-1]] - t[post[0]])
+    rows = []
+    for n in range(1, int(n_max) + 1):
+        q = 2.0 * math.pi * n / length
+        A = np.asarray(an.mode_amplitude(prof, length, q, relative=True), dtype=np.float64).reshape(-1)
+        sb, eb = fit(pre)
+        sa, ea = fit(post)
+        a0 = float(np.median(A[at]))
+        folds = sa * window if sa is not None else None
+        rows.append({"n": n, "q_per_m": q, "wavelength_m": length / n, "A_branch": a0, "A_end": float(A[-1]),
+                     "ratio": float(A[-1] / a0) if a0 > 0 else math.nan,
+                     "sigma_before_per_s": sb, "sigma_before_err_per_s": eb,
+                     "sigma_after_per_s": sa, "sigma_after_err_per_s": ea,
+                     "after_window_s": [float(t[post[0]]), float(t[post[-1]])], "e_folds_after": folds,
+                     "decays": bool(folds is not None and folds <= -1.0)})
     return rows
 
 

@@ -113,6 +113,29 @@ def test_mode_spectrum_finds_the_mode_that_rises_out_of_the_noise():
     assert not any(m["grew"] for m in flat) and dp.fastest_mode(flat) is None
 
 
+def test_branch_modes_rates_before_and_after_a_change_of_frequency():
+    """A run whose n = 2 grows at +0.5 1/s to t = 6 s and then decays at −0.8 1/s (the branch),
+    n = 4 grows throughout at +0.3 1/s, n = 1 stays flat: the rates before and after are
+    recovered within 5 % (2 % after for the decay), n = 2 decays, n = 4 and n = 1 persist; too
+    few rows after the branch is an error (same noise as above)."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 9.0 + 1e-9, 0.02)
+    L, nb, N = 0.0422, 512, 200000
+    a2 = 0.01 * np.exp(np.where(t <= 6.0, 0.5 * t, 0.5 * 6.0 - 0.8 * (t - 6.0)))
+    a4 = 0.01 * np.exp(0.3 * t)
+    prof = _profiles(t, L, nb, N, {1: np.full(t.size, 0.05), 2: a2, 4: a4}, rng)
+    rows = dp.branch_modes(t, prof, L, t_branch=6.0, settle=0.2)
+    m1, m2, m4 = rows[0], rows[1], rows[3]
+    assert m2["sigma_before_per_s"] == pytest.approx(0.5, rel=0.05)
+    assert m2["sigma_after_per_s"] == pytest.approx(-0.8, rel=0.02) and m2["decays"]
+    assert m2["ratio"] == pytest.approx(math.exp(-0.8 * 3.0), rel=0.1)
+    assert m4["sigma_after_per_s"] == pytest.approx(0.3, rel=0.05) and not m4["decays"]
+    assert abs(m1["sigma_after_per_s"]) < 0.02 and not m1["decays"]
+    assert m2["after_window_s"][0] == pytest.approx(6.2, abs=0.021) and m2["e_folds_after"] < -2
+    with pytest.raises(ValueError, match="at least 5 rows"):
+        dp.branch_modes(t, prof, L, t_branch=8.95, settle=0.2)
+
+
 def test_spectrum_reports_the_same_wavelengths_in_a_longer_section():
     """At least eight modes; a section twice as long reports twice as many, down to the same
     shortest wavelength (42.2 mm / 8), and a mode of 8.5 mm growing in an 84.6 mm run (n = 10,

@@ -413,6 +413,19 @@ def test_branch_from_a_checkpoint_is_the_run_of_the_new_schedule(tmp_path):
     ck3 = dio.read_checkpoint(dio.checkpoint_path(part))
     for k in ck1["state"]:
         assert np.array_equal(ck1["state"][k], ck3["state"][k]), k
+    # the modes before and after the branch, beside the fresh run (scripts/branch_modes.py)
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(pathlib.Path(__file__).resolve().parents[1] / "scripts" / "branch_modes.py"),
+                        str(parent), str(br), "--ref", str(full), "--settle", "0.001", "-o", str(tmp_path / "bm")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    bm = json.loads((tmp_path / "bm" / "branch_modes.json").read_text())
+    assert bm["t_branch_s"] == pytest.approx(0.01) and bm["f_after_hz"] == pytest.approx(3.95)
+    assert len(bm["modes"]) == 8 and all(m["sigma_after_per_s"] is not None for m in bm["modes"])
+    assert (tmp_path / "bm" / "branch_modes.png").stat().st_size > 0
 
 
 def test_branch_refuses_what_would_not_continue_the_same_run(tmp_path):
