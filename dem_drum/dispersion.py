@@ -202,6 +202,16 @@ def spectrum_modes(length: float) -> int:
 
 
 
+def _log_slope(t, A):
+    """(slope, standard error) of the least-squares line through ln A(t) [1/s] (amplitudes
+    floored at 1e-300)."""
+    yl = np.log(np.maximum(A, 1e-300))
+    X = np.vstack([t - t.mean(), np.ones_like(t)]).T
+    coef = np.linalg.lstsq(X, yl, rcond=None)[0]
+    s2 = float(((yl - X @ coef) ** 2).sum()) / max(t.size - 2, 1)
+    return float(coef[0]), math.sqrt(s2 / float(((t - t.mean()) ** 2).sum()))
+
+
 def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPECTRUM_MODES,
                   min_rise: float = 1.0) -> list:
     """The growth of every axial mode n = 1 … n_max (q = 2πn/L) of a run's profiles, seeded or
@@ -228,14 +238,10 @@ def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPEC
         if sel.size >= 10:
             a0 = float(np.median(A[sel[: max(2, sel.size // 5)]]))
             late = sel[sel.size // 2:]
-            tl, yl = t[late], np.log(np.maximum(A[late], 1e-300))
-            X = np.vstack([tl - tl.mean(), np.ones_like(tl)]).T
-            coef = np.linalg.lstsq(X, yl, rcond=None)[0]
-            dof = max(tl.size - 2, 1)
-            s2 = float(((yl - X @ coef) ** 2).sum()) / dof
-            err = math.sqrt(s2 / float(((tl - tl.mean()) ** 2).sum()))
+            tl = t[late]
+            slope, err = _log_slope(tl, A[late])
             gain = float(A[-1] / a0) if a0 > 0 else math.nan
-            row.update(A_transient=a0, gain=gain, sigma_late_per_s=float(coef[0]), sigma_late_err_per_s=err,
+            row.update(A_transient=a0, gain=gain, sigma_late_per_s=slope, sigma_late_err_per_s=err,
                        late_window_s=[float(tl[0]), float(tl[-1])])
         rows.append(row)
     # the noise level: the median amplitude of the modes at the transient's end (one of them is seeded)
@@ -266,14 +272,7 @@ def branch_modes(t, prof, length: float, *, t_branch: float, settle: float = 0.2
     prof = np.asarray(prof, dtype=np.float64)
 
     def fit(sel):
-        if sel.size < 5:
-            return None, None
-        tl = t[sel]
-        yl = np.log(np.maximum(A[sel], 1e-300))
-        X = np.vstack([tl - tl.mean(), np.ones_like(tl)]).T
-        coef = np.linalg.lstsq(X, yl, rcond=None)[0]
-        s2 = float(((yl - X @ coef) ** 2).sum()) / max(tl.size - 2, 1)
-        return float(coef[0]), math.sqrt(s2 / float(((tl - tl.mean()) ** 2).sum()))
+        return _log_slope(t[sel], A[sel]) if sel.size >= 5 else (None, None)
 
     pre = np.flatnonzero((t <= t_branch + 1e-12) & (t >= t_branch - t_before))
     at = np.flatnonzero((t <= t_branch + 1e-12) & (t >= t_branch - 0.1))
