@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "zero_crossing", "growth_bracket", "spectrum_verdict",
-           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes"]
+           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -169,8 +169,8 @@ def run_analysis(data: dict, *, q: float, transient: float = 0.5, rebin: int = 1
     mean = prof.mean(axis=1)
     c = 2.0 * ((prof - mean[:, None]) @ np.exp(-1j * q * zc)) / nb  # complex amplitude, for the phase
     A = np.asarray(an.mode_amplitude(prof, L, q, relative=True), dtype=np.float64).reshape(-1)
-    if t.size > 1 and np.any(np.diff(t) <= 0):  # rows repeated by a resume: keep the last
-        keep = np.concatenate([np.diff(t) > 0, [True]])
+    keep = last_rows(t)
+    if not keep.all():  # rows repeated by a resume: keep the last
         t, A, c, mean, prof = t[keep], A[keep], c[keep], mean[keep], prof[keep]
     n_beads = float(np.median(prof.sum(axis=1))) if prof.size else math.nan
     out = {"q_per_m": float(q), "t": t.tolist(), "A": A.tolist(), "phase": np.angle(c).tolist(),
@@ -200,6 +200,13 @@ def spectrum_modes(length: float) -> int:
     """The number of axial modes a run of section length ``length`` [m] reports."""
     return max(SPECTRUM_MODES, int(length / SPECTRUM_MIN_WAVELENGTH_M + 1e-9))
 
+
+
+def last_rows(t) -> np.ndarray:
+    """Boolean mask of the time-series rows to keep when a resumed run wrote some times twice:
+    of each run of non-increasing times, the last row (all True for a clean series)."""
+    t = np.asarray(t, dtype=np.float64)
+    return np.concatenate([np.diff(t) > 0, [True]]) if t.size > 1 else np.ones(t.size, bool)
 
 
 def _log_slope(t, A):

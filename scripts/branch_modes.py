@@ -28,7 +28,9 @@ def _series(path):
     d = an.read_output(path, snapshots=False)
     t = np.asarray(d["timeseries"]["t"], dtype=float)
     p = np.asarray(d["timeseries"]["profile"], dtype=float)
-    keep = np.concatenate([np.diff(t) > 0, [True]]) if t.size > 1 else np.ones(t.size, bool)
+    from dem_drum.dispersion import last_rows
+
+    keep = last_rows(t)
     return d, t[keep], p[keep]
 
 
