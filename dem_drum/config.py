@@ -172,6 +172,7 @@ class FluidGrid:
     dt: Union[float, str] = "auto"
     cfl: float = 0.2
     velocity_scale: float = 0.0
+    axis_filter: bool = True
 
     def validate(self, p: str) -> None:
         _require(self.nr >= 4, f"{p}.nr", f"must be at least 4, got {self.nr!r}")
@@ -184,6 +185,7 @@ class FluidGrid:
             _positive(self.dt, f"{p}.dt")
         _require(math.isfinite(self.cfl) and 0 < self.cfl <= 1, f"{p}.cfl", f"must be in (0, 1], got {self.cfl!r}")
         _nonneg(self.velocity_scale, f"{p}.velocity_scale")
+        _require(isinstance(self.axis_filter, bool), f"{p}.axis_filter", f"must be true or false, got {self.axis_filter!r}")
 
 
 @dataclass(frozen=True)

@@ -93,6 +93,9 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.grid.cfl": ("", "Fraction of the stable step that `dt: auto` takes (0, 1]."),
     "fluid.grid.velocity_scale": ("m/s", "Relative flow speed assumed by `dt: auto`; 0: estimated from the "
                                          "rotation schedule."),
+    "fluid.grid.axis_filter": ("", "Drop the advective term's azimuthal modes finer in arc than a quarter of the "
+                                   "wall's resolution (m > 4M r/R, only inside r < R/4), so that the axis does not "
+                                   "limit the step."),
     "fluid.coupling.kernel_width": ("m", "Width σ of the Gaussian transfer kernel along the wall (θ arc and z), "
                                          "cut at 3σ."),
     "fluid.coupling.kernel_width_radial": ("m", "Width across the wall (null: `kernel_width`); smaller than the "

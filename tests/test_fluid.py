@@ -1,5 +1,6 @@
 """Navier–Stokes tube flow (dem_drum.fluid): exact solutions, conservation, constraints, API."""
 
+import itertools
 import math
 import subprocess
 import sys
@@ -282,23 +283,27 @@ def test_unstable_dt_is_an_error():
 
 
 def test_non_finite_velocity_is_an_error_and_lambda_is_the_bound():
-    """The step's check: λ_adv = max |u_r|/h_r + |u_θ| min(M, m*)/r + |u_z| min(2πK/L, k*) on the
-    grid, m* = 1 + √3 r/(0.6√(νΔt)), k* = √3/(0.6√(νΔt)), as written out with numpy (on a grid
-    where the viscous cap binds at the inner nodes and one where it does not); one NaN node
-    anywhere (followed by finite ones) stops the step."""
-    for nr, nt, dt in ((12, 16, 1e-3), (24, 64, 4e-3)):
-        fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, nr, nt, 12, dt, omega_max=OM), 1e-3, seed=3)
+    """The step's check: λ_adv = max |u_r|/h_r + |u_θ| min(M, m_f, m*)/r + |u_z| min(2πK/L, k*) on
+    the grid, m* = 1 + √3 r/(0.6√(νΔt)), k* = √3/(0.6√(νΔt)), m_f = max(1, ⌈4Mr/R⌉) with the axis
+    filter and M without, as written out with numpy (on a grid where the viscous cap binds at the
+    inner nodes and one where it does not); one NaN node anywhere (followed by finite ones) stops
+    the step."""
+    for (nr, nt, dt), filt in itertools.product(((12, 16, 1e-3), (24, 64, 4e-3)), (True, False)):
+        fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, nr, nt, 12, dt, omega_max=OM, axis_filter=filt),
+                           1e-3, seed=3)
         fl.step(OM)
         u = fl.velocity()
-        fl2 = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, nr, nt, 12, dt, omega_max=OM), 1e-3, seed=3)
+        fl2 = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, nr, nt, 12, dt, omega_max=OM, axis_filter=filt),
+                            1e-3, seed=3)
         u0 = fl2.velocity()
         lv = math.sqrt(1e-6 * dt)
-        mth = np.minimum(fl.M, 1 + math.sqrt(3) * fl.r / (0.6 * lv)) / fl.r
+        mf = np.clip(np.ceil(4 * fl.M * fl.r / R0 - 1e-9), 1, fl.M) if filt else fl.M
+        mth = np.minimum(mf, 1 + math.sqrt(3) * fl.r / (0.6 * lv)) / fl.r
         kz = min(2 * np.pi * fl.K / fl.length, math.sqrt(3) / (0.6 * lv))
         lam = np.max(np.abs(u0[0]) / fl._hr[:, None, None] + np.abs(u0[1]) * mth[:, None, None]
                      + np.abs(u0[2]) * kz)
         assert lam > 0 and abs(fl.last_lambda - lam) <= 1e-12 * lam
-        if nr == 24:        # the cap binds near the axis here
+        if nr == 24 and not filt:        # the cap binds near the axis here
             assert mth[0] < fl.M / fl.r[0]
     assert np.all(np.isfinite(u))
     bad = fl2.uh.copy()
@@ -409,6 +414,7 @@ def test_frames_roundtrip():
     ({"fluid.grid.cfl": 0}, "fluid.grid.cfl"),
     ({"fluid.grid.ntheta": 3}, "fluid.grid.ntheta"),
     ({"fluid.grid.velocity_scale": -1}, "fluid.grid.velocity_scale"),
+    ({"fluid.grid.axis_filter": "yes"}, "fluid.grid.axis_filter"),
     ({"fluid.grid.bogus": 1}, "fluid.grid.bogus"),
     ({"fluid.model": "stokes"}, "fluid.model"),
 ])
@@ -475,7 +481,7 @@ def test_flow_across_the_axis_at_the_capped_step_stays_stable():
     field agrees with a run at a quarter of the step to its second-order error."""
     R, L, nu = R0, 0.02, 1.0e-6
     def make(dt):
-        fl = TubeFlow(R, L, nu, 998.0, 40, 96, 8, dt, omega_max=OM)
+        fl = TubeFlow(R, L, nu, 998.0, 40, 96, 8, dt, omega_max=OM, axis_filter=False)
         th = fl.theta[None, :, None]
         r = fl.r[:, None, None]
         U = 5e-3           # stream function U r sinθ g(r), g = (1 − r²/R²)²: no-slip, solenoidal
@@ -514,3 +520,97 @@ def test_flow_across_the_axis_at_the_capped_step_stays_stable():
     assert np.abs(a.uh[:, :3, -4:, :]).max() <= 2 * hi0
     err = np.abs(a.velocity() - b.velocity()).max() / 5e-3
     assert err < 1e-4, err           # measured 4.8e-6 (second order: 4.9e-7 at 1.47 ms)
+
+
+def _axis_crossing_flow(dt, axis_filter, R=0.0119, L=0.02, nu=1.0e-6, U=5e-3):
+    """Water streaming across the axis at U (stream function U r sinθ (1 − r²/R²)², no-slip and
+    solenoidal) with smooth eddies: twelve Cartesian plane waves of 0.4 mm/s times (1 − r²/R²),
+    regular on the axis (a field's mode m there goes as r^m), projected by the solver."""
+    fl = TubeFlow(R, L, nu, 998.0, 40, 96, 8, dt, omega_max=OM, axis_filter=axis_filter)
+    th, r, z = fl.theta[None, :, None], fl.r[:, None, None], fl.z[None, None, :]
+    x, y = r * np.cos(th), r * np.sin(th)
+    g = (1 - (r / R) ** 2) ** 2
+    rg = -4 * (r / R) ** 2 * (1 - (r / R) ** 2)
+    u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    u[0] = U * np.cos(th) * g
+    u[1] = -U * np.sin(th) * (g + rg)
+    rng = np.random.default_rng(7)
+    ux, uy, uz = (np.zeros(np.broadcast(x, z).shape) for _ in range(3))
+    for _ in range(12):
+        kx, ky = rng.uniform(-3, 3, 2) * math.pi / R
+        ph = kx * x + ky * y + 2 * math.pi * rng.integers(0, 3) / L * z + rng.uniform(0, 2 * math.pi)
+        a = 4e-4 * rng.standard_normal(3)
+        ux, uy, uz = ux + a[0] * np.cos(ph), uy + a[1] * np.cos(ph), uz + a[2] * np.cos(ph)
+    w = 1 - (r / R) ** 2
+    u[0] += w * (ux * np.cos(th) + uy * np.sin(th))
+    u[1] += w * (-ux * np.sin(th) + uy * np.cos(th))
+    u[2] += w * uz
+    fl.set_velocity(u)
+    return fl
+
+
+def test_axis_filter_keeps_the_wall_resolution_and_the_low_modes():
+    """m_f(r) = min(M, max(1, ⌈4Mr/R⌉)): every mode at r ≥ R/4, m = 0 and 1 everywhere, the
+    bound's azimuthal wavenumber m_f/r at most 4M/R + 1/r (the axis no longer sets it), and the
+    advective term of a random field is zero exactly in the filtered modes and only there."""
+    from dem_drum.fluid.solver import advective_wavenumbers, axis_modes
+    rng = np.random.default_rng(3)
+    for nr, nth, R in ((40, 96, 0.0119), (56, 96, 0.011865), (24, 48, 0.005)):
+        fl = TubeFlow(R, 0.02, 1e-6, 998.0, nr, nth, 4, 1e-3, omega_max=OM)
+        mf = axis_modes(fl.r, fl.M, R)
+        assert np.array_equal(mf, np.clip(np.ceil(4 * fl.M * fl.r / R - 1e-9), 1, fl.M).astype(int))
+        assert np.all(mf[fl.r >= R / 4] == fl.M) and np.all(mf >= 1) and np.any(mf < fl.M)
+        mr, _ = advective_wavenumbers(fl.r, fl.M, fl.K, 0.02, 0.0, 1e-3, mf)
+        assert np.all(mr <= 4 * fl.M / R + 1 / fl.r + 1e-9)
+        u = 1e-3 * rng.standard_normal((3, fl.nr, fl.ntheta, fl.nz))
+        fl.set_velocity(u)
+        N = fl._explicit(fl.uh, 0.0, 0.0, None, check=False)        # no rotation: u × ω only
+        off = fl.m[None, :] > mf[:, None]
+        assert np.all(N[:, off] == 0.0)
+        raw = TubeFlow(R, 0.02, 1e-6, 998.0, nr, nth, 4, 1e-3, omega_max=OM, axis_filter=False)
+        raw.set_spectral(fl.uh, project=False)
+        N0 = raw._explicit(raw.uh, 0.0, 0.0, None, check=False)
+        assert np.array_equal(N0[:, ~off], N[:, ~off])
+        assert np.abs(N0[:, off]).max() > 1e-3 * np.abs(N0).max()      # there was something to drop
+
+
+def test_axis_filter_runs_flow_across_the_axis_at_the_wall_bound():
+    """With the axis filter the step follows the flow away from the axis: at 0.6 of the filtered
+    bound the step is more than 3× the capped bound's at the same margin and beyond that bound's
+    stability limit; over 400 such steps under rotation the kinetic energy only decays, the finest
+    azimuthal modes near the axis decay, and the filter itself changes the field by less than
+    10⁻⁶ of the stream speed (filtered against unfiltered, both at a quarter of the step, 1600 steps:
+    measured 2·10⁻⁸; the step's own error at 0.6 of the bound is 8.5·10⁻³)."""
+    from dem_drum.fluid.solver import advective_wavenumbers
+    R, L, nu = 0.0119, 0.02, 1.0e-6
+    fl = _axis_crossing_flow(1e-3, True)
+    u0 = np.asarray(fl.velocity())
+
+    def step_at(keep):
+        dt = 1e-3
+        for _ in range(20):
+            mr, kz = advective_wavenumbers(fl.r, fl.M, fl.K, L, nu, dt, keep)
+            lam = np.max(np.abs(u0[0]) / fl._hr[:, None, None] + np.abs(u0[1]) * mr[:, None, None]
+                         + np.abs(u0[2]) * kz)
+            dt = 0.6 * math.sqrt(3.0) / (2 * OM + lam)
+        return dt
+    dt, dt_capped = step_at(fl._m_keep), step_at(None)
+    assert dt > 3 * dt_capped
+    mr, kz = advective_wavenumbers(fl.r, fl.M, fl.K, L, nu, dt)
+    lam_c = np.max(np.abs(u0[0]) / fl._hr[:, None, None] + np.abs(u0[1]) * mr[:, None, None] + np.abs(u0[2]) * kz)
+    assert (2 * OM + lam_c) * dt > 1.2 * math.sqrt(3.0)          # beyond the capped bound's limit
+    a, b, c = _axis_crossing_flow(dt, True), _axis_crossing_flow(dt / 4, True), _axis_crossing_flow(dt / 4, False)
+    hi0 = np.abs(a.uh[:, :3, 3:, :]).max()
+    e_prev = a.kinetic_energy()
+    for _ in range(400):
+        a.step(OM)
+        for _ in range(4):
+            b.step(OM)
+            c.step(OM)
+        e = a.kinetic_energy()
+        assert e <= e_prev * (1 + 1e-9)
+        e_prev = e
+    assert np.all(np.isfinite(a.uh))
+    assert np.abs(a.uh[:, :3, 3:, :]).max() < 0.5 * hi0
+    assert np.abs(a.velocity() - b.velocity()).max() / 5e-3 < 2e-2
+    assert np.abs(b.velocity() - c.velocity()).max() / 5e-3 < 1e-6

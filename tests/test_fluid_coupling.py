@@ -4,6 +4,7 @@ angle), the fluid receives exactly the negated drag impulses, the sub-cycling is
 how the DEM steps are chunked, and the driver's state resumes exactly."""
 
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -200,7 +201,7 @@ def test_coupled_branch_continues_the_water(tmp_path):
     """A coupled run branched at a checkpoint (inside a fluid step) into a schedule that holds its
     frequency to that time and then steps up ends bit-identical to that schedule's run from
     t = 0: the beads, the water, the impulses of the unfinished fluid step.  A branch into the
-    rigid water is refused, naming the key."""
+    rigid water is refused, naming the key; one without the water's axis filter runs."""
     from dem_drum.dem.io import read_checkpoint
     from dem_drum.dem.runner import run
     from dem_drum.errors import InputError
@@ -234,6 +235,10 @@ def test_coupled_branch_continues_the_water(tmp_path):
         assert fb["timeseries/frequency"][-1] == pytest.approx(3.4)
     with pytest.raises(InputError, match="fluid.model"):
         run(child.replace(**{"fluid.model": "rigid"}), tmp_path / "c.h5", branch_from=tmp_path / "p.ckpt.h5")
+    # the axis filter is the water's numerics, not its state: a branch may switch it
+    d = run(child.replace(**{"fluid.grid.axis_filter": False}), tmp_path / "d.h5", branch_from=tmp_path / "p.ckpt.h5")
+    cd = read_checkpoint(tmp_path / "d.ckpt.h5")
+    assert cd["step"] == ca["step"] and np.all(np.isfinite(cd["state"]["fluid"]["flow"]["uh"]))
 
 
 @pytest.mark.parametrize("hindered", ["none", "richardson_zaki"])
@@ -255,6 +260,20 @@ def test_coupled_run_resumes_exactly(tmp_path, hindered):
     ck = read_checkpoint(tmp_path / "b.ckpt.h5")
     assert ck["step"] % 30 != 0 and "fluid" in ck["state"]         # inside a fluid step
     assert ("hindrance" in ck["state"]["fluid"]) == (hindered != "none")
+    if hindered == "none":      # a file from before the step's column: resumed, its old rows say NaN
+        import h5py
+
+        shutil.copy(tmp_path / "b.h5", tmp_path / "old.h5")
+        shutil.copy(tmp_path / "b.ckpt.h5", tmp_path / "old.ckpt.h5")
+        with h5py.File(tmp_path / "old.h5", "r+") as fo:
+            n_old = fo["fluid_series/t"].shape[0]
+            del fo["fluid_series/fluid_dt"]
+        old = run(cfg, tmp_path / "old.h5", resume=True)
+        with h5py.File(old) as fo:
+            col = fo["fluid_series/fluid_dt"][()]
+            assert col.shape == fo["fluid_series/t"].shape
+            k = int(np.searchsorted(fo["fluid_series/step"][()], ck["step"], side="right"))
+            assert k < n_old + 1 and np.all(np.isnan(col[:k])) and np.all(col[k:] == 30 * fo.attrs["dt"])
     b = run(cfg, tmp_path / "b.h5", resume=True)
     ca, cb = read_checkpoint(tmp_path / "a.ckpt.h5"), read_checkpoint(b.with_name("b.ckpt.h5"))
     assert ca["step"] == cb["step"]
@@ -273,6 +292,7 @@ def test_coupled_run_resumes_exactly(tmp_path, hindered):
         # the run says what the water cost and the step it ended with (30 DEM steps here)
         assert 0 < fa.attrs["fluid_share"] < 1
         assert fa.attrs["fluid_dt_final"] == pytest.approx(30 * fa.attrs["dt"], rel=1e-12)
+        assert np.allclose(fa["fluid_series/fluid_dt"][()], 30 * fa.attrs["dt"], rtol=1e-12, atol=0)
         phi = fa["fluid_snapshots/volume_fraction"][-1]
         assert phi.shape == (12, 12, 6) and 0 < phi.max() < 1 and np.all(phi[-1] == 0)
     # what carries the axial mode: the beads' fluxes add up, the water they see is interpolated

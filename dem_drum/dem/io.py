@@ -122,6 +122,8 @@ _FLUID_SERIES = (
     ("kinetic_energy", "J", "(rho/2) integral of |u|^2 over the tube: the water's motion relative to rigid rotation"),
     ("wall_axial_velocity_rms", "m/s", "rms over theta and z of u_z at the node nearest one bead radius from the wall"),
     ("axial_momentum", "kg m/s", "rho integral of u_z"),
+    ("fluid_dt", "s", "the water's step (the sub-cycling's, as it stood at this row); NaN in rows written "
+                      "before the file recorded it"),
 )
 
 
@@ -204,6 +206,10 @@ class OutputWriter:
                 from ..config import dump_config
 
                 self.f.attrs["config_yaml"] = dump_config(cfg)
+            if "fluid_series" in self.f:
+                for name, unit, desc in _FLUID_SERIES:
+                    if name not in self.f["fluid_series"]:
+                        self._fluid_series_dataset(name, unit, desc)
             if truncate_step is not None:
                 self.truncate_after(truncate_step)
         else:
@@ -223,10 +229,7 @@ class OutputWriter:
         t.make_scale("t")
         st.make_scale("step")
         for name, unit, desc in _FLUID_SERIES:
-            ds = fs.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
-            ds.attrs["units"], ds.attrs["description"] = unit, desc
-            ds.dims[0].attach_scale(t)
-            ds.dims[0].attach_scale(st)
+            self._fluid_series_dataset(name, unit, desc)
         g = self.f.create_group("fluid_snapshots")
         for name, a, unit in (("r", r, "m"), ("theta", th, "rad"), ("z", z, "m")):
             g.create_dataset(name, data=a).attrs["units"] = unit
@@ -245,6 +248,17 @@ class OutputWriter:
             ds.attrs["description"] = desc
             ds.dims[0].attach_scale(t)
             ds.dims[0].attach_scale(st)
+
+    def _fluid_series_dataset(self, name: str, unit: str, desc: str) -> None:
+        """A ``fluid_series`` column as long as its ``t`` (NaN-filled: a file written by a version
+        without it, appended to by a resume), with t and step as its scales."""
+        fs = self.f["fluid_series"]
+        n = fs["t"].shape[0]
+        ds = fs.create_dataset(name, shape=(n,), maxshape=(None,), dtype=np.float64, chunks=(1024,),
+                               fillvalue=np.nan)
+        ds.attrs["units"], ds.attrs["description"] = unit, desc
+        ds.dims[0].attach_scale(fs["t"])
+        ds.dims[0].attach_scale(fs["step"])
 
     def append_fluid_row(self, t: float, step: int, values: dict) -> None:
         """One row of ``fluid_series`` (keys of :data:`_FLUID_SERIES`)."""

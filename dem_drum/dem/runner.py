@@ -23,8 +23,8 @@
    for the keys in :data:`RESUME_MUTABLE` (e.g. a longer ``time.duration`` extends a finished
    run); anything else is refused with the differing keys named.
 7. ``branch_from=CKPT`` starts a *new* output from another run's checkpoint (at its step k₀,
-   t₀ = k₀·dt) under a config that may differ from that run's in the rotation schedule and the
-   keys of :data:`RESUME_MUTABLE`: e.g. the state grown at one frequency continued at another
+   t₀ = k₀·dt) under a config that may differ from that run's in the rotation schedule, the
+   water's axis filter and the keys of :data:`RESUME_MUTABLE` (:data:`BRANCH_MUTABLE`): e.g. the state grown at one frequency continued at another
    (a hysteresis step of the seed's sweeps without re-running the first part).  The new
    schedule must agree with the old one up to t₀ — the wall rate of every step before k₀
    equal, the wall's angle at t₀ equal to 1e-12 rad — and nothing else of the config may
@@ -67,6 +67,9 @@ log = logging.getLogger(__name__)
 #: dotted keys that may differ between a checkpoint's config and the one a resume runs with
 RESUME_MUTABLE = ("time.duration", "output.cadence", "output.snapshot_cadence", "output.checkpoint_cadence",
                   "single_particle")
+#: and those a branch may change besides: the schedule, and the water's step-numerics that leave
+#: the state's layout as it is (the axis filter of its advective term)
+BRANCH_MUTABLE = RESUME_MUTABLE + ("rotation", "fluid.grid.axis_filter")
 
 
 def chunk_length(n_beads: int) -> int:
@@ -127,8 +130,8 @@ def _branch_state(cfg: Config, schedule: RotationSchedule, path, out: pathlib.Pa
         raise InputError(f"{path}: --branch-from needs a checkpoint (file not found)")
     if path.resolve() == checkpoint_path(out).resolve():
         raise InputError(f"{path}: is this output's own checkpoint; give --resume to continue it")
-    ck, old = _read_same_config(path, cfg, "branch", RESUME_MUTABLE + ("rotation",),
-                                f"rotation.* and {', '.join(RESUME_MUTABLE)}")
+    ck, old = _read_same_config(path, cfg, "branch", BRANCH_MUTABLE,
+                                f"rotation.*, fluid.grid.axis_filter and {', '.join(RESUME_MUTABLE)}")
     step0, dt = int(ck["step"]), float(ck["dt"])
     t0 = step0 * dt
     if int(round(cfg.time.duration / dt)) <= step0:

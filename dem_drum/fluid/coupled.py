@@ -288,13 +288,13 @@ class CoupledFluid:
 
     def observables(self, bead_radius: float) -> dict:
         """The water's kinetic energy relative to rigid rotation [J], the rms over θ and z of u_z
-        at the node nearest one bead radius from the wall [m/s] (where the beads ride) and the
-        axial momentum [kg m/s] (the HDF5 ``fluid_series``)."""
+        at the node nearest one bead radius from the wall [m/s] (where the beads ride), the
+        axial momentum [kg m/s] and the water's step [s] (the HDF5 ``fluid_series``)."""
         u = self.flow.velocity()
         j = int(np.argmin(np.abs(self.flow.r - (self.flow.radius - bead_radius))))
         return dict(kinetic_energy=self.flow.kinetic_energy(),
                     wall_axial_velocity_rms=float(np.sqrt(np.mean(u[2, j] ** 2))),
-                    axial_momentum=float(self.flow.momentum()[2]))
+                    axial_momentum=float(self.flow.momentum()[2]), fluid_dt=float(self.flow.dt))
 
     def hindrance(self, eng, x_lab, t: float) -> np.ndarray:
         """χ_p = (1 − φ_p)^{−n} per bead (:mod:`.hindered`), φ_p the kernel-smoothed volume

@@ -58,7 +58,7 @@ class PluggedTubeFlow:
 
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, plug_cells: int = 8, omega_max: float = 0.0,
-                 workers: Optional[int] = None):
+                 workers: Optional[int] = None, axis_filter: bool = True):
         if int(nz) < 3:
             raise InputError(f"fluid.grid.nz: the closed tube needs at least 3 spacings over the water, got {nz!r}")
         if int(plug_cells) < 2:
@@ -68,7 +68,7 @@ class PluggedTubeFlow:
         self.nw, self.plug_cells = int(nz), int(plug_cells)
         dz = float(length) / self.nw
         self.base = TubeFlow(radius, length + self.plug_cells * dz, nu, rho, nr, ntheta, self.nw + self.plug_cells,
-                             dt, omega_max=omega_max, workers=workers)
+                             dt, omega_max=omega_max, workers=workers, axis_filter=axis_filter)
         self.water_length = float(length)
         self._inner = slice(1, self.nw)
         keep = np.zeros(self.base.nz)
@@ -88,7 +88,7 @@ class PluggedTubeFlow:
         dt0, om = TubeFlow.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density, cfg.fluid.density,
                    g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, plug_cells=g.plug_cells, omega_max=om,
-                   workers=workers)
+                   workers=workers, axis_filter=g.axis_filter)
 
     def __getattr__(self, name):
         # radius, nu, rho, r, theta, nr, ntheta, M, K, dt, time, nstep, last_lambda, radial_weights …

@@ -56,7 +56,9 @@ The explicit operator's largest imaginary eigenvalue is bounded by λ = 2|Ω| + 
 λ_adv = max over the grid of |u_r|/h_r + |u_θ| m_r + |u_z| k_z (h_r: the distance from a node to
 its nearest radial neighbour, the mirror node at −r included; m_r = M/r and k_z = 2πK/L, the
 largest retained modes, capped where the implicit viscosity damps the modes faster than the
-explicit part can destabilise them: :func:`advective_wavenumbers`).  Stable: λΔt ≤ √3.  ``auto_dt``
+explicit part can destabilise them: :func:`advective_wavenumbers`; with the axis filter the
+advective term keeps near the axis only m ≤ 4Mr/R, :func:`axis_modes`, and m_r counts only
+those).  Stable: λΔt ≤ √3.  ``auto_dt``
 gives Δt = cfl·√3/(2|Ω|_max + u_ref(2M/R + 2πK/L)) for flows with relative speed ≤ u_ref
 (azimuthal speed ≤ u_ref at mid-radius).  A Δt above √3/(2|Ω|) is refused at construction, and
 every step checks λΔt ≤ √3 on the actual field: either raises :class:`UnstableError`.
@@ -179,7 +181,22 @@ def _retained(ntheta: int, nz: int):
 VISCOUS_STABLE = 0.6
 
 
-def advective_wavenumbers(r, M: int, K: int, length: float, nu: float, dt: float):
+#: the axis filter keeps the azimuthal modes m ≤ AXIS_FILTER_REACH·M r/R of the advective term
+AXIS_FILTER_REACH = 4.0
+
+
+def axis_modes(r, M: int, radius: float) -> np.ndarray:
+    """The azimuthal modes that the advective term keeps at each radial node with the axis
+    filter (nr,): m_f(r) = min(M, max(1, ⌈c M r/R⌉)), c = :data:`AXIS_FILTER_REACH` — arcs 2πr/m
+    no finer than 1/c of the wall's resolution 2πR/M, and always the mean (m = 0) and the
+    cross-axis (m = 1) modes.  It acts only inside r < R/c."""
+    r = np.asarray(r, dtype=np.float64)
+    mf = np.ceil(AXIS_FILTER_REACH * M * r / radius * (1.0 - 1e-12))
+    return np.minimum(M, np.maximum(1, mf)).astype(np.int64)
+
+
+def advective_wavenumbers(r, M: int, K: int, length: float, nu: float, dt: float,
+                          m_max: Optional[np.ndarray] = None):
     """The azimuthal wavenumber per node m_r (nr,) [1/m] and the axial one k_z [1/m] of the
     advective bound λ_adv = max |u_r|/h_r + |u_θ| m_r + |u_z| k_z at the step Δt.
 
@@ -193,13 +210,16 @@ def advective_wavenumbers(r, M: int, K: int, length: float, nu: float, dt: float
     water diffuses in a step, √(νΔt), do not limit the step.  So m_r = min(M, m*)/r and
     k_z = min(2πK/L, √3/(c√(νΔt))).  It matters near the axis, where the arc between the θ nodes
     r·2π/n_θ is far below √(νΔt) (the pole problem of cylindrical grids: on the seed's tube with
-    56 radii the innermost node lies 0.17 mm from the axis, its arc 11 µm against √(νΔt) ≈ 75 µm)."""
+    56 radii the innermost node lies 0.17 mm from the axis, its arc 11 µm against √(νΔt) ≈ 75 µm).
+    With the axis filter the advective term holds at node r only the modes m ≤ ``m_max[r]``
+    (:func:`axis_modes`), and M is replaced by them: m_r = min(m_max, m*)/r."""
     r = np.asarray(r, dtype=np.float64)
+    mm = np.full(r.shape, float(M)) if m_max is None else np.asarray(m_max, dtype=np.float64)
     lv = math.sqrt(nu * dt) if nu > 0.0 and dt > 0.0 else 0.0
     if lv == 0.0:
-        return float(M) / r, 2.0 * math.pi * K / length
+        return mm / r, 2.0 * math.pi * K / length
     ms = 1.0 + RK3_SQRT3 * r / (VISCOUS_STABLE * lv)
-    return np.minimum(float(M), ms) / r, min(2.0 * math.pi * K / length, RK3_SQRT3 / (VISCOUS_STABLE * lv))
+    return np.minimum(mm, ms) / r, min(2.0 * math.pi * K / length, RK3_SQRT3 / (VISCOUS_STABLE * lv))
 
 
 def stable_dt(omega: float, lam_adv: float = 0.0) -> float:
@@ -224,14 +244,17 @@ class TubeFlow:
     Parameters: ``radius`` R [m], ``length`` L [m], ``nu`` ν [m²/s], ``rho`` ρ [kg/m³],
     ``nr`` radial nodes in (0, R] (the last one the wall), ``ntheta``, ``nz`` physical grid points,
     ``dt`` [s], ``omega_max`` the largest |Ω| [rad/s] the run will see (checked against the
-    Coriolis limit now; every step checks again), ``workers`` for scipy.fft.
+    Coriolis limit now; every step checks again), ``workers`` for scipy.fft, ``axis_filter``: the
+    advective term u × ω keeps at radius r only the azimuthal modes of :func:`axis_modes` (the
+    polar filter; docs/fluid.md §2), and the step's bound counts only those.
 
     Grid: ``r`` ascending with r[-1] = R (the wall, where u = 0), ``theta`` = 2πj/n_θ,
     ``z`` = Lj/n_z.  Arrays of physical values are (3, nr, ntheta, nz), components (r, θ, z).
     """
 
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
-                 nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None):
+                 nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None,
+                 axis_filter: bool = True):
         for name, v in (("radius", radius), ("length", length), ("nu", nu), ("rho", rho), ("dt", dt)):
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"fluid: {name} must be a positive finite number, got {v!r}")
@@ -270,6 +293,10 @@ class TubeFlow:
         self.m = np.arange(M + 1)
         self.kn = np.concatenate([np.arange(K + 1), np.arange(-K, 0)])   # compact fft order
         self.kwave = 2.0 * np.pi * self.kn / self.length
+        self.axis_filter = bool(axis_filter)
+        self._m_keep = axis_modes(self.r, M, R) if self.axis_filter else None
+        self._axis_mask = ((self.m[None, :] <= self._m_keep[:, None]).astype(float)[None, :, :, None]
+                           if self.axis_filter else None)
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
         self._step_operators()
         self._proj_ops = None                # the projection's operators (c = 0), built when first needed
@@ -319,7 +346,7 @@ class TubeFlow:
         dt0, om = cls.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
                    cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,
-                   workers=workers)
+                   workers=workers, axis_filter=g.axis_filter)
 
     def _parities(self, m: int):
         sv = -1 if m % 2 == 0 else 1      # u_r, u_θ: (−1)^{m+1}
@@ -502,6 +529,8 @@ class TubeFlow:
                     f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
                     f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
         N = self._to_spec(nl)
+        if self._axis_mask is not None:
+            N *= self._axis_mask
         N[0] += 2.0 * omega * uh[1]
         N[1] -= 2.0 * omega * uh[0]
         if alpha != 0.0:
@@ -632,7 +661,8 @@ class TubeFlow:
         """What depends on the step Δt: the stored per-mode inverses of the three substeps and the
         advective bound's wavenumbers (:func:`advective_wavenumbers`)."""
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
-        self._wavenumbers = advective_wavenumbers(self.r, self.M, self.K, self.length, self.nu, self.dt)
+        self._wavenumbers = advective_wavenumbers(self.r, self.M, self.K, self.length, self.nu, self.dt,
+                                                  self._m_keep)
 
     def change_dt(self, dt: float) -> None:
         """A new time step [s]: the stored per-mode operators are rebuilt (a set-up's cost)."""
