@@ -472,6 +472,19 @@ def test_viscous_envelope_lies_in_the_stability_region():
     assert _rk3_cn_amplification(np.array([1.001 * math.sqrt(3.0)]), 0.0)[0] > 1.0
 
 
+def _cross_axis_stream(fl, U):
+    """Water streaming across the axis at U on the solver's grid: the stream function
+    U r sinθ g(r), g = (1 − r²/R²)² (no-slip, solenoidal)."""
+    th, r = fl.theta[None, :, None], fl.r[:, None, None]
+    R = fl.radius
+    g = (1 - (r / R) ** 2) ** 2
+    rg = -4 * (r / R) ** 2 * (1 - (r / R) ** 2)
+    u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    u[0] = U * np.cos(th) * g
+    u[1] = -U * np.sin(th) * (g + rg)
+    return u
+
+
 def test_flow_across_the_axis_at_the_capped_step_stays_stable():
     """Water streaming across the axis at 5 mm/s (with small random eddies) on a grid whose
     innermost node is 0.24 mm from the axis (arc 15 µm): at 0.6 of the capped bound the step is
@@ -482,16 +495,9 @@ def test_flow_across_the_axis_at_the_capped_step_stays_stable():
     R, L, nu = R0, 0.02, 1.0e-6
     def make(dt):
         fl = TubeFlow(R, L, nu, 998.0, 40, 96, 8, dt, omega_max=OM, axis_filter=False)
-        th = fl.theta[None, :, None]
-        r = fl.r[:, None, None]
-        U = 5e-3           # stream function U r sinθ g(r), g = (1 − r²/R²)²: no-slip, solenoidal
-        g = (1 - (r / R) ** 2) ** 2
-        rg = -4 * (r / R) ** 2 * (1 - (r / R) ** 2)
-        u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
-        u[0] = U * np.cos(th) * g
-        u[1] = -U * np.sin(th) * (g + rg)
+        u = _cross_axis_stream(fl, 5e-3)
         rng = np.random.default_rng(7)
-        u += 2e-4 * rng.standard_normal(u.shape) * (1 - (r / R) ** 2)
+        u += 2e-4 * rng.standard_normal(u.shape) * (1 - (fl.r[:, None, None] / R) ** 2)
         fl.set_velocity(u)
         return fl
     from dem_drum.fluid.solver import advective_wavenumbers
@@ -529,11 +535,7 @@ def _axis_crossing_flow(dt, axis_filter, R=0.0119, L=0.02, nu=1.0e-6, U=5e-3):
     fl = TubeFlow(R, L, nu, 998.0, 40, 96, 8, dt, omega_max=OM, axis_filter=axis_filter)
     th, r, z = fl.theta[None, :, None], fl.r[:, None, None], fl.z[None, None, :]
     x, y = r * np.cos(th), r * np.sin(th)
-    g = (1 - (r / R) ** 2) ** 2
-    rg = -4 * (r / R) ** 2 * (1 - (r / R) ** 2)
-    u = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
-    u[0] = U * np.cos(th) * g
-    u[1] = -U * np.sin(th) * (g + rg)
+    u = _cross_axis_stream(fl, U)
     rng = np.random.default_rng(7)
     ux, uy, uz = (np.zeros(np.broadcast(x, z).shape) for _ in range(3))
     for _ in range(12):
