@@ -6,7 +6,9 @@ repeated on another machine.
     python scripts/compare_spectra.py RUN_A.h5 RUN_B.h5 [...] [--label A --label B ...]
         [--t-max T] [--transient 0.3] -o DIR
 
-T defaults to the shortest run's last time.  Writes DIR/spectra.json (per run: label, file,
+A run given as ``A.h5+B.h5[+C.h5 …]`` is a chain: B branched from (or continued) A at its first
+time, and its rows replace A's from there on (one series, as if one run; the lengths must agree
+and each part must start inside the one before).  T defaults to the shortest run's last time.  Writes DIR/spectra.json (per run: label, file,
 the time read to, the noise level, the mode rows), DIR/spectra.md (one table: λ against each
 run's A_end/noise and gain, the modes that grew in bold) and DIR/spectra.png (A_end/noise and
 the gain against λ).  A file that is not a run's output, or a --t-max before the transient, exits
@@ -20,7 +22,7 @@ import os
 import sys
 
 
-def _series(path):
+def _one(path):
     import numpy as np
 
     from dem_drum import analysis as an
@@ -31,6 +33,24 @@ def _series(path):
     p = np.asarray(d["timeseries"]["profile"], dtype=float)
     keep = last_rows(t)
     return an.output_length(d), t[keep], p[keep]
+
+
+def _series(spec):
+    """(L, t, profiles) of a run, or of a chain ``A.h5+B.h5…`` (each part's rows from its first
+    time on replace the earlier parts')."""
+    import numpy as np
+
+    parts = [_one(p) for p in spec.split("+")]
+    L, t, p = parts[0]
+    for k, (Lk, tk, pk) in enumerate(parts[1:], start=1):
+        if Lk != L or pk.shape[1] != p.shape[1]:
+            raise ValueError(f"{spec}: part {k + 1} is another scene (length or bins differ)")
+        if not (t[0] <= tk[0] <= t[-1] + 1e-9):
+            raise ValueError(f"{spec}: part {k + 1} starts at {tk[0]:.6g} s, not within the part before "
+                             f"({t[0]:.6g} … {t[-1]:.6g} s)")
+        sel = t < tk[0] - 1e-9
+        t, p = np.concatenate([t[sel], tk]), np.concatenate([p[sel], pk])
+    return L, t, p
 
 
 def compare(paths, labels, t_max, transient):
@@ -49,7 +69,7 @@ def compare(paths, labels, t_max, transient):
     for path, label, (L, t, p) in zip(paths, labels, series):
         sel = t <= t_max + 1e-9
         rows = mode_spectrum(t[sel], p[sel], L, transient=transient, n_max=spectrum_modes(L))
-        runs.append({"label": label, "file": os.path.basename(path), "length_m": L, "t_end_s": float(t[sel][-1]),
+        runs.append({"label": label, "file": "+".join(os.path.basename(q) for q in path.split("+")), "length_m": L, "t_end_s": float(t[sel][-1]),
                      "noise_level": rows[0]["noise_level"], "modes": rows})
     return {"t_max_s": t_max, "transient_s": transient, "runs": runs}
 
@@ -103,7 +123,7 @@ def _plot(res, path):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="runs' HDF5 outputs")
+    ap.add_argument("runs", nargs="+", help="runs' HDF5 outputs (A.h5+B.h5: B continues A)")
     ap.add_argument("--label", action="append", default=None, help="a label per run (default: the file names)")
     ap.add_argument("--t-max", type=float, default=None, help="read every run up to this time [s]")
     ap.add_argument("--transient", type=float, default=0.3, help="start of the growth window [s] (0.3)")

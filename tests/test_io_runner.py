@@ -507,6 +507,21 @@ def test_compare_spectra_script_reads_runs_to_the_same_time(tmp_path):
     for bad in (["--t-max", "0.001"], ["--label", "C"]):
         r = cmp(*bad, "-o", str(tmp_path / "e"))
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    # a chain: the first half of the long run, then a branch from its checkpoint, reads as the long run
+    half = run(scene(duration=0.02, **{"initial.seed": 2, "output.checkpoint_cadence": 0.02}), tmp_path / "h.h5",
+               engine_factory=fake)
+    rest = run(scene(duration=0.04, **{"initial.seed": 2}), tmp_path / "r.h5", engine_factory=fake,
+               branch_from=tmp_path / "h.ckpt.h5")
+    r = subprocess.run([sys.executable, str(script), f"{half}+{rest}", str(long), "--transient", "0.002",
+                        "-o", str(tmp_path / "g")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    a, b = json.loads((tmp_path / "g" / "spectra.json").read_text())["runs"]
+    assert a["t_end_s"] == pytest.approx(0.04) and a["file"] == "h.h5+r.h5"
+    for g, e in zip(a["modes"], b["modes"]):
+        assert g["A_end"] == e["A_end"] and g["gain"] == pytest.approx(e["gain"], rel=1e-12)
+    r = subprocess.run([sys.executable, str(script), f"{rest}+{half}", "-o", str(tmp_path / "g2")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "not within" in r.stderr
     r = subprocess.run([sys.executable, str(script), str(script), "-o", str(tmp_path / "f")], capture_output=True,
                        text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
