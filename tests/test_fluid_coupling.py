@@ -464,3 +464,50 @@ def test_exchange_map_conserves_momentum_and_is_stable_below_coth(g):
         for mu in (0.5, 1.4, 3.0):
             for lam in (1.0, 1.5, 3.0, 10.0, 150.0):
                 assert max(abs(np.linalg.eigvals(exchange_map(mu, g, lam)))) <= 1.0 + 1e-12
+
+
+def test_bench_from_a_coupled_checkpoint(tmp_path, capsys):
+    """dem-drum bench --from CKPT times a run's late state: with the run's config the water's
+    state comes along (fluid share, the checkpoint's water step and time), with
+    --set fluid.model=rigid the same beads in rigid water; another bead config, another water
+    grid and a missing file are one-line errors (exit 2)."""
+    import json
+
+    from dem_drum.cli import main
+    from dem_drum.config import dump_config
+    from dem_drum.dem.io import read_checkpoint
+    from dem_drum.dem.runner import run
+
+    over = {"tube.periodic": True, "tube.length": 0.003, "rotation.frequency": 3.0, "initial.kind": "bed",
+            "initial.n_beads": 150, "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 12,
+            "fluid.grid.nz": 6, "fluid.coupling.substeps": 30, "output.cadence": 0.001,
+            "output.snapshot_cadence": 0.004, "output.checkpoint_cadence": 0.0035, "time.duration": 0.0035}
+    cfg = load_config(None, over)
+    run(cfg, tmp_path / "a.h5")
+    ck = read_checkpoint(tmp_path / "a.ckpt.h5")
+    yml = tmp_path / "a.yaml"
+    yml.write_text(dump_config(cfg))
+
+    def bench(*extra):
+        rc = main(["bench", str(yml), "--steps", "40", "--warmup", "10", "--json", "--from",
+                   str(tmp_path / "a.ckpt.h5"), *extra])
+        out, err = capsys.readouterr()
+        return rc, (json.loads(out.strip().splitlines()[-1]) if rc == 0 else err)
+
+    rc, res = bench()
+    assert rc == 0 and res["start_t_s"] == pytest.approx(ck["t"], rel=1e-12) and res["n"] == 150
+    assert 0 < res["fluid_share"] < 1 and res["fluid_grid"] == [12, 12, 6]
+    from dem_drum.fluid.solver import TubeFlow
+
+    water = TubeFlow.from_config(cfg)
+    water.set_state(ck["state"]["fluid"]["flow"])
+    assert res["fluid_energy_start_J"] == water.kinetic_energy() > 0          # the run's water, not at rest
+    assert main(["bench", str(yml), "--steps", "5", "--warmup", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["fluid_energy_start_J"] == 0.0
+    rc, rig = bench("--set", "fluid.model=rigid")
+    assert rc == 0 and rig["fluid"] == "rigid" and "fluid_share" not in rig and rig["start_t_s"] == res["start_t_s"]
+    for extra, key in ((("--set", "bead.radius=1.4e-4"), "bead.radius"), (("--set", "fluid.grid.nz=8"), "fluid.grid.nz")):
+        rc, err = bench(*extra)
+        assert rc == 2 and key in err and len(err.strip().splitlines()) == 1, err
+    rc = main(["bench", str(yml), "--steps", "5", "--from", str(tmp_path / "nope.ckpt.h5")])
+    assert rc == 2 and "not found" in capsys.readouterr().err

@@ -60,17 +60,26 @@ def register(sub) -> None:
 
     b = sub.add_parser(
         "bench", help="time the DEM on CONFIG's initial state: particle-steps per second after warm-up",
-        description=("Build CONFIG's initial state and engine, run --warmup steps (compilation, first "
-                     "neighbour lists), then time --steps steps at the schedule's initial frequency and "
+        description=("Build CONFIG's initial state (or, with --from, a run's checkpoint) and engine, run "
+                     "--warmup steps (compilation, first neighbour lists), then time --steps steps at the "
+                     "schedule's frequency and "
                      "report particle-steps/s, and the process's CPU time per particle-step (on a shared "
                      "machine much steadier than the wall clock) with the load average.  --json prints "
                      "{n, steps, seconds, particle_steps_per_s, cpu_seconds, cpu_ns_per_particle_step, "
-                     "load_1min, arch, engine, loops, threads, precision, dt, warmup_steps, setup_seconds}."))
+                     "load_1min, arch, engine, loops, threads, precision, dt, warmup_steps, setup_seconds, "
+                     "simulated_seconds_per_hour, fluid, start, start_t_s} and, with the coupled water, "
+                     "fluid_share, fluid_substeps, fluid_dt, fluid_grid, fluid_energy_start_J (the water's "
+                     "kinetic energy in the tube's frame before the warm-up)."))
     add_config_args(b)
     b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
     b.add_argument("--warmup", type=int, default=None, metavar="W",
                    help="untimed steps before (default: min(S, 200))")
     b.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    b.add_argument("--from", dest="start_from", metavar="CKPT.h5", default=None,
+                   help="time from a run's checkpoint (beads, springs and, with its fluid config, the water) "
+                        "instead of the initial state; CONFIG may differ from that run's in fluid.* (e.g. "
+                        "--set fluid.model=rigid for the same beads in rigid water), rotation.*, time.* and "
+                        "the output cadences")
     _add_arch(b)
     b.set_defaults(func=_bench)
 
@@ -179,9 +188,15 @@ def _bench(args) -> int:
     if warm < 0:
         raise ConfigError("--warmup", f"must be >= 0, got {warm}")
     cfg = load_from_args(args)
+    fluid_state, step0, ck = None, 0, None
     try:
         sched = RotationSchedule.from_config(cfg.rotation)
-        state = initial_state(cfg, sched)
+        if args.start_from is not None:
+            from ..dem.runner import checkpoint_start
+
+            state, fluid_state, step0, ck = checkpoint_start(cfg, args.start_from)
+        else:
+            state = initial_state(cfg, sched)
     except ConfigError as e:
         raise (e.with_source(args.config) if not e.source else e) from None
     n = len(state["radius"])
@@ -192,18 +207,25 @@ def _bench(args) -> int:
     eng = make_engine(cfg, n, arch=args.arch, debug=args.debug)
     eng.set_state(state)
     dt = eng.dt
+    if ck is not None:
+        from ..dem.runner import _same_dt
+
+        _same_dt(eng, ck, args.start_from)
     try:
         fluid = make_fluid(cfg, sched, dt)
     except ConfigError as e:
         raise (e.with_source(args.config) if not e.source else e) from None
+    if fluid_state is not None:
+        fluid.set_state(fluid_state)
+    e_water = fluid.flow.kinetic_energy() if hasattr(fluid, "flow") else None
     if warm:
-        fluid.advance(eng, 0, warm)
+        fluid.advance(eng, step0, warm)
     eng.positions()  # synchronise (the GPU runs asynchronously)
     t_setup = time.perf_counter() - t0
     f0 = getattr(fluid, "fluid_seconds", 0.0)
     t1 = time.perf_counter()
     c1 = time.process_time()
-    fluid.advance(eng, warm, args.steps)
+    fluid.advance(eng, step0 + warm, args.steps)
     eng.positions()
     sec = time.perf_counter() - t1
     cpu = time.process_time() - c1
@@ -213,9 +235,11 @@ def _bench(args) -> int:
                arch=args.arch, engine=kind, loops=getattr(eng, "rows_kind", kind),
                threads=_threads(args.arch, kind), precision=cfg.precision, dt=dt,
                warmup_steps=warm, setup_seconds=t_setup, cpu_seconds=cpu,
-               cpu_ns_per_particle_step=1e9 * cpu / (n * args.steps), load_1min=_load(), fluid=cfg.fluid.model)
+               cpu_ns_per_particle_step=1e9 * cpu / (n * args.steps), load_1min=_load(), fluid=cfg.fluid.model,
+               start="initial state" if ck is None else str(args.start_from), start_t_s=step0 * dt)
     if hasattr(fluid, "fluid_seconds"):
         res.update(fluid_share=(fluid.fluid_seconds - f0) / sec, fluid_substeps=fluid.substeps,
+                   fluid_energy_start_J=e_water,
                    fluid_dt=fluid.flow.dt, fluid_grid=[fluid.flow.nr, fluid.flow.ntheta, fluid.flow.nz])
     if args.json:
         print(json.dumps(res))

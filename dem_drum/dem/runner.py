@@ -60,7 +60,8 @@ from .io import OutputWriter, axial_profile, checkpoint_path, config_path, read_
 from ..fluid.factory import make_fluid
 from .schedule import RotationSchedule
 
-__all__ = ["run", "RESUME_MUTABLE", "chunk_length", "config_differences"]
+__all__ = ["run", "RESUME_MUTABLE", "BRANCH_MUTABLE", "BENCH_MUTABLE", "chunk_length", "config_differences",
+           "checkpoint_start"]
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,9 @@ RESUME_MUTABLE = ("time.duration", "output.cadence", "output.snapshot_cadence", 
 #: and those a branch may change besides: the schedule, and the water's step-numerics that leave
 #: the state's layout as it is (the axis filter of its advective term)
 BRANCH_MUTABLE = RESUME_MUTABLE + ("rotation", "fluid.grid.axis_filter")
+#: and those a timing from a checkpoint (``dem-drum bench --from``) may change besides: the water
+#: (e.g. a coupled run's bead state timed with the rigid water)
+BENCH_MUTABLE = BRANCH_MUTABLE + ("fluid",)
 
 
 def chunk_length(n_beads: int) -> int:
@@ -120,6 +124,31 @@ def _same_dt(eng, ck: dict, path) -> None:
     """The engine's time step must be the checkpoint's, bit for bit (InputError otherwise)."""
     if not math.isclose(eng.dt, ck["dt"], rel_tol=0, abs_tol=0):
         raise InputError(f"{path}: the engine's time step {eng.dt!r} differs from the checkpoint's {ck['dt']!r}")
+
+
+def checkpoint_start(cfg: Config, path):
+    """(bead state, fluid state or None, step k₀, the checkpoint's dict) to time ``cfg`` from a
+    run's checkpoint ``path`` (``dem-drum bench --from``): its config must equal the checkpoint's
+    except in :data:`BENCH_MUTABLE` (the water's model and grid, the schedule, durations and
+    cadences); the water's state comes with it only when ``cfg`` has the coupled water with the
+    checkpoint's fluid config (the axis filter aside), and is dropped for the rigid water.  Every
+    mismatch is an InputError naming it."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: --from needs a checkpoint (file not found)")
+    ck, old = _read_same_config(path, cfg, "time", BENCH_MUTABLE,
+                                f"fluid.*, rotation.* and {', '.join(RESUME_MUTABLE)}")
+    state = dict(ck["state"])
+    fluid_state = state.pop("fluid", None)
+    if cfg.fluid.model == "rigid":
+        fluid_state = None
+    else:
+        diff = [k for k in config_differences(old, cfg, ignore=BRANCH_MUTABLE) if k.startswith("fluid")]
+        if fluid_state is None or diff:
+            why = "holds no water" if fluid_state is None else f"has another water ({', '.join(diff[:4])})"
+            raise InputError(f"{path}: the checkpoint {why}; time it with its own fluid config or "
+                             f"--set fluid.model=rigid")
+    return state, fluid_state, int(ck["step"]), ck
 
 
 def _branch_state(cfg: Config, schedule: RotationSchedule, path, out: pathlib.Path):
