@@ -24,8 +24,9 @@
    run); anything else is refused with the differing keys named.
 7. ``branch_from=CKPT`` starts a *new* output from another run's checkpoint (at its step k₀,
    t₀ = k₀·dt) under a config that may differ from that run's in the rotation schedule, the
-   water's axis filter and the keys of :data:`RESUME_MUTABLE` (:data:`BRANCH_MUTABLE`): e.g. the state grown at one frequency continued at another
-   (a hysteresis step of the seed's sweeps without re-running the first part).  The new
+   water's axis filter and the keys of :data:`RESUME_MUTABLE` (:data:`BRANCH_MUTABLE`): e.g.
+   the state grown at one frequency continued at another (a hysteresis step of the seed's
+   sweeps without re-running the first part).  The new
    schedule must agree with the old one up to t₀ — the wall rate of every step before k₀
    equal, the wall's angle at t₀ equal to 1e-12 rad — and nothing else of the config may
    differ (the differing keys are named).  The beads, their contact springs and the water are
