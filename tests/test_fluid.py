@@ -178,13 +178,14 @@ def test_divergence_free_and_no_slip_after_random_forcing():
 
 @pytest.mark.parametrize("nt,nz", [(7, 1), (12, 8)])
 def test_set_velocity_is_a_projection(nt, nz):
-    """set_velocity projects: a second projection changes nothing (1e-14), the result is
-    solenoidal and no-slip; odd n_θ and a 2-D section (n_z = 1) work."""
+    """set_velocity projects: a second projection changes nothing (1e-13, the factored mode
+    solve's round-off), the result is solenoidal and no-slip; odd n_θ and a 2-D section (n_z = 1)
+    work."""
     fl = TubeFlow(0.01, 0.02, 1e-6, 998.0, 10, nt, nz, 0.005, omega_max=OM)
     fl.set_velocity(1e-3 * np.random.default_rng(0).standard_normal((3, fl.nr, nt, nz)))
     v = fl.velocity()
     fl.set_velocity(v)
-    assert np.abs(fl.velocity() - v).max() < 1e-14 * np.abs(v).max()
+    assert np.abs(fl.velocity() - v).max() < 1e-13 * np.abs(v).max()
     assert np.all(v[:, -1] == 0.0) and fl.max_divergence() < 1e-12 * np.abs(v).max() / (fl.r[-1] - fl.r[-2])
 
 
@@ -313,13 +314,18 @@ def test_non_finite_velocity_is_an_error_and_lambda_is_the_bound():
         fl2.step(OM)
 
 
-@pytest.mark.parametrize("grid", [(10, 12, 10), (9, 16, 1)])
-def test_mode_solve_against_dense_solve(grid):
-    """The stored inverses applied through the gather/scatter of the modes equal a direct dense
-    solve of each mode's coupled system (velocity, pressure) to 1e-12: the scaling u_θ = ib,
-    u_z = i sgn(k) c, the columns ±k, the wall rows and the mean mode."""
+@pytest.mark.parametrize("grid,nu,tol", [((10, 12, 10), 1e-6, 1e-12), ((9, 16, 1), 1e-6, 1e-12),
+                                         ((40, 12, 4), 1e-6, 1e-11), ((24, 10, 7), 1e-2, 1e-12)])
+def test_mode_solve_against_dense_solve(grid, nu, tol):
+    """The factored mode solve (u_±, diagonalised Helmholtz operators, the pressure's Schur
+    complement) through the gather/scatter of the modes equals a direct dense solve of each
+    mode's coupled system (velocity, pressure) to 1e-12: the scaling u_θ = ib, u_z = i sgn(k) c,
+    the columns ±k, the wall rows and the mean mode; stiff too (ν = 10⁻² m²/s: βΔtν times the
+    largest radial eigenvalue ≈ 10⁴).  On 40 radii the two agree to 1e-11 (measured 2.6·10⁻¹²,
+    at the nodes next to the axis, where the 1/r² terms make the systems' condition largest and
+    either solution carries that round-off)."""
     nr, nt, nz = grid
-    fl = TubeFlow(R0, 0.02, 1e-6, 998.0, nr, nt, nz, 2e-3, omega_max=OM)
+    fl = TubeFlow(R0, 0.02, nu, 998.0, nr, nt, nz, 2e-3, omega_max=OM)
     rng = np.random.default_rng(5)
     rhs = rng.standard_normal(fl.uh.shape) + 1j * rng.standard_normal(fl.uh.shape)
     got = fl._solve(1, rhs)
@@ -339,7 +345,37 @@ def test_mode_solve_against_dense_solve(grid):
                 x[:n] = 0.0                                        # u_r ≡ 0 in the mean mode
             x[[n - 1, 2 * n - 1, 3 * n - 1]] = 0.0
             want[0, :, m, col], want[1, :, m, col], want[2, :, m, col] = x[:n], 1j * x[n:2 * n], 1j * sg * x[2 * n:3 * n]
-    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
+    assert np.max(np.abs(got - want)) <= tol * np.max(np.abs(want))
+
+
+@pytest.mark.parametrize("nr", [4, 7, 16, 33, 56, 96])
+def test_mode_solver_eigenbases(nr):
+    """The radial Helmholtz operators of every order the modes need (m ∓ 1, m for m ≤ 40) have
+    real negative eigenvalues and well-conditioned eigenbases (cond ≤ 20) on grids from 4 to 96
+    radii, and the factored inverse (1 + Cq² − CL)⁻¹ = V diag(1/(1 + Cq² − Cμ)) V⁻¹ equals a
+    dense solve to 1e-12 from C = 0 to stiff C (C|μ|max ≈ 10⁸)."""
+    from dem_drum.fluid.modesolve import ModeSolver
+    from dem_drum.fluid.radial import half_grid
+    x, d1, d2 = half_grid(nr)
+    r = R0 * x
+    r[-1] = R0
+    D1 = {s: d1[s] / R0 for s in (1, -1)}
+    D2 = {s: d2[s] / R0 ** 2 for s in (1, -1)}
+    ms = ModeSolver(r, D1, D2, 40, 2, 0.02)
+    assert np.all(ms.mu < 0.0)
+    conds = [np.linalg.cond(ms.V[m, j]) for m in range(41) for j in range(3)]
+    assert max(conds) <= 20.0
+    rng = np.random.default_rng(nr)
+    f = rng.standard_normal(nr - 1)
+    q = ms.q[2]
+    for m, j in ((0, 0), (1, 0), (7, 1), (40, 2)):
+        sv = -1 if m % 2 == 0 else 1
+        par, order = ((sv, m - 1), (sv, m + 1), (-sv, m))[j]
+        L = (D2[par] + D1[par] / r[:, None])[:-1, :-1] - np.diag(order ** 2 / r[:-1] ** 2)
+        for C in (0.0, 1e-9, 1e8 / np.abs(ms.mu[m, j]).max()):
+            want = np.linalg.solve(np.eye(nr - 1) * (1 + C * q * q) - C * L, f)
+            got = ms.V[m, j] @ ((ms.Vinv[m, j] @ f) / (1 + C * q * q - C * ms.mu[m, j]))
+            assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
 
 
 @pytest.mark.parametrize("grid", [(5, 12, 10), (4, 15, 7), (4, 16, 1)])

@@ -33,8 +33,10 @@ Discretisation
   direct solve"): the momentum equations are collocated at the interior nodes, the no-slip
   conditions at the wall node, and ∇·u = 0 at *every* node, wall included.  The discrete velocity
   is therefore divergence-free and no-slip to round-off after every substep.  With the scaling
-  u_θ = i b, u_z = i sgn(k) c the operator of mode (m, k) is real and depends on (m, |k|) only; its
-  inverse (velocity rows) is computed once per substep coefficient and stored.
+  u_θ = i b, u_z = i sgn(k) c the operator of mode (m, k) is real and depends on (m, |k|) only.
+  It is solved exactly in factored form (:mod:`.modesolve`): u_± = u_r ∓ iu_θ decouple the
+  viscous part into scalar Helmholtz operators, each diagonalised once per grid, and the
+  pressure comes from its n_r × n_r Schur complement, stored inverted per substep coefficient.
   The mean mode (m, k) = (0, 0) has u_r ≡ 0 (continuity and regularity) and u_θ, u_z obey
   scalar diffusion equations (Bessel operators of order 1 and 0).
 * Time: the low-storage third-order Runge–Kutta / Crank–Nicolson scheme of Spalart, Moser &
@@ -74,6 +76,7 @@ import numpy as np
 import scipy.fft as sfft
 
 from ..errors import InputError, UnstableError
+from .modesolve import ModeOperators, ModeSolver
 from .radial import half_grid, radial_weights
 
 __all__ = ["TubeFlow", "stable_dt", "auto_dt", "advective_wavenumbers", "RK3_SQRT3"]
@@ -88,42 +91,6 @@ _ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
 
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-
-
-#: the unit factors that make each mode's system real: (a, b, c) = (u_r, −iu_θ, −i sgn(k) u_z),
-#: per component (rows) for the columns +q and −q (q = |k|)
-_MODE_FACTORS = np.array([[1.0, 1.0], [-1j, -1j], [-1j, 1j]])
-
-
-@nb.njit(**_JIT)
-def _mode_columns(spec, cols, factors, forward):
-    """Between the compact spectral layout spec (3, nr, M+1, 2K+1) (columns k = 0 … K, then
-    −K … −1) and the real columns of the mode systems cols (M+1, K+1, 3nr, 4): per (m, q = |k|)
-    the rows of (a, b, c) (the component times its factor, :data:`_MODE_FACTORS`) and the columns
-    Re(+q), Im(+q), Re(−q), Im(−q) (zero for q = 0).  ``forward``: spec → cols (the right-hand
-    sides); otherwise cols → spec (the solutions, times the conjugate factors).  The factors are
-    ±1, ±i: the products are exchanges and sign flips, exact."""
-    n = spec.shape[1]
-    nk = spec.shape[3]
-    for m in range(cols.shape[0]):
-        for q in range(cols.shape[1]):
-            for side in range(2):
-                if side == 1 and q == 0:
-                    if forward:
-                        cols[m, 0, :, 2:] = 0.0
-                    continue
-                k = q if side == 0 else nk - q
-                for c in range(3):
-                    f = factors[c, side]
-                    for i in range(n):
-                        row = c * n + i
-                        if forward:
-                            y = spec[c, i, m, k] * f
-                            cols[m, q, row, 2 * side] = y.real
-                            cols[m, q, row, 2 * side + 1] = y.imag
-                        else:
-                            spec[c, i, m, k] = complex(cols[m, q, row, 2 * side],
-                                                       cols[m, q, row, 2 * side + 1]) * f.conjugate()
 
 
 @nb.njit(**_JIT)
@@ -298,6 +265,7 @@ class TubeFlow:
         self._axis_mask = ((self.m[None, :] <= self._m_keep[:, None]).astype(float)[None, :, :, None]
                            if self.axis_filter else None)
         self.uh = np.zeros((3, self.nr, M + 1, 2 * K + 1), dtype=complex)
+        self._modes = ModeSolver(self.r, self._D1, self._D2, M, K, self.length)
         self._step_operators()
         self._proj_ops = None                # the projection's operators (c = 0), built when first needed
         self._last_wall = (0.0, 0.0)
@@ -354,7 +322,9 @@ class TubeFlow:
 
     def _mode_matrices(self, m: int, qs: np.ndarray, c: float) -> np.ndarray:
         """The real (4nr)² matrices of modes (m, |k| = q) for all q in ``qs`` and implicit
-        coefficient c = βΔtν (unknowns a = u_r, b = −iu_θ, c = −i sgn(k) u_z, d = (α+β)Δt p)."""
+        coefficient c = βΔtν (unknowns a = u_r, b = −iu_θ, c = −i sgn(k) u_z, d = (α+β)Δt p): the
+        discretisation's definition, written out densely; the step solves it in factored form
+        (:mod:`.modesolve`), and the tests compare the two."""
         n = self.nr
         r = self.r
         sv, sp = self._parities(m)
@@ -396,20 +366,9 @@ class TubeFlow:
             A[:, row, row] = 1.0
         return A
 
-    def _build_ops(self, c: float) -> np.ndarray:
-        """Velocity rows of the inverse for every (m, q): (M+1, K+1, 3nr, 3nr), real."""
-        n = self.nr
-        ops = np.empty((self.M + 1, self.K + 1, 3 * n, 3 * n))
-        wall = [j * n + n - 1 for j in range(3)]
-        qs = 2.0 * np.pi * np.arange(self.K + 1) / self.length
-        for m in range(self.M + 1):
-            inv = np.linalg.inv(self._mode_matrices(m, qs, c))[:, : 3 * n, : 3 * n]
-            inv[:, :, wall] = 0.0          # the rhs is zero there
-            inv[:, wall, :] = 0.0          # exact no-slip
-            if m == 0:
-                inv[0, :n, :] = 0.0        # mean mode: u_r ≡ 0
-            ops[m] = inv
-        return ops
+    def _build_ops(self, c: float) -> ModeOperators:
+        """What the mode solve needs for the implicit coefficient c (:class:`.modesolve.ModeSolver`)."""
+        return self._modes.operators(c)
 
     # ------------------------------------------------------------------ transforms
     def _to_spec(self, f: np.ndarray) -> np.ndarray:
@@ -539,15 +498,10 @@ class TubeFlow:
             N += fh
         return N
 
-    def _solve(self, j: int, rhs: np.ndarray, ops: Optional[np.ndarray] = None) -> np.ndarray:
-        """Apply the stored inverse of substep j (or the operators ``ops``) to the momentum
+    def _solve(self, j: int, rhs: np.ndarray, ops: Optional[ModeOperators] = None) -> np.ndarray:
+        """Solve the mode systems of substep j (or with the operators ``ops``) for the momentum
         right-hand side (compact layout)."""
-        V = np.empty((self.M + 1, self.K + 1, 3 * self.nr, 4))   # Re(+q), Im(+q), Re(−q), Im(−q)
-        _mode_columns(np.ascontiguousarray(rhs), V, _MODE_FACTORS, True)
-        W = np.matmul(self._ops[j] if ops is None else ops, V)
-        out = np.empty_like(rhs)
-        _mode_columns(out, W, _MODE_FACTORS, False)
-        return out
+        return self._modes.solve(self._ops[j] if ops is None else ops, rhs)
 
     # ------------------------------------------------------------------ public API
     def step(self, omega: float, alpha: float = 0.0, force: Optional[np.ndarray] = None) -> None:
@@ -658,14 +612,14 @@ class TubeFlow:
         return self._last_wall
 
     def _step_operators(self) -> None:
-        """What depends on the step Δt: the stored per-mode inverses of the three substeps and the
+        """What depends on the step Δt: the mode solve's operators of the three substeps and the
         advective bound's wavenumbers (:func:`advective_wavenumbers`)."""
         self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._wavenumbers = advective_wavenumbers(self.r, self.M, self.K, self.length, self.nu, self.dt,
                                                   self._m_keep)
 
     def change_dt(self, dt: float) -> None:
-        """A new time step [s]: the stored per-mode operators are rebuilt (a set-up's cost)."""
+        """A new time step [s]: the mode solve's operators are rebuilt (0.1–0.3 s on the ring runs' grids)."""
         dt = float(dt)
         if not (math.isfinite(dt) and dt > 0):
             raise InputError(f"fluid: dt must be a positive finite number, got {dt!r}")
