@@ -28,6 +28,9 @@ and the uncertainty from the fit's covariance, δf_c² = J C Jᵀ, J = −(f_c^k
 No crossing is reported (null, with the reason) when σ does not change sign in the range; a
 crossing through rates that ``fit_growth_rate`` marks not significant carries a ``note``
 saying so (a layer that merely freezes onto the wall has σ ≈ 0 without any threshold).
+The seed itself measured no decay: its f_c is a parabola through the growth rates, extrapolated
+to σ = 0.  That estimate is reported beside the crossing (:func:`extrapolated_threshold`: the
+runs up to the highest frequency at which modes grew).
 
 Outputs in ``outdir``: ``<run>.h5`` (the DEM output), ``<run>.yaml`` (its resolved config, from
 the runner: any run can be repeated with ``dem-drum run <run>.yaml``), ``<run>.json`` (A(t) and
@@ -54,7 +57,7 @@ from .errors import DemDrumError, InputError
 log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
-           "water_axial_spectrum", "zero_crossing", "growth_bracket", "spectrum_verdict",
+           "water_axial_spectrum", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
@@ -483,6 +486,54 @@ def zero_crossing(f: Sequence[float], sigma: Sequence[float], sigma_err: Sequenc
     return out
 
 
+def extrapolated_threshold(f: Sequence[float], sigma: Sequence[float], sigma_err: Sequence[float],
+                           f_grew_max: Optional[float]) -> dict:
+    """The seed's own estimate of f_c (Breu, Kruelle & Rehberg 2003, Fig. 5 and text): the growth
+    rates σ(q_low, f) measured where the pattern grows, fitted by a parabola and extrapolated to
+    σ = 0 — the seed saw no growth above 3.65 Hz and no decay rates, so its f_c is an
+    extrapolation, not a sign change.  Here: the runs at frequencies up to ``f_grew_max`` (the
+    highest frequency at which modes grew, the lower end of :func:`growth_bracket`), a weighted
+    parabola (4 or more distinct frequencies, else a line) through
+    :func:`dem_drum.analysis.critical_frequency_from_growth`, its falling root.  Several
+    realisations per frequency are fitted together; when they scatter beyond their own error
+    bars (χ²_red > 1) the covariance is scaled by χ²_red.
+
+    Returns ``f_c_extrapolated_hz``, ``f_c_extrapolated_err_hz`` (None without a root) and
+    ``extrapolation``: degree, the frequencies and number of runs fitted, χ²_red, and
+    ``reason`` when there is no estimate."""
+    out = {"f_c_extrapolated_hz": None, "f_c_extrapolated_err_hz": None,
+           "extrapolation": {"degree": None, "frequencies_hz": [], "n_runs": 0, "chi2_red": None, "reason": None}}
+    ex = out["extrapolation"]
+    if f_grew_max is None:
+        ex["reason"] = "no frequency at which modes grew"
+        return out
+    f = np.asarray(f, dtype=np.float64)
+    s = np.asarray(sigma, dtype=np.float64)
+    e = np.asarray(sigma_err, dtype=np.float64)
+    ok = np.isfinite(f) & np.isfinite(s) & np.isfinite(e) & (e > 0) & (f <= f_grew_max * (1 + 1e-12))
+    f, s, e = f[ok], s[ok], e[ok]
+    nf = np.unique(f).size
+    ex.update(frequencies_hz=[float(x) for x in np.unique(f)], n_runs=int(f.size))
+    if nf < 2:
+        ex["reason"] = f"{nf} frequency with growth and a finite sigma: the extrapolation needs at least 2"
+        return out
+    degree = 2 if nf >= 4 else 1
+    ex["degree"] = degree
+    if f.size < degree + 2:
+        ex["reason"] = f"{f.size} runs for a degree-{degree} fit: need at least {degree + 2}"
+        return out
+    fit = an.critical_frequency_from_growth(f, s, e, degree=degree)
+    if fit.chi2_red > 1.0:
+        fit = an.critical_frequency_from_growth(f, s, e, degree=degree, absolute_sigma=False)
+    ex["chi2_red"] = float(fit.chi2_red)
+    if not math.isfinite(fit.f_c):
+        ex["reason"] = f"the weighted {'parabola' if degree == 2 else 'line'} has no falling root"
+        return out
+    out["f_c_extrapolated_hz"] = float(fit.f_c)
+    out["f_c_extrapolated_err_hz"] = float(fit.f_c_err)
+    return out
+
+
 def dispersion_summary(runs: Sequence[dict]) -> dict:
     """``runs`` (one dict per finished run, with f_hz, q_per_m, fluid, sigma_per_s,
     sigma_err_per_s) → per fluid model the zero crossing of σ(q_low, f), q_low the smallest q
@@ -504,7 +555,11 @@ def dispersion_summary(runs: Sequence[dict]) -> dict:
             # a crossing through rates that show less than one e-fold is no evidence of a threshold
             zc["note"] = ("rests on growth rates marked not significant (less than one e-fold in the fit window) at "
                           + ", ".join(f"{f:g}" for f in weak) + " Hz: not evidence of an instability threshold")
-        fluids[fl] = {"q_low_per_m": qlow, **zc, **growth_bracket([r for r in runs if r["fluid"] == fl])}
+        gb = growth_bracket([r for r in runs if r["fluid"] == fl])
+        ext = extrapolated_threshold([r["f_hz"] for r in sel], [r["sigma_per_s"] for r in sel],
+                                     [r["sigma_err_per_s"] for r in sel],
+                                     gb["growth_bracket_hz"][0] if gb["growth_bracket_hz"] else None)
+        fluids[fl] = {"q_low_per_m": qlow, **zc, **gb, **ext}
     return fluids
 
 
@@ -575,6 +630,10 @@ def plot_dispersion(runs: Sequence[dict], fluids: dict, path) -> str:
             ax.axvspan(fc["f_c_hz"] - fc["f_c_err_hz"], fc["f_c_hz"] + fc["f_c_err_hz"], alpha=0.15, color="r")
             ax.axvline(fc["f_c_hz"], color="r", ls=ls, lw=0.8,
                        label=f"{fl}: f_c = {fc['f_c_hz']:.4g} ± {fc['f_c_err_hz']:.2g} Hz")
+        if fc.get("f_c_extrapolated_hz") is not None:
+            fe, ee = fc["f_c_extrapolated_hz"], fc["f_c_extrapolated_err_hz"]
+            ax.axvspan(fe - ee, fe + ee, alpha=0.12, color="b")
+            ax.axvline(fe, color="b", ls=ls, lw=0.8, label=f"{fl}: f_c = {fe:.4g} ± {ee:.2g} Hz (extrapolated)")
     ax.axvline(3.641, color="k", ls=":", lw=0.8, label="seed f_c = 3.641 Hz")
     bx.axvline(an.SEED_Q_LOW / 100, color="k", ls=":", lw=0.8, label="seed q_low")
     for a in (ax, bx):
@@ -616,6 +675,11 @@ def format_table(summary: dict) -> str:
                          + (f"; {fc['note']}" if fc.get("note") else ""))
         else:
             lines.append(f"{fl}: f_c = null ({fc.get('reason')})")
+        if fc.get("f_c_extrapolated_hz") is not None:
+            ex = fc["extrapolation"]
+            lines.append(f"{fl}: f_c = {fc['f_c_extrapolated_hz']:.4g} +- {fc['f_c_extrapolated_err_hz']:.2g} Hz "
+                         f"extrapolated as the seed does (degree {ex['degree']} through {ex['n_runs']} runs at "
+                         + ", ".join(f"{x:g}" for x in ex["frequencies_hz"]) + " Hz, where modes grew)")
         if fc.get("growth_bracket_hz"):
             lo, hi = fc["growth_bracket_hz"]
             within = fc.get("no_growth_within_s")

@@ -13,7 +13,10 @@ with the seed's f_c = 3.641 ± 0.035 Hz shaded; and, for the coupled runs, the d
 from the noise: every unseeded mode's late rate σ_late against its wavenumber q (filled: the
 modes that grew), with the seed's q_low and q_high and the wavenumbers of the inertial modes
 resonant with gravity's m = 1 forcing (:func:`dem_drum.fluid.theory.resonant_wavelengths`, the
-tube radius from the run's config beside its JSON).
+tube radius from the run's config beside its JSON); and the seeded mode's rate σ against f with
+the seed's own estimate of f_c, the parabola through the rates where modes grew extrapolated to
+σ = 0 (:func:`dem_drum.dispersion.extrapolated_threshold`, per fluid and section, in the JSON's
+``thresholds``).  Several realisations at one frequency are fitted together.
 """
 
 import argparse
@@ -32,7 +35,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from dem_drum.analysis import SEED_Q_HIGH, SEED_Q_LOW
     from dem_drum.config import ConfigError, load_config
-    from dem_drum.dispersion import fastest_mode, growth_bracket, spectrum_verdict
+    from dem_drum.dispersion import extrapolated_threshold, fastest_mode, growth_bracket, spectrum_verdict
     from dem_drum.fluid.theory import resonant_wavelengths
 
     rows = []
@@ -61,6 +64,7 @@ def main(argv=None) -> int:
         rows.append({"file": os.path.relpath(path), "fluid": d["fluid"], "f_hz": d["f_hz"], "length_m": L,
                      "tube_radius_m": radius,
                      "seeded_mode": seeded, "t_end_s": verdict.get("t_end_s"),
+                     "seeded_sigma_per_s": d.get("sigma_per_s"), "seeded_sigma_err_per_s": d.get("sigma_err_per_s"),
                      "max_unseeded_gain": max((m["gain"] for m in unseeded), default=None),
                      # the largest unseeded mode at the end over the modes' noise level at the start
                      "max_unseeded_over_noise": max((m["A_end"] / m["noise_level"] for m in unseeded), default=None),
@@ -73,21 +77,31 @@ def main(argv=None) -> int:
     groups = sorted({(r["fluid"], round(r["length_m"], 6)) for r in rows})
     brackets = {f"{fl} {1e3 * L:.1f} mm": growth_bracket([r for r in rows if (r["fluid"], round(r["length_m"], 6))
                                                           == (fl, L)]) for fl, L in groups}
+    thresholds = {}
+    for fl, L in groups:
+        key = f"{fl} {1e3 * L:.1f} mm"
+        sel = [r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)
+               and r["seeded_sigma_per_s"] is not None and r["seeded_sigma_err_per_s"] is not None]
+        gb = brackets[key]["growth_bracket_hz"]
+        thresholds[key] = extrapolated_threshold([r["f_hz"] for r in sel], [r["seeded_sigma_per_s"] for r in sel],
+                                                 [r["seeded_sigma_err_per_s"] for r in sel], gb[0] if gb else None)
     os.makedirs(a.output, exist_ok=True)
     radii = sorted({r["tube_radius_m"] for r in rows if r["tube_radius_m"]})
     q_inertial = [2 * math.pi / (lam * radii[0]) for lam in resonant_wavelengths(2)] if len(radii) == 1 else []
     out = {"seed_f_c_hz": SEED_FC_HZ, "seed_f_c_err_hz": SEED_FC_ERR_HZ, "seed_q_low_per_m": SEED_Q_LOW,
-           "seed_q_high_per_m": SEED_Q_HIGH, "inertial_mode_q_per_m": q_inertial, "runs": rows, "brackets": brackets}
+           "seed_q_high_per_m": SEED_Q_HIGH, "inertial_mode_q_per_m": q_inertial, "runs": rows, "brackets": brackets,
+           "thresholds": thresholds}
     jpath = os.path.join(a.output, "growth_summary.json")
     with open(jpath, "w") as fh:
         json.dump(out, fh, indent=1)
 
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(1, 3, figsize=(15, 3.8))
+    fig, axs = plt.subplots(1, 4, figsize=(20, 3.8))
     for fl, L in groups:
         sel = sorted((r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)), key=lambda r: r["f_hz"])
         ends = sorted({round(r["t_end_s"], 1) for r in sel if r["t_end_s"] is not None})
@@ -116,7 +130,31 @@ def main(argv=None) -> int:
     ax.set_ylabel("σ_late of each unseeded mode [1/s]")
     ax.set_title("coupled water: every mode's late rate (filled: grew)", fontsize=8)
     ax.legend(fontsize=6)
-    for ax in axs[:2]:
+    ax = axs[3]
+    for i, (fl, L) in enumerate(groups):
+        key = f"{fl} {1e3 * L:.1f} mm"
+        sel = [r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L) and r["seeded_sigma_per_s"] is not None]
+        if not sel:
+            continue
+        col = f"C{i % 10}"
+        ax.errorbar([r["f_hz"] for r in sel], [r["seeded_sigma_per_s"] for r in sel],
+                    [r["seeded_sigma_err_per_s"] or 0.0 for r in sel], fmt="o" if fl == "navier_stokes" else "s",
+                    ms=4, capsize=2, color=col, mfc=col, label=f"{'coupled' if fl == 'navier_stokes' else fl}, {1e3 * L:.1f} mm")
+        th = thresholds[key]
+        if th["f_c_extrapolated_hz"] is not None:
+            fe, ee, ex = th["f_c_extrapolated_hz"], th["f_c_extrapolated_err_hz"], th["extrapolation"]
+            fit = [r for r in sel if r["f_hz"] <= max(ex["frequencies_hz"]) * (1 + 1e-12)]
+            c = np.polyfit([r["f_hz"] for r in fit], [r["seeded_sigma_per_s"] for r in fit], ex["degree"],
+                           w=[1.0 / r["seeded_sigma_err_per_s"] for r in fit])
+            ff = np.linspace(min(ex["frequencies_hz"]), fe, 50)
+            ax.plot(ff, np.polyval(c, ff), "-", color=col, lw=0.8)
+            ax.axvspan(fe - ee, fe + ee, color=col, alpha=0.2)
+            ax.axvline(fe, color=col, lw=0.8, label=f"f_c = {fe:.3f} ± {ee:.3f} Hz (extrapolated as the seed does)")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_ylabel("σ of the seeded mode [1/s]")
+    ax.set_title("the seeded mode's rate; the fit through the rates where modes grew", fontsize=8)
+    ax.legend(fontsize=6)
+    for ax in (axs[0], axs[1], axs[3]):
         ax.axvspan(SEED_FC_HZ - SEED_FC_ERR_HZ, SEED_FC_HZ + SEED_FC_ERR_HZ, color="0.85", label="seed's f_c")
         ax.set_xlabel("rotation frequency [Hz]")
     axs[0].axhline(3.0, color="0.5", lw=0.8, ls=":")

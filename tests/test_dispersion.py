@@ -77,6 +77,58 @@ def test_summary_notes_a_crossing_through_insignificant_rates():
     assert dp.dispersion_summary(runs)["rigid"]["note"] is None
 
 
+@pytest.mark.parametrize("fc,slope,curv", [(3.64, -0.2, 0.0), (3.69, -0.15, -0.6), (3.55, -0.3, 0.4)])
+def test_extrapolated_threshold_recovers_the_root_from_growth_rates_only(fc, slope, curv):
+    """The seed's procedure: growth rates only where the pattern grows (three realisations at
+    each of 4-5 frequencies below f_c, scattered beyond their own error bars), a tail of small
+    positive rates above that is left out (f > f_grew_max), the parabola's root extrapolated:
+    within 4 of its error bar in each of 20 draws (the χ²-scaled bar has Student's tails: 9-12
+    degrees of freedom), and that bar calibrated (within one bar in 68 +- 20 % of 200 draws)."""
+    fs = np.repeat(np.linspace(fc - 0.35, fc - 0.05, 4 if curv == 0.0 else 5), 3)
+    tail_f = np.array([fc + 0.03, fc + 0.1, fc + 0.25])
+    e = np.full(fs.size, 0.0005)                         # the fits' own error bars
+    scatter = 0.002                                      # the realisations' scatter, 4x larger
+    truth = slope * (fs - fc) + curv * (fs - fc) ** 2
+    rng = np.random.default_rng(11)
+    inside = 0
+    for k in range(200):
+        s = truth + rng.normal(0, scatter, fs.size)
+        f_all = np.concatenate([fs, tail_f])
+        s_all = np.concatenate([s, [0.008, 0.004, 0.0015]])
+        e_all = np.concatenate([e, [1e-4, 3e-5, 1e-5]])
+        z = dp.extrapolated_threshold(f_all, s_all, e_all, f_grew_max=fs.max())
+        assert z["extrapolation"]["n_runs"] == fs.size and z["extrapolation"]["chi2_red"] > 1
+        dev = abs(z["f_c_extrapolated_hz"] - fc) / z["f_c_extrapolated_err_hz"]
+        if k < 20:
+            assert dev < 4, (k, z)
+        inside += dev < 1
+    assert 0.48 * 200 < inside < 0.88 * 200
+    assert z["extrapolation"]["degree"] == (2 if np.unique(fs).size >= 4 else 1)
+
+
+def test_extrapolated_threshold_reasons_and_summary():
+    none = dp.extrapolated_threshold([3.3, 3.5], [0.05, 0.04], [0.001, 0.001], f_grew_max=None)
+    assert none["f_c_extrapolated_hz"] is None and "no frequency" in none["extrapolation"]["reason"]
+    one = dp.extrapolated_threshold([3.3, 3.5, 3.9], [0.05, 0.04, 0.001], [0.001] * 3, f_grew_max=3.3)
+    assert one["f_c_extrapolated_hz"] is None and "at least 2" in one["extrapolation"]["reason"]
+    rising = dp.extrapolated_threshold([3.3, 3.4, 3.5], [0.01, 0.02, 0.03], [0.001] * 3, f_grew_max=3.5)
+    assert rising["f_c_extrapolated_hz"] is None and "no falling root" in rising["extrapolation"]["reason"]
+    # an exact line through three frequencies: the root, and the line's own error propagation
+    line = dp.extrapolated_threshold([3.4, 3.5, 3.6], [0.06, 0.04, 0.02], [0.001] * 3, f_grew_max=3.6)
+    assert line["f_c_extrapolated_hz"] == pytest.approx(3.7, abs=1e-12)
+    assert line["extrapolation"]["degree"] == 1 and line["f_c_extrapolated_err_hz"] > 0
+    # in the summary: σ positive everywhere (no crossing), modes grew up to 3.6 Hz and not at 3.9
+    runs = [{"fluid": "navier_stokes", "f_hz": f, "q_per_m": 148.9, "sigma_per_s": s, "sigma_err_per_s": 0.001,
+             "significant": False, "modes_grew": f <= 3.6, "t_end_s": 6.0}
+            for f, s in ((3.4, 0.06), (3.5, 0.04), (3.6, 0.02), (3.9, 0.002))]
+    fl = dp.dispersion_summary(runs)["navier_stokes"]
+    assert fl["f_c_hz"] is None and fl["growth_bracket_hz"] == [3.6, 3.9]
+    assert fl["f_c_extrapolated_hz"] == pytest.approx(3.7, abs=1e-12)
+    assert fl["extrapolation"]["frequencies_hz"] == [3.4, 3.5, 3.6]
+    table = dp.format_table({"runs": [], "fluids": {"navier_stokes": fl}})
+    assert "extrapolated as the seed does" in table and "3.7 +-" in table
+
+
 # ---------------------------------------------------------------------------- jobs
 
 def _profiles(t, L, nb, n_beads, modes, rng):
@@ -215,19 +267,21 @@ def test_growth_bracket_from_the_mode_spectra():
 
 
 def test_growth_summary_script(tmp_path):
-    """scripts/growth_summary.py on two synthetic run files (a mode grew at 3.3 Hz, none at
-    3.9 Hz): the bracket [3.3, 3.9], the largest unseeded mode over the noise level, the figure;
-    a file that is not a run's JSON exits 2 with one line."""
+    """scripts/growth_summary.py on four synthetic run files (modes grew at 3.1-3.3 Hz, none at
+    3.9 Hz): the bracket [3.3, 3.9], the largest unseeded mode over the noise level, the seed's
+    extrapolated f_c from the seeded rates, the figure; a file that is not a run's JSON exits 2
+    with one line."""
     def mode(n, a0, a1, grew):
         return {"n": n, "q_per_m": 2 * np.pi * n / 0.0422, "wavelength_m": 0.0422 / n, "A_transient": a0,
                 "A_end": a1, "gain": a1 / a0, "sigma_late_per_s": 0.5 if grew else 0.0,
                 "sigma_late_err_per_s": 0.01, "late_window_s": [3.0, 6.0], "grew": grew, "noise_level": 0.003}
 
     files = []
-    for f, grew in ((3.3, True), (3.9, False)):
+    for f, grew, sig in ((3.1, True, 0.06), (3.2, True, 0.04), (3.3, True, 0.02), (3.9, False, 0.002)):
         spec = [mode(1, 0.1, 0.1, False), mode(2, 0.003, 0.03 if grew else 0.003, grew), mode(3, 0.003, 0.004, False)]
         p = tmp_path / f"run_{f}.json"
-        p.write_text(json.dumps({"fluid": "navier_stokes", "f_hz": f, "mode": 1, "analysis": {"spectrum": spec}}))
+        p.write_text(json.dumps({"fluid": "navier_stokes", "f_hz": f, "mode": 1, "sigma_per_s": sig,
+                                 "sigma_err_per_s": 0.001, "analysis": {"spectrum": spec}}))
         files.append(str(p))
         # the run's config beside its JSON gives the tube radius (the seed's, 11.865 mm)
         (tmp_path / f"run_{f}.yaml").write_text((ROOT / "configs" / "dispersion_section.yaml").read_text())
@@ -237,10 +291,14 @@ def test_growth_summary_script(tmp_path):
     assert r.returncode == 0, r.stderr
     d = json.loads((out / "growth_summary.json").read_text())
     assert d["brackets"]["navier_stokes 42.2 mm"]["growth_bracket_hz"] == [3.3, 3.9]
-    assert [round(x["max_unseeded_over_noise"], 6) for x in d["runs"]] == [10.0, pytest.approx(4 / 3)]
+    assert [round(x["max_unseeded_over_noise"], 6) for x in d["runs"]] == [10.0] * 3 + [pytest.approx(4 / 3)]
+    # the seed's f_c: the seeded mode's rates where modes grew (3.1-3.3 Hz; not 3.9), a line to σ = 0
+    th = d["thresholds"]["navier_stokes 42.2 mm"]
+    assert th["f_c_extrapolated_hz"] == pytest.approx(3.4, abs=1e-9)
+    assert th["extrapolation"]["frequencies_hz"] == [3.1, 3.2, 3.3] and th["extrapolation"]["degree"] == 1
     assert (out / "growth_summary.png").stat().st_size > 0
     # the inertial modes resonant with the m = 1 forcing: λ = 3.98 R and 1.91 R (47.2 and 22.7 mm)
-    assert [x["tube_radius_m"] for x in d["runs"]] == [0.011865, 0.011865]
+    assert [x["tube_radius_m"] for x in d["runs"]] == [0.011865] * 4
     assert d["inertial_mode_q_per_m"] == pytest.approx([2 * np.pi / 0.0472, 2 * np.pi / 0.0227], rel=3e-3)
     bad = subprocess.run([sys.executable, str(script), str(script), "-o", str(out)], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
