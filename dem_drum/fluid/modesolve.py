@@ -220,7 +220,3 @@ class ModeSolver:
         out = np.empty((3, n, M + 1, 2 * K + 1), dtype=complex)
         _columns(out, U, MODE_FACTORS, False)
         return out
-
-    @property
-    def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.mu, self.V, self.Vinv, self.P, self.Q))
