@@ -492,7 +492,8 @@ def extrapolated_threshold(f: Sequence[float], sigma: Sequence[float], sigma_err
     rates σ(q_low, f) measured where the pattern grows, fitted by a parabola and extrapolated to
     σ = 0 — the seed saw no growth above 3.65 Hz and no decay rates, so its f_c is an
     extrapolation, not a sign change.  Here: the runs at frequencies up to ``f_grew_max`` (the
-    highest frequency at which modes grew, the lower end of :func:`growth_bracket`), a weighted
+    highest frequency at which modes grew, :func:`growth_bracket`'s ``highest_growth_hz``, the
+    lower end of its bracket when there is one), a weighted
     parabola (4 or more distinct frequencies, else a line) through
     :func:`dem_drum.analysis.critical_frequency_from_growth`, its falling root.  Several
     realisations per frequency are fitted together; when they scatter beyond their own error
@@ -557,8 +558,7 @@ def dispersion_summary(runs: Sequence[dict]) -> dict:
                           + ", ".join(f"{f:g}" for f in weak) + " Hz: not evidence of an instability threshold")
         gb = growth_bracket([r for r in runs if r["fluid"] == fl])
         ext = extrapolated_threshold([r["f_hz"] for r in sel], [r["sigma_per_s"] for r in sel],
-                                     [r["sigma_err_per_s"] for r in sel],
-                                     gb["growth_bracket_hz"][0] if gb["growth_bracket_hz"] else None)
+                                     [r["sigma_err_per_s"] for r in sel], gb["highest_growth_hz"])
         fluids[fl] = {"q_low_per_m": qlow, **zc, **gb, **ext}
     return fluids
 
@@ -571,7 +571,9 @@ def growth_bracket(runs: Sequence[dict]) -> dict:
     growth lies below every frequency without (the seed's sense: rings below f_c), else None with
     ``growth_bracket_note`` saying why.  A frequency counts as growing when any of its runs had a
     mode that grew.  A run without growth is evidence only over its own length:
-    ``no_growth_within_s`` is the shortest of those runs at or above the bracket's upper end."""
+    ``no_growth_within_s`` is the shortest of those runs at or above the bracket's upper end.
+    ``highest_growth_hz``: the highest frequency at which some mode grew (None if none did),
+    with or without a bracket."""
     by_f = {}
     for r in runs:
         if r.get("modes_grew") is None:
@@ -579,12 +581,14 @@ def growth_bracket(runs: Sequence[dict]) -> dict:
         f = float(r["f_hz"])
         g, e = by_f.get(f, (False, []))
         by_f[f] = (g or bool(r["modes_grew"]), e + ([float(r["t_end_s"])] if r.get("t_end_s") is not None else []))
-    out = {"growth_bracket_hz": None, "no_growth_within_s": None, "growth_bracket_note": None}
+    out = {"growth_bracket_hz": None, "no_growth_within_s": None, "growth_bracket_note": None,
+           "highest_growth_hz": None}
     if not by_f:
         out["growth_bracket_note"] = "no run with a mode spectrum"
         return out
     up = sorted(f for f, (g, _) in by_f.items() if g)
     none = sorted(f for f, (g, _) in by_f.items() if not g)
+    out["highest_growth_hz"] = up[-1] if up else None
     if not up or not none:
         out["growth_bracket_note"] = ("a mode grew at every frequency run" if up else "no mode grew at any frequency run")
         return out

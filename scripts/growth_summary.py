@@ -82,9 +82,9 @@ def main(argv=None) -> int:
         key = f"{fl} {1e3 * L:.1f} mm"
         sel = [r for r in rows if (r["fluid"], round(r["length_m"], 6)) == (fl, L)
                and r["seeded_sigma_per_s"] is not None and r["seeded_sigma_err_per_s"] is not None]
-        gb = brackets[key]["growth_bracket_hz"]
         thresholds[key] = extrapolated_threshold([r["f_hz"] for r in sel], [r["seeded_sigma_per_s"] for r in sel],
-                                                 [r["seeded_sigma_err_per_s"] for r in sel], gb[0] if gb else None)
+                                                 [r["seeded_sigma_err_per_s"] for r in sel],
+                                                 brackets[key]["highest_growth_hz"])
     os.makedirs(a.output, exist_ok=True)
     radii = sorted({r["tube_radius_m"] for r in rows if r["tube_radius_m"]})
     q_inertial = [2 * math.pi / (lam * radii[0]) for lam in resonant_wavelengths(2)] if len(radii) == 1 else []

@@ -254,6 +254,8 @@ def test_growth_bracket_from_the_mode_spectra():
     assert b["growth_bracket_hz"] == [3.3, 3.6] and b["no_growth_within_s"] == 5.0 and b["growth_bracket_note"] is None
     assert "interleave" in dp.growth_bracket([run(3.3, False), run(3.6, True)])["growth_bracket_note"]
     assert dp.growth_bracket([run(3.3, True)])["growth_bracket_hz"] is None
+    assert dp.growth_bracket([run(3.3, True), run(3.5, True)])["highest_growth_hz"] == 3.5
+    assert b["highest_growth_hz"] == 3.3
     assert dp.growth_bracket([{"f_hz": 3.3, "fluid": "rigid"}])["growth_bracket_note"] == "no run with a mode spectrum"
     summ = dp.dispersion_summary(rr + [run(3.3, False, fluid="rigid")])
     assert summ["navier_stokes"]["growth_bracket_hz"] == [3.3, 3.6]
