@@ -524,14 +524,13 @@ def extrapolated_threshold(f: Sequence[float], sigma: Sequence[float], sigma_err
         ex["reason"] = f"{f.size} runs for a degree-{degree} fit: need at least {degree + 2}"
         return out
     fit = an.critical_frequency_from_growth(f, s, e, degree=degree)
-    if fit.chi2_red > 1.0:
-        fit = an.critical_frequency_from_growth(f, s, e, degree=degree, absolute_sigma=False)
     ex["chi2_red"] = float(fit.chi2_red)
     if not math.isfinite(fit.f_c):
         ex["reason"] = f"the weighted {'parabola' if degree == 2 else 'line'} has no falling root"
         return out
     out["f_c_extrapolated_hz"] = float(fit.f_c)
-    out["f_c_extrapolated_err_hz"] = float(fit.f_c_err)
+    # the covariance scaled by χ²_red > 1 scales the propagated error by its square root
+    out["f_c_extrapolated_err_hz"] = float(fit.f_c_err) * math.sqrt(max(1.0, float(fit.chi2_red)))
     return out
 
 

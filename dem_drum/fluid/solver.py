@@ -366,10 +366,6 @@ class TubeFlow:
             A[:, row, row] = 1.0
         return A
 
-    def _build_ops(self, c: float) -> ModeOperators:
-        """What the mode solve needs for the implicit coefficient c (:class:`.modesolve.ModeSolver`)."""
-        return self._modes.operators(c)
-
     # ------------------------------------------------------------------ transforms
     def _to_spec(self, f: np.ndarray) -> np.ndarray:
         """Physical (…, ntheta, nz) → compact spectral (…, M+1, 2K+1), u = Σ û e^{i(mθ+kz)}: the
@@ -576,7 +572,7 @@ class TubeFlow:
         uh[:, -1] = 0.0
         if project:
             if self._proj_ops is None:           # built on first use and kept (the closed tube projects every step)
-                self._proj_ops = self._build_ops(0.0)
+                self._proj_ops = self._modes.operators(0.0)
             uh = self._solve(0, uh, ops=self._proj_ops)
         self.uh = uh
 
@@ -614,7 +610,7 @@ class TubeFlow:
     def _step_operators(self) -> None:
         """What depends on the step Δt: the mode solve's operators of the three substeps and the
         advective bound's wavenumbers (:func:`advective_wavenumbers`)."""
-        self._ops = [self._build_ops(_BETA[j] * self.dt * self.nu) for j in range(3)]
+        self._ops = [self._modes.operators(_BETA[j] * self.dt * self.nu) for j in range(3)]
         self._wavenumbers = advective_wavenumbers(self.r, self.M, self.K, self.length, self.nu, self.dt,
                                                   self._m_keep)
 
