@@ -163,12 +163,15 @@ class FluidGrid:
     ω⁴Δt³/24, below 2 % of its viscous decay at the seed's parameters.  In the closed tube
     (``tube.periodic: false``; dem_drum.fluid.plugs) ``nz`` is the number of axial spacings over
     the water between the end plugs and ``plug_cells`` the spacings of the solid slab that closes
-    the solver's periodic domain (the two end walls are its faces)."""
+    the solver's periodic domain (the two end walls are its faces); ``plug_forcing`` how the faces
+    are held at rest: ``implicit`` (exactly, inside every substep) or ``direct`` (masked after each
+    step, a first-order splitting)."""
 
     nr: int = 40
     ntheta: int = 96
     nz: int = 64
     plug_cells: int = 8
+    plug_forcing: str = "implicit"
     dt: Union[float, str] = "auto"
     cfl: float = 0.2
     velocity_scale: float = 0.0
@@ -179,6 +182,10 @@ class FluidGrid:
         _require(self.ntheta >= 4, f"{p}.ntheta", f"must be at least 4, got {self.ntheta!r}")
         _require(self.nz >= 1, f"{p}.nz", f"must be at least 1, got {self.nz!r}")
         _require(self.plug_cells >= 2, f"{p}.plug_cells", f"must be at least 2, got {self.plug_cells!r}")
+        _require(self.plug_forcing in ("implicit", "direct"), f"{p}.plug_forcing",
+                 f"must be 'implicit' or 'direct', got {self.plug_forcing!r}")
+        _require(self.plug_forcing != "implicit" or self.plug_cells >= 4, f"{p}.plug_cells",
+                 f"must be at least 4 with plug_forcing: implicit, got {self.plug_cells!r}")
         if isinstance(self.dt, str):
             _require(self.dt == "auto", f"{p}.dt", f"must be a positive number or 'auto', got {self.dt!r}")
         else:

@@ -87,7 +87,11 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.grid.nz": ("", "Fourier points along the periodic axis (2/3 of the modes kept); in the closed tube the "
                           "axial spacings over the water between the end plugs."),
     "fluid.grid.plug_cells": ("", "Closed tube only: axial spacings of the solid slab that closes the solver's "
-                                  "periodic domain; its faces are the two no-slip end walls (direct forcing)."),
+                                  "periodic domain; its faces are the two no-slip end walls."),
+    "fluid.grid.plug_forcing": ("", "Closed tube only: `implicit` holds the end walls at rest exactly inside every "
+                                    "substep (a face force from the solve's face-to-face response); `direct` masks "
+                                    "the faces and the slab after each step (first-order splitting, Ekman layers "
+                                    "too strong)."),
     "fluid.grid.dt": ("s", "The fluid's time step, or `auto`: cfl × the stable limit of the explicit Coriolis + "
                            "advection terms."),
     "fluid.grid.cfl": ("", "Fraction of the stable step that `dt: auto` takes (0, 1]."),

@@ -15,8 +15,9 @@ from dem_drum.errors import InputError
 from dem_drum.fluid.plugs import PluggedTubeFlow
 
 
-def test_water_at_rest_between_the_plugs_stays_at_rest():
-    fl = PluggedTubeFlow(0.01, 0.02, 1e-6, 998.2, 12, 8, 16, 0.01, omega_max=25.0)
+@pytest.mark.parametrize("forcing", ["implicit", "direct"])
+def test_water_at_rest_between_the_plugs_stays_at_rest(forcing):
+    fl = PluggedTubeFlow(0.01, 0.02, 1e-6, 998.2, 12, 8, 16, 0.01, omega_max=25.0, forcing=forcing)
     for _ in range(300):
         fl.step(25.0)
     assert np.all(fl.velocity() == 0.0) and fl.plug_impulse == 0.0 and fl.plug_torque_impulse == 0.0
@@ -27,9 +28,9 @@ def test_water_at_rest_between_the_plugs_stays_at_rest():
                                           (0.01, 0.01, 1e-6, 48, 0.005)])
 def test_stokes_decay_mode_between_no_slip_plugs(R, H, nu, nz, dt):
     """u_θ = J₁(j₁r/R) sin(πz/H) vanishes on the side wall and on both end walls and decays in
-    Stokes flow (no rotation, small amplitude) as exp(−ν(j₁²/R² + π²/H²)t) exactly.  The plugs'
-    first-order splitting (a slip of ≈ 0.45√(νΔt), docs/fluid.md §11) and the grid: within 1 %
-    at Δz ≤ H/48 and √(νΔt) ≤ H/70 (+1.2 % at Δz = H/32)."""
+    Stokes flow (no rotation, small amplitude) as exp(−ν(j₁²/R² + π²/H²)t) exactly.  The implicit
+    end walls leave the grid's error only (+0.8, +0.4, +0.2 % at Δz = H/32, H/64, H/128,
+    docs/fluid.md §11): within 1 % at Δz ≤ H/32 for any step."""
     from dem_drum.fluid.validation import closed_stokes_mode
 
     a = closed_stokes_mode(PluggedTubeFlow(R, H, nu, 1000.0, 16, 4, nz, dt))
@@ -39,13 +40,49 @@ def test_stokes_decay_mode_between_no_slip_plugs(R, H, nu, nz, dt):
     assert a["max_divergence_1_s"] < 1e-9 * 1e-6 / (H / nz)
 
 
-def test_water_plus_side_wall_plus_plugs_balance_momentum_exactly():
+def test_implicit_end_walls_have_no_splitting_error():
+    """With the implicit end walls the Stokes mode's rate does not depend on the step (the RK3/CN
+    error of this slow mode is ~10⁻⁸): Δt and Δt/4 agree to 10⁻⁶, the direct forcing's splitting
+    moves it by more than 0.1 % (a slip of ≈ 0.45√(νΔt) into the slab)."""
+    from dem_drum.fluid.validation import closed_stokes_mode
+
+    rates = {}
+    for forcing in ("implicit", "direct"):
+        for dt in (0.004, 0.001):
+            a = closed_stokes_mode(PluggedTubeFlow(0.01, 0.005, 1e-6, 1000.0, 12, 4, 48, dt, forcing=forcing))
+            rates[forcing, dt] = a["rate_per_s"] / a["exact_per_s"]
+    assert rates["implicit", 0.004] == pytest.approx(rates["implicit", 0.001], rel=1e-6)
+    assert abs(rates["implicit", 0.001] - 1.0) < 0.01
+    assert abs(rates["direct", 0.004] / rates["direct", 0.001] - 1.0) > 1e-3
+
+
+def test_ekman_spinup_of_the_closed_cylinder_against_greenspan_and_howard():
+    """The linear spin-up of a closed cylinder (R = H = 10 mm, 4.0 → 4.04 Hz, E = 1.6·10⁻³): the
+    interior relaxes at Greenspan & Howard's 2√(νΩ)/H, itself exact to O(E^{1/2}) ≈ 4 %.  With the
+    implicit end walls, 64 spacings over H (Δz = 0.78 δ): within 4 % (measured −1.5 %), the
+    same with a slab of 4 or 8 cells to 0.5 %, and the same at half the step to 10⁻³ (the
+    grid converges to +5 % at Δz = δ/5, docs/fluid.md §11)."""
+    from dem_drum.fluid.validation import closed
+
+    over = {"fluid.grid.nz": 64, "fluid.grid.nr": 12}
+    cfg = load_config("configs/fluid_closed.yaml", over)
+    a = closed(cfg)
+    b = closed(cfg.replace(**{"fluid.grid.plug_cells": 4}))
+    assert a["plug_forcing"] == "implicit"
+    assert abs(a["spinup_ratio"] - 1.0) < 0.04
+    assert b["spinup_ratio"] == pytest.approx(a["spinup_ratio"], rel=5e-3)
+    with pytest.raises(InputError, match="fluid.grid.plug_cells"):
+        PluggedTubeFlow(0.01, 0.01, 1e-6, 1000.0, 8, 4, 16, 0.002, plug_cells=2)
+
+
+@pytest.mark.parametrize("forcing", ["implicit", "direct"])
+def test_water_plus_side_wall_plus_plugs_balance_momentum_exactly(forcing):
     """A body force in one part of the water of a rotating closed tube: in every step the water's
     axial momentum and angular momentum change by the force's impulse plus the side wall's plus
     the plugs' (small amplitude: advection, which the discrete sums do not conserve exactly, is
     negligible), to round-off."""
     R, L, rho = 0.01, 0.012, 998.2
-    fl = PluggedTubeFlow(R, L, 1e-6, rho, 14, 8, 24, 0.01, omega_max=20.0)
+    fl = PluggedTubeFlow(R, L, 1e-6, rho, 14, 8, 24, 0.01, omega_max=20.0, forcing=forcing)
     nr, nt, nz = fl.nr, fl.ntheta, fl.nz
     rr, zz = np.meshgrid(fl.r, fl.z, indexing="ij")
     blob = np.exp(-((rr - 0.5 * R) ** 2 + (zz - 0.3 * L) ** 2) / (2 * 0.002 ** 2))[:, None, :] * np.ones((1, nt, 1))
@@ -69,6 +106,9 @@ def test_water_plus_side_wall_plus_plugs_balance_momentum_exactly():
         assert dl == pytest.approx(fl.dt * (Tz + wt) + plt, rel=1e-9, abs=1e-9 * fl.dt * Tz)
         plugs_z += plz
         plugs_t += plt
+        if forcing == "implicit":                        # the faces at rest exactly, after every step
+            ub = fl.base.velocity()
+            assert np.abs(ub[..., [0, fl.nw]]).max() < 1e-12 * np.abs(ub).max()
     assert plugs_z < 0 and plugs_t < 0                   # the plugs hold the water back
     assert fl.max_divergence() < 1e-6
 
@@ -78,6 +118,11 @@ def test_the_closed_tube_configs():
     assert cfg.fluid.grid.plug_cells == 4
     with pytest.raises(Exception, match="fluid.grid.plug_cells"):
         load_config(None, {"fluid.grid.plug_cells": 1})
+    with pytest.raises(Exception, match="fluid.grid.plug_cells"):
+        load_config(None, {"fluid.grid.plug_cells": 3})
+    assert load_config(None, {"fluid.grid.plug_cells": 3, "fluid.grid.plug_forcing": "direct"}).fluid.grid.plug_cells == 3
+    with pytest.raises(Exception, match="fluid.grid.plug_forcing"):
+        load_config(None, {"fluid.grid.plug_forcing": "masked"})
     with pytest.raises(Exception, match="fluid.grid.nz"):
         load_config(None, {"tube.periodic": False, "fluid.model": "navier_stokes", "fluid.grid.nz": 2})
     fl = PluggedTubeFlow(0.01, 0.02, 1e-6, 998.2, 8, 8, 8, 0.01)

@@ -273,6 +273,10 @@ class TubeFlow:
         self._phys_cache = (None, None)      # (the spectral state, its physical velocity)
         #: λ_adv of the field at the start of the last step [1/s] (the advective part of the bound)
         self.last_lambda = 0.0
+        #: None, or a callable (j, u) → u applied to each substep's solution (the closed tube's
+        #: end walls, :class:`~dem_drum.fluid.plugs.PluggedTubeFlow`); it must keep u in the
+        #: solver's divergence-free, no-slip space (a combination of the substep's own solves)
+        self.substep_constraint = None
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -524,6 +528,8 @@ class TubeFlow:
             if n_prev is not None:
                 rhs += (_ZETA[j] * dt) * n_prev
             unew = self._solve(j, rhs)
+            if self.substep_constraint is not None:
+                unew = self.substep_constraint(j, unew)
             lap1 = self._laplacian(unew)
             # discrete wall impulse: viscous stress on the interior nodes minus the body force the
             # wall node would have felt (that node is held at rest by the wall)

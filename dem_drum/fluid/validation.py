@@ -157,7 +157,8 @@ def closed(cfg: Config, workers: Optional[int] = None) -> dict:
 
     def make():
         return PluggedTubeFlow(R, H, nu, cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, plug_cells=g.plug_cells,
-                               omega_max=abs(om), workers=workers, axis_filter=g.axis_filter)
+                               omega_max=abs(om), workers=workers, axis_filter=g.axis_filter,
+                               forcing=g.plug_forcing)
 
     t0 = time.perf_counter()
     a = closed_stokes_mode(make())           # (a)
@@ -185,7 +186,7 @@ def closed(cfg: Config, workers: Optional[int] = None) -> dict:
     wall_b = time.perf_counter() - t0
     return {
         "case": "closed", "radius_m": R, "length_m": H, "nu_m2_s": nu, "nr": g.nr, "ntheta": g.ntheta,
-        "nz": g.nz, "plug_cells": g.plug_cells, "dz_m": H / g.nz, "dt_s": dt,
+        "nz": g.nz, "plug_cells": g.plug_cells, "plug_forcing": g.plug_forcing, "dz_m": H / g.nz, "dt_s": dt,
         "stokes_mode_rate_per_s": rate, "stokes_mode_exact_per_s": exact, "stokes_mode_rel_error": rate / exact - 1.0,
         "f_initial_hz": f0, "f_final_hz": f1, "ekman_number": 4.0 * nu / (abs(om) * H * H),
         "ekman_layer_m": math.sqrt(nu / abs(om)), "sqrt_omega_dt": math.sqrt(abs(om) * dt),
