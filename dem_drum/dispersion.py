@@ -58,7 +58,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
-           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows"]
+           "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows",
+           "window_rates", "profile_series"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -212,6 +213,32 @@ def last_rows(t) -> np.ndarray:
     return np.concatenate([np.diff(t) > 0, [True]]) if t.size > 1 else np.ones(t.size, bool)
 
 
+def profile_series(spec: str):
+    """(L [m], t (n,) [s], axial profiles (n, bins)) of a run's HDF5 output, or of a chain
+    ``A.h5+B.h5[+C.h5 …]``: each part branched from (or continued) the one before at its first
+    time, and its rows replace the earlier parts' from there on (one series, as if one run).  Rows
+    a resume wrote twice are kept once (:func:`last_rows`).  A part of another scene (length or
+    bins), or one that does not start inside the part before, is a ValueError naming it."""
+    def one(path):
+        d = an.read_output(path, snapshots=False)
+        t = np.asarray(d["timeseries"]["t"], dtype=float)
+        p = np.asarray(d["timeseries"]["profile"], dtype=float)
+        keep = last_rows(t)
+        return an.output_length(d), t[keep], p[keep]
+
+    parts = [one(p) for p in str(spec).split("+")]
+    L, t, p = parts[0]
+    for k, (Lk, tk, pk) in enumerate(parts[1:], start=1):
+        if Lk != L or pk.shape[1] != p.shape[1]:
+            raise ValueError(f"{spec}: part {k + 1} is another scene (length or bins differ)")
+        if not (t[0] <= tk[0] <= t[-1] + 1e-9):
+            raise ValueError(f"{spec}: part {k + 1} starts at {tk[0]:.6g} s, not within the part before "
+                             f"({t[0]:.6g} … {t[-1]:.6g} s)")
+        sel = t < tk[0] - 1e-9
+        t, p = np.concatenate([t[sel], tk]), np.concatenate([p[sel], pk])
+    return L, t, p
+
+
 def _log_slope(t, A):
     """(slope, standard error) of the least-squares line through ln A(t) [1/s] (amplitudes
     floored at 1e-300)."""
@@ -220,6 +247,77 @@ def _log_slope(t, A):
     coef = np.linalg.lstsq(X, yl, rcond=None)[0]
     s2 = float(((yl - X @ coef) ** 2).sum()) / max(t.size - 2, 1)
     return float(coef[0]), math.sqrt(s2 / float(((t - t.mean()) ** 2).sum()))
+
+
+def _ar1_correlation_time(x: np.ndarray) -> float:
+    """τ = (1 + ρ)/(1 − ρ) [rows], the number of rows per independent one of a first-order
+    autoregressive series with lag-one correlation ρ (Bartlett, J. R. Stat. Soc. Suppl. 8, 27
+    (1946)), ρ estimated from x with Kendall's bias correction ρ̂ + (1 + 3ρ̂)/n (Biometrika 41,
+    403 (1954)), at most 0.99.  At least 1."""
+    x = np.asarray(x, dtype=np.float64) - float(np.mean(x))
+    n = x.size
+    v = float(x @ x)
+    if n < 3 or v <= 0.0:
+        return 1.0
+    rho = float(x[1:] @ x[:-1]) / v
+    rho = min(max(rho + (1.0 + 3.0 * rho) / n, 0.0), 0.99)
+    return (1.0 + rho) / (1.0 - rho)
+
+
+def window_rates(t, A, edges: Sequence[float]) -> dict:
+    """A mode's rate of change σ over successive windows [edges[i], edges[i+1]] of its relative
+    amplitude A(t): per window the least-squares slope of ln A [1/s] and its standard error,
+    inflated for the rows' correlation in time by √τ.  τ (``tau_rows``) is the correlation time,
+    in rows, of the noise of ln A over all the windows together (the residuals of a cubic through
+    ln A on [edges[0], edges[-1]], read as a first-order autoregressive series:
+    :func:`_ar1_correlation_time`): one window is too short to measure its own noise's
+    correlation, the whole series is not.  The runs' noise is close to that model (3.75 Hz,
+    42.2 mm section: lag-one correlation 0.95, and 0.60 and 0.28 at 10 and 20 rows, against
+    0.60 and 0.36 for the model).
+    Then the weighted straight line through the windows' rates against their mid-times:
+    ``trend_per_s2`` dσ/dt with its error propagated from the windows' (not from their scatter
+    about the line: a transient's rates fall along a curve, and that is the signal).  A slow
+    transient shows as rates falling towards zero (a negative trend several errors from zero for
+    a positive σ); exponential growth of eq. (1) as equal rates (trend within its error of
+    zero).  Windows with fewer than 6 rows are reported with ``sigma_per_s`` None.  JSON-ready."""
+    t = np.asarray(t, dtype=np.float64)
+    A = np.asarray(A, dtype=np.float64)
+    edges = [float(e) for e in edges]
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise InputError(f"--windows: need at least two increasing times, got {edges}")
+    every = (t >= edges[0] - 1e-9) & (t <= edges[-1] + 1e-9) & (A > 0)
+    tau = 1.0
+    if every.sum() >= 12:
+        te, ye = t[every], np.log(A[every])
+        x = (te - te.mean()) / max(float(np.ptp(te)), 1e-300)
+        tau = _ar1_correlation_time(ye - np.polyval(np.polyfit(x, ye, 3), x))
+    rows = []
+    for a, b in zip(edges, edges[1:]):
+        sel = (t >= a - 1e-9) & (t <= b + 1e-9) & (A > 0)
+        row = {"window_s": [a, b], "rows": int(sel.sum()), "sigma_per_s": None, "sigma_err_per_s": None,
+               "e_folds": None}
+        if sel.sum() >= 6:
+            tt, yl = t[sel], np.log(A[sel])
+            X = np.vstack([tt - tt.mean(), np.ones_like(tt)]).T
+            coef = np.linalg.lstsq(X, yl, rcond=None)[0]
+            res = yl - X @ coef
+            s2 = float(res @ res) / (tt.size - 2)
+            err = math.sqrt(s2 / float(((tt - tt.mean()) ** 2).sum()) * min(tau, tt.size / 2.0))
+            row.update(sigma_per_s=float(coef[0]), sigma_err_per_s=err,
+                       e_folds=float(coef[0]) * (float(tt[-1]) - float(tt[0])))
+        rows.append(row)
+    ok = [r for r in rows if r["sigma_per_s"] is not None]
+    out = {"windows": rows, "tau_rows": tau, "trend_per_s2": None, "trend_err_per_s2": None}
+    if len(ok) >= 2:
+        tm = np.array([0.5 * sum(r["window_s"]) for r in ok])
+        sg = np.array([r["sigma_per_s"] for r in ok])
+        w = 1.0 / np.maximum(np.array([r["sigma_err_per_s"] for r in ok]), 1e-300) ** 2
+        tb = float((w * tm).sum() / w.sum())
+        sxx = float((w * (tm - tb) ** 2).sum())
+        if sxx > 0:
+            out["trend_per_s2"] = float((w * (tm - tb) * sg).sum() / sxx)
+            out["trend_err_per_s2"] = math.sqrt(1.0 / sxx)
+    return out
 
 
 def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPECTRUM_MODES,

@@ -22,45 +22,14 @@ import os
 import sys
 
 
-def _one(path):
-    import numpy as np
-
-    from dem_drum import analysis as an
-    from dem_drum.dispersion import last_rows
-
-    d = an.read_output(path, snapshots=False)
-    t = np.asarray(d["timeseries"]["t"], dtype=float)
-    p = np.asarray(d["timeseries"]["profile"], dtype=float)
-    keep = last_rows(t)
-    return an.output_length(d), t[keep], p[keep]
-
-
-def _series(spec):
-    """(L, t, profiles) of a run, or of a chain ``A.h5+B.h5…`` (each part's rows from its first
-    time on replace the earlier parts')."""
-    import numpy as np
-
-    parts = [_one(p) for p in spec.split("+")]
-    L, t, p = parts[0]
-    for k, (Lk, tk, pk) in enumerate(parts[1:], start=1):
-        if Lk != L or pk.shape[1] != p.shape[1]:
-            raise ValueError(f"{spec}: part {k + 1} is another scene (length or bins differ)")
-        if not (t[0] <= tk[0] <= t[-1] + 1e-9):
-            raise ValueError(f"{spec}: part {k + 1} starts at {tk[0]:.6g} s, not within the part before "
-                             f"({t[0]:.6g} … {t[-1]:.6g} s)")
-        sel = t < tk[0] - 1e-9
-        t, p = np.concatenate([t[sel], tk]), np.concatenate([p[sel], pk])
-    return L, t, p
-
-
 def compare(paths, labels, t_max, transient):
     """The spectra of the runs ``paths`` up to ``t_max`` (None: the shortest run's end): a
     JSON-ready dict."""
     import numpy as np
 
-    from dem_drum.dispersion import mode_spectrum, spectrum_modes
+    from dem_drum.dispersion import mode_spectrum, profile_series, spectrum_modes
 
-    series = [_series(p) for p in paths]
+    series = [profile_series(p) for p in paths]
     end = min(float(t[-1]) for _, t, _ in series)
     t_max = end if t_max is None else float(t_max)
     if t_max <= transient:

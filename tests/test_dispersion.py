@@ -188,6 +188,46 @@ def test_branch_modes_rates_before_and_after_a_change_of_frequency():
         dp.branch_modes(t, prof, L, t_branch=8.95, settle=0.2)
 
 
+@pytest.mark.parametrize("sigma,rho_noise", [(0.01, 0.9), (-0.02, 0.5), (0.004, 0.97)])
+def test_window_rates_of_steady_growth_are_equal_and_their_errors_cover(sigma, rho_noise):
+    """ln A = ln A₀ + σt + AR(1) noise (a DEM run's rows are correlated in time): over many
+    realisations every window's rate is σ within its error about as often as a normal variable
+    is (the correlation-inflated error: within 2 errors ≥ 80 % of the time, 88–96 % measured over
+    200 realisations, where the plain error covers 19 % at ρ = 0.97), and the trend dσ/dt is
+    more than 3 errors from zero in at most 5 % of them."""
+    g = np.random.default_rng(7)
+    t = np.arange(0.0, 20.0, 0.02)
+    hits = n = far = 0
+    for rep in range(40):
+        e = np.empty(t.size)
+        e[0] = g.normal()
+        for k in range(1, t.size):
+            e[k] = rho_noise * e[k - 1] + math.sqrt(1 - rho_noise ** 2) * g.normal()
+        A = 0.1 * np.exp(sigma * t + 0.01 * e)
+        r = dp.window_rates(t, A, [0.3, 5, 10, 15, 20])
+        for w in r["windows"]:
+            n += 1
+            hits += abs(w["sigma_per_s"] - sigma) < 2 * w["sigma_err_per_s"]
+        far += abs(r["trend_per_s2"]) > 3 * r["trend_err_per_s2"]
+        assert r["tau_rows"] == pytest.approx((1 + rho_noise) / (1 - rho_noise), rel=0.5)
+    assert hits / n >= 0.8 and far <= 2
+
+
+def test_window_rates_tell_a_slow_transient_from_growth():
+    """A mode relaxing to a constant, A = 0.1(1 − 0.3e^{−t/4}), rises like slow growth at first:
+    its window rates fall (a negative trend many errors from zero); bad windows are refused."""
+    t = np.arange(0.0, 20.0, 0.02)
+    A = 0.1 * (1 - 0.3 * np.exp(-t / 4.0)) * (1 + 1e-4 * np.sin(37 * t))
+    r = dp.window_rates(t, A, [0.3, 5, 10, 15, 20])
+    s = [w["sigma_per_s"] for w in r["windows"]]
+    assert all(a > b for a, b in zip(s, s[1:])) and s[0] > 0
+    assert r["trend_per_s2"] < -5 * r["trend_err_per_s2"]
+    short = dp.window_rates(t, A, [0.0, 0.05, 20.0])
+    assert short["windows"][0]["sigma_per_s"] is None and short["windows"][1]["sigma_per_s"] > 0
+    with pytest.raises(InputError, match="--windows"):
+        dp.window_rates(t, A, [5.0, 1.0])
+
+
 def test_spectrum_reports_the_same_wavelengths_in_a_longer_section():
     """At least eight modes; a section twice as long reports twice as many, down to the same
     shortest wavelength (42.2 mm / 8), and a mode of 8.5 mm growing in an 84.6 mm run (n = 10,

@@ -525,3 +525,49 @@ def test_compare_spectra_script_reads_runs_to_the_same_time(tmp_path):
     r = subprocess.run([sys.executable, str(script), str(script), "-o", str(tmp_path / "f")], capture_output=True,
                        text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_window_rates_script_reads_a_run_and_a_chain(tmp_path):
+    """scripts/window_rates.py: each mode's windowed rates of a run equal the library's on the
+    stored profiles; the same run as a chain (half + branch from its checkpoint) gives the same
+    rates; windows outside the run and a file that is not a run's output exit 2 with one line."""
+    import json
+    import math
+    import subprocess
+    import sys
+
+    from dem_drum import analysis as an
+    from dem_drum.dispersion import window_rates
+
+    long = run(scene(duration=0.04, **{"initial.seed": 2}), tmp_path / "b.h5", engine_factory=fake)
+    script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "window_rates.py"
+
+    def go(spec, *extra):
+        return subprocess.run([sys.executable, str(script), spec, "--windows", "0.002", "0.02", "0.04", *extra],
+                              capture_output=True, text=True)
+
+    r = go(str(long), "--modes", "1", "2", "-o", str(tmp_path / "w"))
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "w" / "window_rates.json").read_text())
+    assert [m["n"] for m in res["modes"]] == [1, 2] and res["file"] == "b.h5"
+    d = an.read_output(long, snapshots=False)
+    t, p = np.asarray(d["timeseries"]["t"]), np.asarray(d["timeseries"]["profile"])
+    A = np.asarray(an.mode_amplitude(p, 0.002, 2 * math.pi / 0.002, relative=True)).reshape(-1)
+    ref = window_rates(t, A, [0.002, 0.02, 0.04])
+    for g, e in zip(res["modes"][0]["windows"], ref["windows"]):
+        assert g["sigma_per_s"] == pytest.approx(e["sigma_per_s"], rel=1e-12)
+    assert (tmp_path / "w" / "window_rates.png").stat().st_size > 0
+    assert "σ 0.002–0.02 s" in (tmp_path / "w" / "window_rates.md").read_text()
+    half = run(scene(duration=0.02, **{"initial.seed": 2, "output.checkpoint_cadence": 0.02}), tmp_path / "h.h5",
+               engine_factory=fake)
+    rest = run(scene(duration=0.04, **{"initial.seed": 2}), tmp_path / "r.h5", engine_factory=fake,
+               branch_from=tmp_path / "h.ckpt.h5")
+    r = go(f"{half}+{rest}", "--modes", "1", "-o", str(tmp_path / "c"))
+    assert r.returncode == 0, r.stderr
+    chain = json.loads((tmp_path / "c" / "window_rates.json").read_text())["modes"][0]["windows"]
+    for g, e in zip(chain, res["modes"][0]["windows"]):
+        assert g["sigma_per_s"] == pytest.approx(e["sigma_per_s"], rel=1e-9)
+    for bad in ([str(long), "--windows", "0.01", "0.08"], [str(script), "--windows", "0", "1"]):
+        r = subprocess.run([sys.executable, str(script), *bad, "-o", str(tmp_path / "e")], capture_output=True,
+                           text=True)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
