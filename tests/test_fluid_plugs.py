@@ -75,6 +75,38 @@ def test_ekman_spinup_of_the_closed_cylinder_against_greenspan_and_howard():
         PluggedTubeFlow(0.01, 0.01, 1e-6, 1000.0, 8, 4, 16, 0.002, plug_cells=2)
 
 
+def test_face_responses_are_kept_across_a_change_of_step():
+    """A step halved and doubled back reuses the face responses it built (no rebuild), and the
+    water is bit-identical to a run that built them afresh; at most FACE_CACHE are kept."""
+    from dem_drum.fluid import plugs
+
+    def go(fl, reuse):
+        g = np.random.default_rng(3)
+        fl.set_velocity(1e-4 * g.standard_normal((3, fl.nr, fl.ntheta, fl.nz)))
+        for dt in (0.004, 0.002, 0.004, 0.001, 0.0005, 0.004):
+            if not reuse:
+                fl._faces._cache.clear()
+            fl.change_dt(dt)
+            fl.step(20.0)
+        return fl
+
+    a = go(PluggedTubeFlow(0.01, 0.01, 1e-6, 998.2, 10, 8, 16, 0.004, omega_max=20.0), True)
+    b = go(PluggedTubeFlow(0.01, 0.01, 1e-6, 998.2, 10, 8, 16, 0.004, omega_max=20.0), False)
+    assert np.array_equal(a.base.uh, b.base.uh) and a.plug_impulse == b.plug_impulse
+    assert len(a._faces._cache) == plugs.FACE_CACHE
+    built = []
+    orig = a._faces._response
+    a._faces._response = lambda ops: built.append(ops.c) or orig(ops)
+    a.change_dt(0.0005)
+    a.step(20.0)
+    assert built == []                                   # the step before the last is still kept
+    kept = set(a._faces._cache)
+    a.change_dt(0.002)
+    a.step(20.0)
+    need = {float(o.c) for o in a.base._ops} - kept      # what was dropped is built again, once
+    assert need and sorted(built) == sorted(need)
+
+
 @pytest.mark.parametrize("forcing", ["implicit", "direct"])
 def test_water_plus_side_wall_plus_plugs_balance_momentum_exactly(forcing):
     """A body force in one part of the water of a rotating closed tube: in every step the water's

@@ -65,6 +65,10 @@ PLUG_FORCINGS = ("implicit", "direct")
 #: singular values of a face response below this fraction of the largest are its null space
 _NULL_RCOND = 1e-9
 
+#: face responses kept (per implicit coefficient βΔtν: three substeps of two steps, and the
+#: projection's), 56 MB each on 56 × 96 × 64
+FACE_CACHE = 7
+
 
 def ekman_spinup_time(height: float, nu: float, omega: float) -> float:
     """Greenspan & Howard's linear spin-up time of a closed rotating cylinder, τ_E = H/(2√(νΩ))
@@ -84,7 +88,7 @@ class FaceConstraint:
         self.planes = np.asarray(planes, dtype=int)
         zs = base.z[self.planes]
         self._E = np.exp(1j * base.kwave[None, :] * zs[:, None])          # (P, nk): e^{ik z_s}
-        self._cache = {}                                                   # id(ops) → (ops, C⁺)
+        self._cache = {}                                                   # c → C⁺, oldest first
         self.impulse = np.zeros(2)
 
     def _response(self, ops) -> np.ndarray:
@@ -112,13 +116,16 @@ class FaceConstraint:
         return np.matmul(np.conj(np.swapaxes(Vh, 1, 2)) * inv[:, None, :], np.conj(np.swapaxes(U, 1, 2)))
 
     def _inverse(self, ops) -> np.ndarray:
-        hit = self._cache.get(id(ops))
-        if hit is None or hit[0] is not ops:
-            live = {id(o) for o in self.base._ops} | {id(self.base._proj_ops)}
-            self._cache = {k: v for k, v in self._cache.items() if k in live}
-            hit = (ops, self._response(ops))
-            self._cache[id(ops)] = hit
-        return hit[1]
+        """C⁺ for the operators ``ops``, kept for the last :data:`FACE_CACHE` implicit coefficients
+        (a step halved and doubled back by the coupling finds its responses built)."""
+        key = float(ops.c)
+        hit = self._cache.pop(key, None)
+        if hit is None:
+            hit = self._response(ops)
+        self._cache[key] = hit                      # the most recent last
+        while len(self._cache) > FACE_CACHE:
+            self._cache.pop(next(iter(self._cache)))
+        return hit
 
     def apply(self, ops, u: np.ndarray) -> np.ndarray:
         """u + 𝒮(G F): the solution of the solve with operators ``ops`` whose right-hand side
