@@ -136,6 +136,7 @@ class FaceConstraint:
         Ci = self._inverse(ops)
         v = np.einsum("cimk,pk->mpci", u[:, :ni], self._E).reshape(b.M + 1, -1)
         F = -np.einsum("mab,mb->ma", Ci, v).reshape(b.M + 1, P, 3, ni)
+        F[0] = F[0].real                  # the axisymmetric part of a real force is real (round-off)
         d = np.zeros_like(u)
         d[:, :ni] = np.einsum("mpci,pk->cimk", F, np.conj(self._E))
         # the momentum equation's mean mode receives the face force's mean: ρ 2π L_p Σ w_i f_i
