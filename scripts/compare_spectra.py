@@ -16,7 +16,6 @@ the gain against λ).  A file that is not a run's output, or a --t-max before th
 """
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -109,14 +108,10 @@ def main(argv=None) -> int:
     except (DemDrumError, OSError, KeyError, ValueError, TypeError) as e:      # a file that is not a run's output
         print(f"compare_spectra.py: {e}", file=sys.stderr)
         return 2
-    from dem_drum.protocols import _jsonable
+    from dem_drum.protocols import write_report
 
-    os.makedirs(a.outdir, exist_ok=True)
-    with open(os.path.join(a.outdir, "spectra.json"), "w") as f:
-        json.dump(_jsonable(res), f, indent=1)
     table = _table(res)
-    with open(os.path.join(a.outdir, "spectra.md"), "w") as f:
-        f.write(table)
+    write_report(a.outdir, "spectra", res, table)
     _plot(res, os.path.join(a.outdir, "spectra.png"))
     print(table, end="")
     return 0

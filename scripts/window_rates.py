@@ -13,7 +13,6 @@ line).  A file that is not a run's output, or windows outside the run, exit 2 wi
 """
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -102,14 +101,10 @@ def main(argv=None) -> int:
     except (DemDrumError, OSError, KeyError, ValueError, TypeError) as e:
         print(f"window_rates.py: {e}", file=sys.stderr)
         return 2
-    from dem_drum.protocols import _jsonable
+    from dem_drum.protocols import write_report
 
-    os.makedirs(a.outdir, exist_ok=True)
-    with open(os.path.join(a.outdir, "window_rates.json"), "w") as f:
-        json.dump(_jsonable(res), f, indent=1)
     table = _table(res)
-    with open(os.path.join(a.outdir, "window_rates.md"), "w") as f:
-        f.write(table)
+    write_report(a.outdir, "window_rates", res, table)
     _plot(res, series, os.path.join(a.outdir, "window_rates.png"))
     print(table, end="")
     return 0

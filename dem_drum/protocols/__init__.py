@@ -47,7 +47,7 @@ from .quench import quench_run_analysis, quench_summary
 from .sweep import (  # noqa: F401
     _F_DECIMALS, SweepPlan, _check_rebin, _snapshot_positions, plan_from_config, segment_steps, sweep_config,
     sweep_plan, sweep_summary, transition_frequencies)
-from .writers import _jsonable, transitions_markdown, write_json, write_quench_h5, write_sweep_h5  # noqa: F401
+from .writers import _jsonable, transitions_markdown, write_json, write_quench_h5, write_report, write_sweep_h5  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +75,7 @@ __all__ = [
     "load_run_fn",
     "require_dask",
     "write_json",
+    "write_report",
 ]
 
 

@@ -37,6 +37,18 @@ def write_json(path, obj) -> None:
     os.replace(tmp, path)
 
 
+def write_report(outdir, stem: str, obj, table: str) -> None:
+    """A script's result in ``outdir`` (created): ``stem``.json (:func:`write_json`) and
+    ``stem``.md (the table), both written atomically."""
+    outdir = os.fspath(outdir)
+    os.makedirs(outdir, exist_ok=True)
+    write_json(os.path.join(outdir, stem + ".json"), obj)
+    path = os.path.join(outdir, stem + ".md")
+    with open(path + ".tmp", "w", encoding="utf-8") as fh:
+        fh.write(table)
+    os.replace(path + ".tmp", path)
+
+
 def write_sweep_h5(summary: dict, path) -> None:
     """Per-step results of a sweep as HDF5: datasets frequency, branch, a_rms_relative,
     homogeneous_level, q_dominant, end_accumulation, ring_count, mode_amplitude, n_rows,
