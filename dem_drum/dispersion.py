@@ -297,14 +297,10 @@ def window_rates(t, A, edges: Sequence[float]) -> dict:
         row = {"window_s": [a, b], "rows": int(sel.sum()), "sigma_per_s": None, "sigma_err_per_s": None,
                "e_folds": None}
         if sel.sum() >= 6:
-            tt, yl = t[sel], np.log(A[sel])
-            X = np.vstack([tt - tt.mean(), np.ones_like(tt)]).T
-            coef = np.linalg.lstsq(X, yl, rcond=None)[0]
-            res = yl - X @ coef
-            s2 = float(res @ res) / (tt.size - 2)
-            err = math.sqrt(s2 / float(((tt - tt.mean()) ** 2).sum()) * min(tau, tt.size / 2.0))
-            row.update(sigma_per_s=float(coef[0]), sigma_err_per_s=err,
-                       e_folds=float(coef[0]) * (float(tt[-1]) - float(tt[0])))
+            tt = t[sel]
+            slope, err = _log_slope(tt, A[sel])
+            row.update(sigma_per_s=slope, sigma_err_per_s=err * math.sqrt(min(tau, tt.size / 2.0)),
+                       e_folds=slope * (float(tt[-1]) - float(tt[0])))
         rows.append(row)
     ok = [r for r in rows if r["sigma_per_s"] is not None]
     out = {"windows": rows, "tau_rows": tau, "trend_per_s2": None, "trend_err_per_s2": None}
