@@ -152,6 +152,10 @@ class Bead:
             _require(self.radius_max >= self.radius, f"{p}.radius_max", "must not be below bead.radius")
 
 
+#: how the closed tube's end walls are held (``fluid.grid.plug_forcing``; dem_drum.fluid.plugs)
+PLUG_FORCINGS = ("implicit", "direct")
+
+
 @dataclass(frozen=True)
 class FluidGrid:
     """Grid and time step of the Navier–Stokes fluid (``fluid.model: navier_stokes``;
@@ -182,8 +186,8 @@ class FluidGrid:
         _require(self.ntheta >= 4, f"{p}.ntheta", f"must be at least 4, got {self.ntheta!r}")
         _require(self.nz >= 1, f"{p}.nz", f"must be at least 1, got {self.nz!r}")
         _require(self.plug_cells >= 2, f"{p}.plug_cells", f"must be at least 2, got {self.plug_cells!r}")
-        _require(self.plug_forcing in ("implicit", "direct"), f"{p}.plug_forcing",
-                 f"must be 'implicit' or 'direct', got {self.plug_forcing!r}")
+        _require(self.plug_forcing in PLUG_FORCINGS, f"{p}.plug_forcing",
+                 f"must be one of {', '.join(PLUG_FORCINGS)}, got {self.plug_forcing!r}")
         _require(self.plug_forcing != "implicit" or self.plug_cells >= 4, f"{p}.plug_cells",
                  f"must be at least 4 with plug_forcing: implicit, got {self.plug_cells!r}")
         if isinstance(self.dt, str):

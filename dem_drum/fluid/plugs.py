@@ -54,13 +54,11 @@ from typing import Optional
 
 import numpy as np
 
+from ..config import PLUG_FORCINGS
 from ..errors import InputError
 from .solver import TubeFlow
 
 __all__ = ["PluggedTubeFlow", "FaceConstraint", "ekman_spinup_time", "PLUG_FORCINGS"]
-
-#: the ways to hold the end walls (module docstring)
-PLUG_FORCINGS = ("implicit", "direct")
 
 #: singular values of a face response below this fraction of the largest are its null space
 _NULL_RCOND = 1e-9
