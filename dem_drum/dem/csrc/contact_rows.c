@@ -226,7 +226,7 @@ static inline void wall(int64_t i, const double *restrict x, const double *restr
 }
 
 /* the end plugs on bead i (scalar; closed tube only), added to (f, t) */
-static inline void plugs(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
+static __attribute__((noinline)) void plugs(int64_t i, const double *restrict x, const double *restrict v, const double *restrict w,
         const float *restrict vp, const float *restrict wp, double r, double m, double *restrict hplug,
         double omw, double dt, int64_t upd, const double *restrict P, const int64_t *restrict FL, double *acc) {
     const double xi0 = x[3 * i], xi1 = x[3 * i + 1], xi2 = x[3 * i + 2];
@@ -360,7 +360,11 @@ static inline __attribute__((always_inline)) void flush_body(block_t *B, int64_t
         } else {
             wall(i, x, v, w, vp, wp, r, RHOP * vol(r), hwall, omw, dt, upd, P, hertz, clamp, pred, wsp, acc);
         }
-        if (!FL[F_PERIODIC]) plugs(i, x, v, w, vp, wp, r, RHOP * vol(r), hplug, omw, dt, upd, P, FL, acc);
+        if (!FL[F_PERIODIC]) {               /* the plugs' law only on a bead that touches one */
+            const double zi = x[3 * i + 2];
+            if (zi < r || zi + r > P[P_L]) plugs(i, x, v, w, vp, wp, r, RHOP * vol(r), hplug, omw, dt, upd, P, FL, acc);
+            else if (upd) { double *hp = hplug + 6 * i; for (int c = 0; c < 6; c++) hp[c] = 0.0; }
+        }
         force[3 * i] += acc[0]; force[3 * i + 1] += acc[1]; force[3 * i + 2] += acc[2];
         torque[3 * i] += acc[3]; torque[3 * i + 1] += acc[4]; torque[3 * i + 2] += acc[5];
     }
