@@ -1,0 +1,141 @@
+r"""The water's linear response to the bead layer's weight, against the axial wavelength (SI units).
+
+Why
+---
+In the tube's frame gravity turns backwards at −Ω. A wall layer of beads whose axial density is
+modulated as 1 + a cos(kz) therefore pushes on the water (through the drag of beads that do not
+ride rigidly with the wall) with a body force of azimuthal order m = 1 and frequency ω = −Ω,
+
+.. math::  f(r, θ, z, t) = F_0\, g(r) \cos(kz)\, \hat e(t),\qquad
+           \hat e(t) = (\cos φ(t), \sin φ(t), 0),\quad φ(t) = −Ω t,
+
+in the tube's Cartesian axes, i.e. in cylindrical components f_r = F_0 g(r) cos(kz) cos(θ − φ),
+f_θ = −F_0 g(r) cos(kz) sin(θ − φ), f_z = 0 [m/s² per unit mass of water]. g(r) is the radial
+shape of the forcing: 1 over the whole section (``profile="uniform"``) or exp(−((R − r)/w)²), a
+layer of width w at the wall (``profile="wall"``, where the beads are).
+
+The water in a rotating cylinder carries inertial (Kelvin) modes exp(i(mθ + kz − ωt)). The
+forcing is in resonance with the m = 1 mode of frequency ω = −Ω, which exists at kR = ξ/√3 with
+ξJ₁′(ξ) + 2J₁(ξ) = 0 (:func:`dem_drum.fluid.theory.resonant_wavelengths`: λ = 3.98 R, 1.91 R,
+…). With viscosity the mode is damped at σ ≈ E^{1/2}Ω (:func:`~dem_drum.fluid.theory.kelvin_viscous`)
+and the response is finite: near resonance a damped oscillator's,
+|û|² ∝ 1/((Re ω_v(k) + Ω)² + σ(k)²), so the response against k peaks where Re ω_v(k) = −Ω
+(:func:`viscous_resonance`) with a width set by σ.
+
+What is computed
+----------------
+:func:`forced_response` integrates the tube flow (:class:`~dem_drum.fluid.solver.TubeFlow`, the
+same solver and scheme as the coupled runs) in a periodic section of length L = λ (so k = 2π/λ is
+its first axial mode) from rest under f for ``duration`` seconds, long against the damping time
+1/σ, and reports the kinetic energy averaged over the last ``average`` fraction of the run as
+the gain G = ⟨|u|²⟩/(F_0/Ω)² (volume mean over the section; F_0/Ω is the velocity that the force
+gives free water in one radian of its turn). Assumptions: the force is small (linear response:
+G does not depend on F_0, tested); it is held over each step at its mid-step value (the scheme's
+f is constant over a step), which changes a force turning by ΩΔt per step by the factor
+sinc(ΩΔt/2) in amplitude, ≥ 0.998 at the default step; the beads' own response to the water is
+left out: this is the water's half of the coupled problem.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .solver import TubeFlow
+from .theory import kelvin_viscous, resonant_wavelengths
+
+__all__ = ["PROFILES", "forcing_field", "forced_response", "response_curve", "viscous_resonance"]
+
+#: radial shapes of the forcing
+PROFILES = ("uniform", "wall")
+
+
+def forcing_field(fl: TubeFlow, t: float, omega: float, amplitude: float, k: float, g: np.ndarray,
+                  out: Optional[np.ndarray] = None) -> np.ndarray:
+    """f (3, nr, ntheta, nz) [m/s²] in cylindrical components at time t (module text)."""
+    th = fl.theta[None, :, None]
+    phi = -omega * t
+    c = amplitude * g[:, None, None] * np.cos(k * fl.z)[None, None, :]
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz)) if out is None else out
+    f[0] = c * np.cos(th - phi)
+    f[1] = -c * np.sin(th - phi)
+    f[2] = 0.0
+    return f
+
+
+def _profile(r: np.ndarray, radius: float, profile: str, width: float) -> np.ndarray:
+    if profile == "uniform":
+        return np.ones_like(r)
+    if profile == "wall":
+        return np.exp(-((radius - r) / width) ** 2)
+    raise ValueError(f"profile: {profile!r} is not one of {', '.join(PROFILES)}")
+
+
+def forced_response(radius: float, wavelength: float, nu: float, rho: float, frequency: float, *,
+                    nr: int = 24, ntheta: int = 8, nz: int = 8, profile: str = "uniform",
+                    width: float = 3.0e-4, amplitude: float = 1.0e-4, duration: float = 30.0,
+                    cfl: float = 0.2, average: float = 0.2) -> dict:
+    """The water's steady response to the forcing of the module text in a periodic section of
+    length ``wavelength`` [m], the tube turning at ``frequency`` [Hz]; returns a dict with
+    ``gain`` (G), ``energy_j``, ``fluctuation`` (relative r.m.s. of the energy over the averaging
+    window: small once the response is steady), ``settled`` (energy at 60 % over that at the end
+    of the run), ``dt_s``, ``steps``, ``wall_s`` and the inputs."""
+    if not (wavelength > 0 and radius > 0 and frequency > 0 and duration > 0 and 0 < average <= 1):
+        raise ValueError("wavelength, radius, frequency and duration must be > 0 and average in (0, 1]")
+    omega = 2.0 * math.pi * frequency
+    dt = cfl * math.sqrt(3.0) / (2.0 * omega)
+    fl = TubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, workers=1)
+    k = 2.0 * math.pi / wavelength
+    g = _profile(fl.r, radius, profile, width)
+    n = max(1, int(round(duration / dt)))
+    energy = np.empty(n)
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    t0 = time.perf_counter()
+    for s in range(n):
+        forcing_field(fl, (s + 0.5) * dt, omega, amplitude, k, g, out=f)
+        fl.step(omega, 0.0, f)
+        energy[s] = fl.kinetic_energy()
+    wall = time.perf_counter() - t0
+    tail = energy[-max(1, int(round(average * n))):]
+    volume = math.pi * radius ** 2 * wavelength
+    mean_u2 = 2.0 * float(tail.mean()) / (rho * volume)
+    return {"wavelength_m": wavelength, "wavelength_over_R": wavelength / radius, "frequency_hz": frequency,
+            "profile": profile, "width_m": width if profile == "wall" else None, "amplitude_m_s2": amplitude,
+            "gain": mean_u2 / (amplitude / omega) ** 2, "energy_j": float(tail.mean()),
+            "fluctuation": float(tail.std() / tail.mean()) if tail.mean() > 0 else 0.0,
+            "settled": float(energy[int(0.6 * (n - 1))] / energy[-1]) if energy[-1] > 0 else float("nan"),
+            "grid": [nr, ntheta, nz], "dt_s": dt, "steps": n, "duration_s": n * dt, "wall_s": wall}
+
+
+def response_curve(radius: float, wavelengths: Sequence[float], nu: float, rho: float, frequency: float,
+                   **kw) -> list:
+    """:func:`forced_response` at each wavelength [m]."""
+    return [forced_response(radius, lam, nu, rho, frequency, **kw) for lam in wavelengths]
+
+
+def viscous_resonance(radius: float, nu: float, frequency: float) -> dict:
+    """The wavelength where the viscous retrograde m = 1 mode of the first radial order has the
+    frequency −Ω exactly (Re ω_v(k) = −Ω, :func:`~dem_drum.fluid.theory.kelvin_viscous`, which
+    follows that mode only; the inviscid resonance is at 3.98 R), with the mode's decay rate σ
+    there and dω_v/dk, which turn σ into the resonance's half-width in k, Δk ≈ σ/|dω_v/dk|."""
+    from scipy.optimize import brentq
+
+    omega = 2.0 * math.pi * frequency
+
+    def detune(lam):
+        w, _ = kelvin_viscous(1, 2.0 * math.pi / lam, radius, omega, nu)
+        return w.real + 1.0
+
+    lam0 = float(resonant_wavelengths(1)[0]) * radius
+    lam = brentq(detune, 0.8 * lam0, 1.2 * lam0, xtol=1e-12 * lam0)
+    k = 2.0 * math.pi / lam
+    w, sigma = kelvin_viscous(1, k, radius, omega, nu)
+    h = 1e-4 * k
+    wp, _ = kelvin_viscous(1, k + h, radius, omega, nu)
+    wm, _ = kelvin_viscous(1, k - h, radius, omega, nu)
+    dwdk = omega * (wp.real - wm.real) / (2.0 * h)
+    return {"wavelength_m": lam, "wavelength_over_R": lam / radius, "sigma_per_s": sigma,
+            "domega_dk_m_s": dwdk, "half_width_k_per_m": abs(sigma / dwdk)}

@@ -1,0 +1,67 @@
+"""The water's forced response to the m = 1 weight turning at −Ω (dem_drum.fluid.response):
+linear in the force, peaked at the viscous inertial-mode resonance, and the script's outputs."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dem_drum.fluid.response import forced_response, viscous_resonance
+from dem_drum.fluid.theory import resonant_wavelengths
+
+
+def test_gain_does_not_depend_on_the_force():
+    """Linear response: G = <|u|²>/(F0/Ω)² the same for F0 and 4 F0 to 1e-4 (at F0 = 1e-4 m/s²
+    the response is ~1e-4 of the wall speed, its own advection negligible)."""
+    kw = dict(nr=12, ntheta=8, nz=4, duration=1.0)
+    a = forced_response(0.01, 0.04, 1e-6, 1000.0, 3.0, amplitude=1e-4, **kw)
+    b = forced_response(0.01, 0.04, 1e-6, 1000.0, 3.0, amplitude=4e-4, **kw)
+    assert a["gain"] > 0
+    assert b["gain"] == pytest.approx(a["gain"], rel=1e-4)
+
+
+def test_response_peaks_at_the_viscous_resonance():
+    """R = 8 mm, 4 Hz, ν = 3e-6 m²/s (E = 1.9e-3, so the resonance's width is resolved by a few
+    sections): the gain at the viscous resonance λ_v (Re ω_v = −Ω of theory.kelvin_viscous) beats
+    the gains 3 % either side, and a parabola through ln G at λ_v(1 ± 1.5 %, 1) puts the peak within
+    1 % of λ_v; λ_v lies within 5 % below the inviscid 3.98 R."""
+    R, f, nu = 0.008, 4.0, 3e-6
+    v = viscous_resonance(R, nu, f)
+    lv = v["wavelength_m"]
+    assert 0.95 < lv / (resonant_wavelengths(1)[0] * R) < 1.0
+    dur = 8.0 / v["sigma_per_s"]
+    lams = lv * np.array([0.97, 0.985, 1.0, 1.015, 1.03])
+    g = np.array([forced_response(R, lam, nu, 1000.0, f, nr=16, ntheta=8, nz=4, duration=dur)["gain"]
+                  for lam in lams])
+    assert g[2] > 1.2 * g[0] and g[2] > 1.2 * g[4]
+    c = np.polyfit(np.log(lams[1:4] / lv), np.log(g[1:4]), 2)
+    assert c[0] < 0
+    assert abs(math.exp(-c[1] / (2.0 * c[0])) - 1.0) < 0.01
+
+
+def test_bad_profile_is_refused():
+    with pytest.raises(ValueError, match="profile"):
+        forced_response(0.01, 0.04, 1e-6, 1000.0, 3.0, profile="ring", duration=0.01, nr=8, nz=4)
+
+
+def test_script_writes_table_json_and_figure(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "water_response.py"
+    spec = importlib.util.spec_from_file_location("water_response", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "fluid_kelvin.yaml"
+    rc = mod.main([str(cfg), "--set", "fluid.grid.nr=12", "--wavelengths", "0.04", "0.047",
+                   "--duration", "0.5", "--profile", "wall", "-o", str(tmp_path)])
+    assert rc == 0
+    d = json.loads((tmp_path / "water_response.json").read_text())
+    assert len(d["points"]) == 2 and d["profile"] == "wall"
+    assert d["peak_gain"] == max(p["gain"] for p in d["points"])
+    assert (tmp_path / "water_response.png").stat().st_size > 0
+    assert "| 47.00 |" in (tmp_path / "water_response.md").read_text()
+    assert mod.main([str(cfg), "--wavelengths", "-1", "-o", str(tmp_path / "x")]) == 2
+    assert mod.main([str(cfg), "--wavelengths", "0.04", "--profile", "ring", "-o", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
