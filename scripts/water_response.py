@@ -26,6 +26,29 @@ import sys
 SEED_WAVELENGTHS = (2.0 * math.pi / 148.9, 2.0 * math.pi / 319.0)
 
 
+def lorentzian_fit(points, around: float, span: float = 0.05):
+    """Least-squares fit of ln G = ln A − ln(1 + ((k − k0)/Δk)²) to the points within ``span`` of
+    the wavelength ``around`` (k = 2π/λ): a damped mode's response near its resonance (the
+    forcing's other modes add a slowly varying background, so only the peak's flanks are used).
+    Returns {k0, half_width_k, wavelength_m, gain, points} or None with fewer than 4 points."""
+    import numpy as np
+    from scipy.optimize import curve_fit
+
+    sel = [p for p in points if abs(p["wavelength_m"] / around - 1.0) <= span]
+    if len(sel) < 4:
+        return None
+    k = np.array([2.0 * math.pi / p["wavelength_m"] for p in sel])
+    g = np.array([p["gain"] for p in sel])
+    k0 = 2.0 * math.pi / around
+
+    def model(kk, lnA, kc, w):
+        return lnA - np.log1p(((kk - kc) / w) ** 2)
+
+    (lnA, kc, w), _ = curve_fit(model, k, np.log(g), p0=(math.log(g.max()), k0, 0.02 * k0))
+    return {"k0_per_m": float(kc), "half_width_k_per_m": float(abs(w)), "wavelength_m": float(2.0 * math.pi / kc),
+            "gain": float(math.exp(lnA)), "points": len(sel)}
+
+
 def table(res) -> str:
     lines = [f"Water's response to the m = 1 weight turning at -Omega, {res['frequency_hz']} Hz, R = "
              f"{res['radius_m'] * 1e3:.3f} mm, forcing profile {res['profile']}, grid {res['grid']}",
@@ -38,7 +61,14 @@ def table(res) -> str:
     lines += ["", f"Inviscid resonances: {', '.join(f'{x * 1e3:.2f} mm' for x in res['inviscid_resonances_m'])}; "
               f"viscous (first radial order): {v['wavelength_m'] * 1e3:.2f} mm, sigma = {v['sigma_per_s']:.4f} 1/s, "
               f"half-width in k {v['half_width_k_per_m']:.2f} 1/m.",
-              f"Peak of the computed curve: {res['peak_wavelength_m'] * 1e3:.2f} mm (gain {res['peak_gain']:.4g}).", ""]
+              f"Peak of the computed curve: {res['peak_wavelength_m'] * 1e3:.2f} mm (gain {res['peak_gain']:.4g})."]
+    for i, fit in enumerate(res["lorentzians"]):
+        if fit:
+            th = f" (theory {v['half_width_k_per_m']:.2f})" if i == 0 else ""
+            lines.append(f"Resonance {i + 1}, Lorentzian through the {fit['points']} points within 5 % of its highest: "
+                         f"centre {fit['wavelength_m'] * 1e3:.2f} mm, gain {fit['gain']:.4g}, "
+                         f"half-width in k {fit['half_width_k_per_m']:.2f} 1/m{th}.")
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -127,7 +157,14 @@ def main(argv=None) -> int:
            "nu_m2_s": nu, "profile": args.profile, "grid": [g.nr, g.ntheta, g.nz], "cfl": g.cfl,
            "duration_s": args.duration, "inviscid_resonances_m": [float(x) * R for x in resonant_wavelengths(2)],
            "viscous_resonance": viscous_resonance(R, nu, f), "seed_wavelengths_m": list(SEED_WAVELENGTHS),
-           "peak_wavelength_m": best["wavelength_m"], "peak_gain": best["gain"], "points": pts}
+           "peak_wavelength_m": best["wavelength_m"], "peak_gain": best["gain"],
+           "points": pts}
+    # each inviscid resonance's highest computed point within 10 %, and a Lorentzian around it
+    res["lorentzians"] = []
+    for lam in res["inviscid_resonances_m"]:
+        near = [q for q in pts if abs(q["wavelength_m"] / lam - 1.0) <= 0.1]
+        res["lorentzians"].append(lorentzian_fit(pts, max(near, key=lambda q: q["gain"])["wavelength_m"])
+                                  if near else None)
     write_report(args.outdir, "water_response", res, table(res))
     plot(res, os.path.join(args.outdir, "water_response.png"))
     print(table(res))
