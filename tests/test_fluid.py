@@ -49,6 +49,26 @@ def test_resonance_roots_and_wavelengths():
     assert abs(ratio + 1.0) < 1e-10 and abs(xi1 - xi[0]) < 1e-9
 
 
+def test_resonances_at_other_frequencies_and_the_radial_orders_agree():
+    """resonant_wavelengths at ω = sΩ and retrograde_orders at that wavelength are inverse to each
+    other for the first two radial orders (s = −0.7, −1.1, −1.5), the first order is
+    kelvin_retrograde's, and the orders' ξ are those roots."""
+    from dem_drum.fluid.theory import retrograde_orders
+    for s in (-0.7, -1.1, -1.5):
+        lam = resonant_wavelengths(2, s)
+        xi = resonant_roots(2, s)
+        for order in range(2):
+            kR = 2.0 * math.pi / lam[order]
+            modes = retrograde_orders(1, kR, 3)
+            assert abs(modes[order][0] - s) < 1e-9 and abs(modes[order][1] - xi[order]) < 1e-8
+            ratio, x1 = kelvin_retrograde(1, kR)
+            assert abs(modes[0][0] - ratio) < 1e-9 and abs(modes[0][1] - x1) < 1e-8
+            assert [m[1] for m in modes] == sorted(m[1] for m in modes)
+    assert np.allclose(resonant_wavelengths(2, -1.0), resonant_wavelengths(2))
+    with pytest.raises(ValueError, match="omega_ratio"):
+        resonant_roots(2, -2.5)
+
+
 def test_rest_with_gradient_force_stays_at_rest():
     """A uniform force g x̂′ (a gradient) is balanced by pressure: u stays 0 to round-off."""
     fl = TubeFlow(R0, 0.02, 1e-6, 998.0, 10, 8, 4, 0.01, omega_max=OM)

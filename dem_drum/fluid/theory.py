@@ -50,7 +50,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import j0, j1, jn_zeros, jv, jvp
 
-__all__ = ["spinup_profile", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths",
+__all__ = ["spinup_profile", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths", "retrograde_orders",
            "kelvin_boundary_layer_decay", "kelvin_viscous"]
 
 
@@ -102,10 +102,16 @@ def kelvin_mode(r, m: int, k: float, omega_ratio: float, xi: float, radius: floa
     return np.array([ur, ut, uz])
 
 
-def resonant_roots(count: int = 3) -> np.ndarray:
-    """The first roots ξ of ξJ₁′(ξ) + 2J₁(ξ) = 0 (m = 1 mode at ω = −Ω)."""
+def resonant_roots(count: int = 3, omega_ratio: float = -1.0) -> np.ndarray:
+    """The first roots ξ of ξJ₁′(ξ) = (2Ω/ω)J₁(ξ), the m = 1 modes at the frequency ω =
+    ``omega_ratio``·Ω (retrograde: −2 < ratio < 0; the gravity forcing is −1, where the relation
+    reads ξJ₁′(ξ) + 2J₁(ξ) = 0)."""
+    s = float(omega_ratio)
+    if not -2.0 < s < 0.0:
+        raise ValueError(f"omega_ratio: a retrograde inertial mode needs -2 < omega/Omega < 0, got {s}")
+
     def F(x):
-        return x * jvp(1, x) + 2.0 * jv(1, x)
+        return x * jvp(1, x) - (2.0 / s) * jv(1, x)
 
     xs = np.linspace(0.1, 5.0 * count + 10.0, 20000)
     f = F(xs)
@@ -113,9 +119,35 @@ def resonant_roots(count: int = 3) -> np.ndarray:
     return np.array([brentq(F, xs[i], xs[i + 1], xtol=1e-14) for i in idx])
 
 
-def resonant_wavelengths(count: int = 3) -> np.ndarray:
-    """λ/R = 2π√3/ξ of the m = 1 modes resonant with forcing at ω = −Ω (kR = ξ/√3)."""
-    return 2.0 * math.pi * math.sqrt(3.0) / resonant_roots(count)
+def resonant_wavelengths(count: int = 3, omega_ratio: float = -1.0) -> np.ndarray:
+    """λ/R = 2π√(4/s² − 1)/ξ of the m = 1 modes of the first ``count`` radial orders at the
+    frequency ω = sΩ, s = ``omega_ratio`` (ξ² = k²R²(4Ω²/ω² − 1)); at s = −1, λ/R = 2π√3/ξ."""
+    s = float(omega_ratio)
+    return 2.0 * math.pi * math.sqrt(4.0 / s ** 2 - 1.0) / resonant_roots(count, s)
+
+
+def retrograde_orders(m: int, kR: float, count: int = 2) -> list:
+    """(ω/Ω, ξ) of the retrograde inertial modes of azimuthal order m ≥ 1 at the axial wavenumber
+    kR, for the first ``count`` radial orders (the first is :func:`kelvin_retrograde`'s): the roots
+    of ξJ_m′(ξ) = (2Ωm/ω)J_m(ξ) with ξ² = k²R²(4Ω²/ω² − 1), taken in s = ω/(2Ω) ∈ (−1, 0),
+    ordered by ξ (the order's number of radial nodes)."""
+    if m < 1 or kR <= 0 or count < 1:
+        raise ValueError("need m ≥ 1, kR > 0 and count ≥ 1")
+
+    def F(s):
+        xi = kR * np.sqrt(1.0 / s ** 2 - 1.0)
+        return xi * jvp(m, xi) - (m / s) * jv(m, xi)
+
+    # s → 0⁻ packs the roots ever closer (ξ → ∞): scan in ξ's reciprocal where they are even
+    ss = -1.0 / np.sqrt(1.0 + (np.linspace(0.05, 12.0 * count + 20.0, 40000) / kR) ** 2)
+    f = F(ss)
+    out = []
+    for i in np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0]:
+        s = brentq(F, ss[i], ss[i + 1], xtol=1e-15)
+        if abs(F(s)) < 1e-8 * (1.0 + abs(f[i]) + abs(f[i + 1])):      # a root, not a pole of J_m/s
+            out.append((2.0 * s, float(kR * math.sqrt(1.0 / s ** 2 - 1.0))))
+    out.sort(key=lambda t: t[1])
+    return out[:count]
 
 
 def kelvin_boundary_layer_decay(m: int, k: float, omega_ratio: float, xi: float, radius: float,
