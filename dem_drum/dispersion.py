@@ -57,7 +57,7 @@ from .errors import DemDrumError, InputError
 log = logging.getLogger(__name__)
 
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
-           "water_axial_spectrum", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
+           "water_axial_spectrum", "water_mode_energy", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows",
            "window_rates", "profile_series"]
 
@@ -535,6 +535,46 @@ def water_axial_spectrum(data: dict, *, depths: Sequence[float] = (), n_max: Opt
             share.append([float(x) for x in sh])
             up.append(float(sh[K // 2 + 1:].sum()))
         out[lab] = {"rms": rms, "share": share, "share_upper_half": up}
+    return out
+
+
+def water_mode_energy(data: dict, modes: Sequence[tuple] = ((1, 1), (1, 0), (0, 1), (0, 0))) -> dict:
+    """The coupled water's kinetic energy per azimuthal × axial Fourier mode, snapshot by snapshot
+    of a run's output ``data`` (:func:`dem_drum.analysis.read_output` with the fluid's snapshots):
+    E_mn = (ρ/2)∫ |û_mn(r)|² 2πL r dr summed over the mode and its mirror images (±m, ±n), û the
+    θ–z Fourier coefficient of u (relative to the wall's rigid rotation, all three components), the
+    radial integral by the trapezoid rule over the stored nodes and the axis (u = 0 there except
+    in m = 1, whose contribution below the first node, O(r₀²), is left out). The resonant mode of
+    the layer's turning weight is (m, n) = (1, 1) on a section one wavelength long
+    (:mod:`dem_drum.fluid.response`). Returns ``t``, ``total_j`` and per ``"m,n"`` lists of
+    ``energy_j`` and ``share`` (of the total)."""
+    fs = data.get("fluid_snapshots") or {}
+    if "velocity" not in fs or len(fs["velocity"]) == 0:
+        raise InputError(f"{data.get('path', 'output')}: no snapshots of the water's velocity to analyse")
+    cfg = data["config"]
+    rho, L = float(cfg.fluid.density), float(an.output_length(data))
+    r = np.concatenate([[0.0], np.asarray(fs["r"], dtype=np.float64)])
+    nth, nz = len(fs["theta"]), len(fs["z"])
+    for m, n in modes:
+        if not (0 <= m <= nth // 2 and 0 <= n <= nz // 2):
+            raise InputError(f"mode (m, n) = ({m}, {n}) is outside the stored grid ({nth} x {nz})")
+    out = {"t": [float(x) for x in fs["t"]], "total_j": [], "modes": {f"{m},{n}": {"energy_j": [], "share": []}
+                                                                        for m, n in modes}}
+    for k in range(len(fs["velocity"])):
+        u = np.asarray(fs["velocity"][k], dtype=np.float64)                 # (3, nr, ntheta, nz)
+        U = np.fft.fft2(u, axes=(2, 3)) / (nth * nz)
+        e = (np.abs(U) ** 2).sum(axis=0)                                    # (nr, ntheta, nz)
+        e = np.concatenate([np.zeros((1,) + e.shape[1:]), e], axis=0)
+        w = 0.5 * rho * 2.0 * math.pi * L
+        g = e * r[:, None, None]
+        Er = 0.5 * ((g[1:] + g[:-1]) * np.diff(r)[:, None, None]).sum(axis=0) * w   # (ntheta, nz) [J]
+        tot = float(Er.sum())
+        out["total_j"].append(tot)
+        for m, n in modes:
+            idx = {(mm % nth, nn % nz) for mm in (m, -m) for nn in (n, -n)}
+            E = float(sum(Er[i, j] for i, j in idx))
+            out["modes"][f"{m},{n}"]["energy_j"].append(E)
+            out["modes"][f"{m},{n}"]["share"].append(E / tot if tot > 0 else 0.0)
     return out
 
 

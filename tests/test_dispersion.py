@@ -280,6 +280,37 @@ def test_water_axial_spectrum_places_the_energy_at_the_modes_it_holds():
         dp.water_axial_spectrum({"attrs": {"tube_radius": R}, "fluid_snapshots": {}})
 
 
+def test_water_mode_energy_integrates_a_known_field():
+    """u = (0, 0, a(1 − r²/R²)cos θ cos kz) + b(r) in (m, n) = (0, 2) on 400 radii: all of the first
+    field's energy, (ρ/2)a²·(π L/2)·∫(1 − r²/R²)² r dr = ρa²πLR²/24, sits in (1, 1) (to the
+    trapezoid rule's 1e-5), the second's in (0, 2), the total is their sum, and the shares add up;
+    a mode beyond the stored grid and a run without the water's snapshots are errors."""
+    from types import SimpleNamespace
+
+    R, L, nr, nt, nz, rho, a = 0.011865, 0.0472, 400, 8, 12, 998.2, 1e-3
+    r = np.linspace(R / nr, R, nr)
+    th = np.arange(nt) * 2 * np.pi / nt
+    z = np.arange(nz) * L / nz
+    kz = 2 * np.pi / L
+    u = np.zeros((1, 3, nr, nt, nz))
+    u[0, 2] = a * (1 - r ** 2 / R ** 2)[:, None, None] * np.cos(th)[None, :, None] * np.cos(kz * z)[None, None, :]
+    u[0, 0] = 2e-4 * np.sin(np.pi * r / R)[:, None, None] * np.cos(2 * kz * z)[None, None, :]
+    cfg = SimpleNamespace(fluid=SimpleNamespace(density=rho), tube=SimpleNamespace(length=L))
+    data = {"attrs": {"tube_radius": R, "tube_length": L}, "config": cfg, "timeseries": {},
+            "fluid_snapshots": {"velocity": u, "r": r, "z": z, "theta": th, "t": np.array([2.0])}}
+    out = dp.water_mode_energy(data, modes=((1, 1), (0, 2), (1, 0)))
+    e11 = out["modes"]["1,1"]["energy_j"][0]
+    assert e11 == pytest.approx(rho * a ** 2 * np.pi * L * R ** 2 / 24, rel=1e-5)
+    e02 = out["modes"]["0,2"]["energy_j"][0]
+    assert out["total_j"][0] == pytest.approx(e11 + e02, rel=1e-12)
+    assert out["modes"]["1,0"]["energy_j"][0] == pytest.approx(0.0, abs=1e-12 * e11)
+    assert out["modes"]["1,1"]["share"][0] + out["modes"]["0,2"]["share"][0] == pytest.approx(1.0, rel=1e-12)
+    with pytest.raises(InputError, match="outside the stored grid"):
+        dp.water_mode_energy(data, modes=((5, 1),))
+    with pytest.raises(InputError, match="no snapshots of the water"):
+        dp.water_mode_energy({"fluid_snapshots": {}})
+
+
 def test_growth_bracket_from_the_mode_spectra():
     """Growth at 3.3 Hz (two runs, one without), none at 3.6 and 3.9 Hz: the threshold lies in
     [3.3, 3.6] Hz, within the shortest non-growing run at or above 3.6 Hz; interleaved growth, growth
