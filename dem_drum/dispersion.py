@@ -497,6 +497,14 @@ def transport_analysis(data: dict, *, q: float) -> dict:
     return out
 
 
+def _water_snapshots(data: dict) -> dict:
+    """The fluid's snapshots of a read output, or InputError when it has none."""
+    fs = data.get("fluid_snapshots") or {}
+    if "velocity" not in fs or len(fs["velocity"]) == 0:
+        raise InputError(f"{data.get('path', 'output')}: no snapshots of the water's velocity to analyse")
+    return fs
+
+
 def water_axial_spectrum(data: dict, *, depths: Sequence[float] = (), n_max: Optional[int] = None) -> dict:
     """Where along the axis the coupled water's motion lives, snapshot by snapshot of a run's
     output ``data`` (:func:`dem_drum.analysis.read_output` with the fluid's snapshots): at the
@@ -508,9 +516,7 @@ def water_axial_spectrum(data: dict, *, depths: Sequence[float] = (), n_max: Opt
     physical one at the scales it selects: ``share_upper_half`` is the share of the modes
     n > n_max/2.  Returns ``t``, ``nodes`` ({label: r [m]}) and per label lists over snapshots of
     ``rms`` [m/s], ``share`` (n_max + 1 values) and ``share_upper_half``."""
-    fs = data.get("fluid_snapshots") or {}
-    if "velocity" not in fs or len(fs["velocity"]) == 0:
-        raise InputError(f"{data.get('path', 'output')}: no snapshots of the water's velocity to analyse")
+    fs = _water_snapshots(data)
     R = float(data["attrs"]["tube_radius"])
     r = np.asarray(fs["r"], dtype=np.float64)
     nz = len(fs["z"])
@@ -548,9 +554,7 @@ def water_mode_energy(data: dict, modes: Sequence[tuple] = ((1, 1), (1, 0), (0, 
     the layer's turning weight is (m, n) = (1, 1) on a section one wavelength long
     (:mod:`dem_drum.fluid.response`). Returns ``t``, ``total_j`` and per ``"m,n"`` lists of
     ``energy_j`` and ``share`` (of the total)."""
-    fs = data.get("fluid_snapshots") or {}
-    if "velocity" not in fs or len(fs["velocity"]) == 0:
-        raise InputError(f"{data.get('path', 'output')}: no snapshots of the water's velocity to analyse")
+    fs = _water_snapshots(data)
     cfg = data["config"]
     rho, L = float(cfg.fluid.density), float(an.output_length(data))
     r = np.concatenate([[0.0], np.asarray(fs["r"], dtype=np.float64)])

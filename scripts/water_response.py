@@ -26,29 +26,6 @@ import sys
 SEED_WAVELENGTHS = (2.0 * math.pi / 148.9, 2.0 * math.pi / 319.0)
 
 
-def lorentzian_fit(points, around: float, span: float = 0.05):
-    """Least-squares fit of ln G = ln A − ln(1 + ((k − k0)/Δk)²) to the points within ``span`` of
-    the wavelength ``around`` (k = 2π/λ): a damped mode's response near its resonance (the
-    forcing's other modes add a slowly varying background, so only the peak's flanks are used).
-    Returns {k0, half_width_k, wavelength_m, gain, points} or None with fewer than 4 points."""
-    import numpy as np
-    from scipy.optimize import curve_fit
-
-    sel = [p for p in points if abs(p["wavelength_m"] / around - 1.0) <= span]
-    if len(sel) < 4:
-        return None
-    k = np.array([2.0 * math.pi / p["wavelength_m"] for p in sel])
-    g = np.array([p["gain"] for p in sel])
-    k0 = 2.0 * math.pi / around
-
-    def model(kk, lnA, kc, w):
-        return lnA - np.log1p(((kk - kc) / w) ** 2)
-
-    (lnA, kc, w), _ = curve_fit(model, k, np.log(g), p0=(math.log(g.max()), k0, 0.02 * k0))
-    return {"k0_per_m": float(kc), "half_width_k_per_m": float(abs(w)), "wavelength_m": float(2.0 * math.pi / kc),
-            "gain": float(math.exp(lnA)), "points": len(sel)}
-
-
 def table(res) -> str:
     lines = [f"Water's response to the m = 1 weight turning at -Omega, {res['frequency_hz']} Hz, R = "
              f"{res['radius_m'] * 1e3:.3f} mm, forcing profile {res['profile']}, grid {res['grid']}",
@@ -116,7 +93,7 @@ def main(argv=None) -> int:
 
     from dem_drum.config import load_config, parse_overrides
     from dem_drum.errors import DemDrumError
-    from dem_drum.fluid.response import PROFILES, forced_response, viscous_resonance
+    from dem_drum.fluid.response import PROFILES, forced_response, lorentzian_fit, viscous_resonance
     from dem_drum.fluid.theory import resonant_wavelengths
     from dem_drum.protocols.writers import write_report
 

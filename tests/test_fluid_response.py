@@ -68,23 +68,18 @@ def test_script_writes_table_json_and_figure(tmp_path, capsys):
 
 
 def test_lorentzian_fit_recovers_centre_and_width():
-    """The script's fit on points of an exact Lorentzian in k (plus points outside its 5 % window,
+    """The fit on points of an exact Lorentzian in k (plus points outside its 5 % window,
     which it must ignore) returns the centre and half-width to 1e-6."""
-    import importlib.util
-    from pathlib import Path
+    from dem_drum.fluid.response import lorentzian_fit
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "water_response.py"
-    spec = importlib.util.spec_from_file_location("water_response", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     k0, w, A = 135.0, 2.3, 550.0
     lams = list(np.linspace(0.0445, 0.0485, 15)) + [0.03, 0.06]
     pts = [{"wavelength_m": lam, "gain": A / (1.0 + ((2 * math.pi / lam - k0) / w) ** 2) * (1.0 if 0.04 < lam < 0.05
                                                                                           else 3.0)}
            for lam in lams]
-    fit = mod.lorentzian_fit(pts, 2 * math.pi / k0)
+    fit = lorentzian_fit(pts, 2 * math.pi / k0)
     assert fit["points"] == 15
     assert fit["k0_per_m"] == pytest.approx(k0, rel=1e-6)
     assert fit["half_width_k_per_m"] == pytest.approx(w, rel=1e-6)
     assert fit["gain"] == pytest.approx(A, rel=1e-6)
-    assert mod.lorentzian_fit(pts[:3], 2 * math.pi / k0) is None
+    assert lorentzian_fit(pts[:3], 2 * math.pi / k0) is None

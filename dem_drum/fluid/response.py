@@ -47,7 +47,7 @@ import numpy as np
 from .solver import TubeFlow
 from .theory import kelvin_viscous, resonant_wavelengths
 
-__all__ = ["PROFILES", "forcing_field", "forced_response", "response_curve", "viscous_resonance"]
+__all__ = ["PROFILES", "forcing_field", "forced_response", "response_curve", "viscous_resonance", "lorentzian_fit"]
 
 #: radial shapes of the forcing
 PROFILES = ("uniform", "wall")
@@ -139,3 +139,25 @@ def viscous_resonance(radius: float, nu: float, frequency: float) -> dict:
     dwdk = omega * (wp.real - wm.real) / (2.0 * h)
     return {"wavelength_m": lam, "wavelength_over_R": lam / radius, "sigma_per_s": sigma,
             "domega_dk_m_s": dwdk, "half_width_k_per_m": abs(sigma / dwdk)}
+
+
+def lorentzian_fit(points, around: float, span: float = 0.05):
+    """Least-squares fit of ln G = ln A − ln(1 + ((k − k0)/Δk)²) to the points within ``span`` of
+    the wavelength ``around`` (k = 2π/λ): a damped mode's response near its resonance (the
+    forcing's other modes add a slowly varying background, so only the peak's flanks are used).
+    Returns {k0, half_width_k, wavelength_m, gain, points} or None with fewer than 4 points."""
+    from scipy.optimize import curve_fit
+
+    sel = [p for p in points if abs(p["wavelength_m"] / around - 1.0) <= span]
+    if len(sel) < 4:
+        return None
+    k = np.array([2.0 * math.pi / p["wavelength_m"] for p in sel])
+    g = np.array([p["gain"] for p in sel])
+    k0 = 2.0 * math.pi / around
+
+    def model(kk, lnA, kc, w):
+        return lnA - np.log1p(((kk - kc) / w) ** 2)
+
+    (lnA, kc, w), _ = curve_fit(model, k, np.log(g), p0=(math.log(g.max()), k0, 0.02 * k0))
+    return {"k0_per_m": float(kc), "half_width_k_per_m": float(abs(w)), "wavelength_m": float(2.0 * math.pi / kc),
+            "gain": float(math.exp(lnA)), "points": len(sel)}
