@@ -564,19 +564,21 @@ def water_mode_energy(data: dict, modes: Sequence[tuple] = ((1, 1), (1, 0), (0, 
             raise InputError(f"mode (m, n) = ({m}, {n}) is outside the stored grid ({nth} x {nz})")
     out = {"t": [float(x) for x in fs["t"]], "total_j": [], "modes": {f"{m},{n}": {"energy_j": [], "share": []}
                                                                         for m, n in modes}}
+    # each mode's cells in numpy's fft order (a mode and its mirror images, once each)
+    cells = {(m, n): sorted({(mm % nth, nn % nz) for mm in (m, -m) for nn in (n, -n)}) for m, n in modes}
+    w = 0.5 * rho * 2.0 * math.pi * L
+    dr = np.diff(r)[:, None, None]
     for k in range(len(fs["velocity"])):
         u = np.asarray(fs["velocity"][k], dtype=np.float64)                 # (3, nr, ntheta, nz)
         U = np.fft.fft2(u, axes=(2, 3)) / (nth * nz)
         e = (np.abs(U) ** 2).sum(axis=0)                                    # (nr, ntheta, nz)
         e = np.concatenate([np.zeros((1,) + e.shape[1:]), e], axis=0)
-        w = 0.5 * rho * 2.0 * math.pi * L
         g = e * r[:, None, None]
-        Er = 0.5 * ((g[1:] + g[:-1]) * np.diff(r)[:, None, None]).sum(axis=0) * w   # (ntheta, nz) [J]
+        Er = 0.5 * ((g[1:] + g[:-1]) * dr).sum(axis=0) * w                  # (ntheta, nz) [J]
         tot = float(Er.sum())
         out["total_j"].append(tot)
         for m, n in modes:
-            idx = {(mm % nth, nn % nz) for mm in (m, -m) for nn in (n, -n)}
-            E = float(sum(Er[i, j] for i, j in idx))
+            E = float(sum(Er[i, j] for i, j in cells[(m, n)]))
             out["modes"][f"{m},{n}"]["energy_j"].append(E)
             out["modes"][f"{m},{n}"]["share"].append(E / tot if tot > 0 else 0.0)
     return out

@@ -65,26 +65,40 @@ def spinup_profile(r, t, radius: float, nu: float, domega: float, nterms: int = 
     return domega * r + 2.0 * domega * radius * ser
 
 
-def _first_root(fun, xmax: float = 60.0, n: int = 60000) -> float:
+def _roots(fun, count: int = 1, xmax: float = 60.0, n: int = 60000) -> list:
+    """The first ``count`` roots of ``fun`` in (0, xmax], from its sign changes on n nodes."""
     xs = np.linspace(1e-6, xmax, n)
     f = fun(xs)
-    idx = np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0]
-    if idx.size == 0:
-        raise ValueError("no root found")
-    i = idx[0]
-    return brentq(fun, xs[i], xs[i + 1], xtol=1e-14, rtol=1e-15, maxiter=200)
+    idx = np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0][:count]
+    if idx.size < count:
+        raise ValueError(f"{idx.size} of {count} roots found below {xmax}")
+    return [brentq(fun, xs[i], xs[i + 1], xtol=1e-14, rtol=1e-15, maxiter=200) for i in idx]
 
 
-def kelvin_retrograde(m: int, kR: float):
-    """(ω/Ω, ξ) of the retrograde inertial mode of azimuthal order m ≥ 1 with the largest |ω|."""
+def _retrograde_relation(m: int, kR: float):
+    """ξJ_m′(ξ) + m√(ξ² + k²R²)/(kR)·J_m(ξ): zero at the retrograde modes (module text)."""
     if m < 1 or kR <= 0:
         raise ValueError("need m ≥ 1 and kR > 0")
 
     def F(xi):
         return xi * jvp(m, xi) + m * np.sqrt(xi ** 2 + kR ** 2) / kR * jv(m, xi)
 
-    xi = _first_root(F)
-    return -2.0 * kR / math.sqrt(xi ** 2 + kR ** 2), xi
+    return F
+
+
+def kelvin_retrograde(m: int, kR: float):
+    """(ω/Ω, ξ) of the retrograde inertial mode of azimuthal order m ≥ 1 with the largest |ω|."""
+    return retrograde_orders(m, kR, 1)[0]
+
+
+def retrograde_orders(m: int, kR: float, count: int = 2) -> list:
+    """(ω/Ω, ξ) of the retrograde inertial modes of azimuthal order m ≥ 1 at the axial wavenumber
+    kR, for the first ``count`` radial orders, in order of ξ (the first is the mode with the
+    largest |ω|): the first roots ξ of the retrograde relation, ω/Ω = −2kR/√(ξ² + k²R²)."""
+    if count < 1:
+        raise ValueError("need count ≥ 1")
+    F = _retrograde_relation(m, kR)
+    return [(-2.0 * kR / math.sqrt(xi ** 2 + kR ** 2), xi) for xi in _roots(F, count)]
 
 
 def kelvin_mode(r, m: int, k: float, omega_ratio: float, xi: float, radius: float, Omega: float):
@@ -124,30 +138,6 @@ def resonant_wavelengths(count: int = 3, omega_ratio: float = -1.0) -> np.ndarra
     frequency ω = sΩ, s = ``omega_ratio`` (ξ² = k²R²(4Ω²/ω² − 1)); at s = −1, λ/R = 2π√3/ξ."""
     s = float(omega_ratio)
     return 2.0 * math.pi * math.sqrt(4.0 / s ** 2 - 1.0) / resonant_roots(count, s)
-
-
-def retrograde_orders(m: int, kR: float, count: int = 2) -> list:
-    """(ω/Ω, ξ) of the retrograde inertial modes of azimuthal order m ≥ 1 at the axial wavenumber
-    kR, for the first ``count`` radial orders (the first is :func:`kelvin_retrograde`'s): the roots
-    of ξJ_m′(ξ) = (2Ωm/ω)J_m(ξ) with ξ² = k²R²(4Ω²/ω² − 1), taken in s = ω/(2Ω) ∈ (−1, 0),
-    ordered by ξ (the order's number of radial nodes)."""
-    if m < 1 or kR <= 0 or count < 1:
-        raise ValueError("need m ≥ 1, kR > 0 and count ≥ 1")
-
-    def F(s):
-        xi = kR * np.sqrt(1.0 / s ** 2 - 1.0)
-        return xi * jvp(m, xi) - (m / s) * jv(m, xi)
-
-    # s → 0⁻ packs the roots ever closer (ξ → ∞): scan in ξ's reciprocal where they are even
-    ss = -1.0 / np.sqrt(1.0 + (np.linspace(0.05, 12.0 * count + 20.0, 40000) / kR) ** 2)
-    f = F(ss)
-    out = []
-    for i in np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0]:
-        s = brentq(F, ss[i], ss[i + 1], xtol=1e-15)
-        if abs(F(s)) < 1e-8 * (1.0 + abs(f[i]) + abs(f[i + 1])):      # a root, not a pole of J_m/s
-            out.append((2.0 * s, float(kR * math.sqrt(1.0 / s ** 2 - 1.0))))
-    out.sort(key=lambda t: t[1])
-    return out[:count]
 
 
 def kelvin_boundary_layer_decay(m: int, k: float, omega_ratio: float, xi: float, radius: float,
