@@ -155,6 +155,9 @@ class Bead:
 #: how the closed tube's end walls are held (``fluid.grid.plug_forcing``; dem_drum.fluid.plugs)
 PLUG_FORCINGS = ("implicit", "direct")
 
+#: the fluid solver's array backends (dem_drum.fluid.solver, dem_drum.fluid.torchflow)
+FLUID_BACKENDS = ("numpy", "torch")
+
 
 @dataclass(frozen=True)
 class FluidGrid:
@@ -180,6 +183,8 @@ class FluidGrid:
     cfl: float = 0.2
     velocity_scale: float = 0.0
     axis_filter: bool = True
+    backend: str = "numpy"
+    device: str = "cpu"
 
     def validate(self, p: str) -> None:
         _require(self.nr >= 4, f"{p}.nr", f"must be at least 4, got {self.nr!r}")
@@ -197,6 +202,12 @@ class FluidGrid:
         _require(math.isfinite(self.cfl) and 0 < self.cfl <= 1, f"{p}.cfl", f"must be in (0, 1], got {self.cfl!r}")
         _nonneg(self.velocity_scale, f"{p}.velocity_scale")
         _require(isinstance(self.axis_filter, bool), f"{p}.axis_filter", f"must be true or false, got {self.axis_filter!r}")
+        _require(self.backend in FLUID_BACKENDS, f"{p}.backend",
+                 f"must be one of {', '.join(FLUID_BACKENDS)}, got {self.backend!r}")
+        _require(re.fullmatch(r"cpu|cuda(:[0-9]+)?", self.device) is not None, f"{p}.device",
+                 f"must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
+        _require(self.backend == "torch" or self.device == "cpu", f"{p}.device",
+                 f"the numpy backend runs on the cpu only, got {self.device!r} (use backend: torch)")
 
 
 @dataclass(frozen=True)

@@ -100,6 +100,9 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.grid.axis_filter": ("", "Drop the advective term's azimuthal modes finer in arc than a quarter of the "
                                    "wall's resolution (m > 4M r/R, only inside r < R/4), so that the axis does not "
                                    "limit the step."),
+    "fluid.grid.backend": ("", "`numpy`: numpy, scipy.fft and numba on the CPU; `torch`: the same scheme on PyTorch "
+                               "tensors (needs PyTorch), on `fluid.grid.device`; the two agree to round-off."),
+    "fluid.grid.device": ("", "Where the `torch` backend runs: `cpu`, `cuda` or `cuda:N`."),
     "fluid.coupling.kernel_width": ("m", "Width σ of the Gaussian transfer kernel along the wall (θ arc and z), "
                                          "cut at 3σ."),
     "fluid.coupling.kernel_width_radial": ("m", "Width across the wall (null: `kernel_width`); smaller than the "

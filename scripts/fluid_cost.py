@@ -6,6 +6,12 @@ random divergence-free field of ~1 mm/s (noise at every mode).
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python scripts/fluid_cost.py --length 0.0422 --grid 40,96,64 [--grid ...] [--steps 5] [--json]
+        [--backend numpy|torch] [--device cpu|cuda]
+
+With ``--backend torch`` the step runs on PyTorch tensors (dem_drum.fluid.torchflow) on ``--device``;
+each timed step ends with the wall impulse read back to the host, so the time includes the device's
+work (no asynchronous tail).  ``--backend both`` times numpy and torch on each grid in one run and
+reports their ratio.
 """
 
 from __future__ import annotations
@@ -24,10 +30,10 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="FFT threads (scipy.fft workers)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--backend", choices=("numpy", "torch", "both"), default="numpy")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (cpu)")
     args = p.parse_args(argv)
-    import numpy as np
-
-    from dem_drum.fluid import TubeFlow, auto_dt
+    from dem_drum.fluid import auto_dt
 
     R, nu, rho, om = 0.011865, 1.0016e-3 / 998.2, 998.2, 2 * math.pi * 3.5
     rows = []
@@ -38,31 +44,51 @@ def main(argv=None) -> int:
             print(f"fluid_cost.py: error: --grid: expected nr,ntheta,nz, got {g!r}", file=sys.stderr)
             return 2
         dt = auto_dt(R, args.length, nt, nz, om, 0.01, 0.2)
-        t0, c0 = time.perf_counter(), time.process_time()
-        fl = TubeFlow(R, args.length, nu, rho, nr, nt, nz, dt, omega_max=om, workers=args.threads)
-        build_wall, build_cpu = time.perf_counter() - t0, time.process_time() - c0
-        rng = np.random.default_rng(0)
-        fl.set_velocity(0.001 * rng.standard_normal((3, nr, nt, nz)) * (1 - (fl.r / R) ** 2)[None, :, None, None])
-        fl.step(om)
-        t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(args.steps):
-            fl.step(om)
-        wall, cpu = (time.perf_counter() - t0) / args.steps, (time.process_time() - c0) / args.steps
-        rows.append({"length_m": args.length, "nr": nr, "ntheta": nt, "nz": nz, "M": fl.M, "K": fl.K,
-                     "dt_s": dt, "first_spacing_um": 1e6 * (fl.r[-1] - fl.r[-2]),
-                     "wall_spacing_theta_mm": 1e3 * 2 * math.pi * R / nt, "spacing_z_mm": 1e3 * args.length / nz,
-                     "build_wall_s": build_wall, "build_cpu_s": build_cpu,
-                     "operators_MB": sum(o.nbytes for o in fl._ops) / 1e6,
-                     "ms_per_step_wall": 1e3 * wall, "ms_per_step_cpu": 1e3 * cpu,
-                     "max_divergence_1_s": fl.max_divergence()})
-        r = rows[-1]
-        if not args.json:
-            print(f"L = {1e3 * args.length:.1f} mm  {nr}x{nt}x{nz} (M={fl.M}, K={fl.K}): dt_auto = {dt * 1e3:.2f} ms, "
-                  f"set-up {build_wall:.1f} s wall / {build_cpu:.1f} s CPU, operators {r['operators_MB']:.0f} MB, "
-                  f"{r['ms_per_step_wall']:.0f} ms/step wall, {r['ms_per_step_cpu']:.0f} ms/step CPU")
+        for backend in (("numpy", "torch") if args.backend == "both" else (args.backend,)):
+            rows.append(_time_one(args, backend, R, nu, rho, om, nr, nt, nz, dt))
+            if args.backend == "both" and backend == "torch":
+                rows[-1]["speedup_vs_numpy"] = rows[-2]["ms_per_step_wall"] / rows[-1]["ms_per_step_wall"]
+            r = rows[-1]
+            if not args.json:
+                print(f"L = {1e3 * args.length:.1f} mm  {nr}x{nt}x{nz} (M={r['M']}, K={r['K']}) {r['backend']}: "
+                      f"dt_auto = {dt * 1e3:.2f} ms, set-up {r['build_wall_s']:.1f} s wall / {r['build_cpu_s']:.1f} s "
+                      f"CPU, operators {r['operators_MB']:.0f} MB, {r['ms_per_step_wall']:.1f} ms/step wall, "
+                      f"{r['ms_per_step_cpu']:.1f} ms/step CPU")
     if args.json:
         print(json.dumps(rows))
     return 0
+
+
+def _time_one(args, backend, R, nu, rho, om, nr, nt, nz, dt) -> dict:
+    import numpy as np
+
+    from dem_drum.fluid import TubeFlow
+
+    kw = {}
+    if backend == "torch":
+        from dem_drum.fluid.torchflow import TorchTubeFlow as flow
+
+        kw["device"] = args.device
+    else:
+        flow = TubeFlow
+    t0, c0 = time.perf_counter(), time.process_time()
+    fl = flow(R, args.length, nu, rho, nr, nt, nz, dt, omega_max=om, workers=args.threads, **kw)
+    build_wall, build_cpu = time.perf_counter() - t0, time.process_time() - c0
+    rng = np.random.default_rng(0)
+    fl.set_velocity(0.001 * rng.standard_normal((3, nr, nt, nz)) * (1 - (fl.r / R) ** 2)[None, :, None, None])
+    fl.step(om)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(args.steps):
+        fl.step(om)
+    wall, cpu = (time.perf_counter() - t0) / args.steps, (time.process_time() - c0) / args.steps
+    return {"backend": backend, "device": args.device if backend == "torch" else "cpu",
+            "length_m": args.length, "nr": nr, "ntheta": nt, "nz": nz, "M": fl.M, "K": fl.K,
+            "dt_s": dt, "first_spacing_um": 1e6 * (fl.r[-1] - fl.r[-2]),
+            "wall_spacing_theta_mm": 1e3 * 2 * math.pi * R / nt, "spacing_z_mm": 1e3 * args.length / nz,
+            "build_wall_s": build_wall, "build_cpu_s": build_cpu,
+            "operators_MB": sum(o.nbytes for o in fl._ops) / 1e6,
+            "ms_per_step_wall": 1e3 * wall, "ms_per_step_cpu": 1e3 * cpu,
+            "max_divergence_1_s": fl.max_divergence()}
 
 
 if __name__ == "__main__":

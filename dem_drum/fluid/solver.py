@@ -313,8 +313,13 @@ class TubeFlow:
     def from_config(cls, cfg, omega_max: Optional[float] = None, u_ref: Optional[float] = None,
                     workers: Optional[int] = None, dt: Optional[float] = None) -> "TubeFlow":
         """From a :class:`dem_drum.config.Config` (``tube``, ``fluid``, ``fluid.grid``), with the
-        step of :meth:`config_dt` unless ``dt`` is given."""
+        step of :meth:`config_dt` unless ``dt`` is given; with ``fluid.grid.backend: torch`` a
+        :class:`~dem_drum.fluid.torchflow.TorchTubeFlow` on ``fluid.grid.device``."""
         g = cfg.fluid.grid
+        if g.backend == "torch" and cls is TubeFlow:
+            from .torchflow import TorchTubeFlow
+
+            return TorchTubeFlow.from_config(cfg, omega_max, u_ref, workers, dt)
         dt0, om = cls.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
                    cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,

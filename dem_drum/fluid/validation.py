@@ -84,8 +84,7 @@ def spinup(cfg: Config, samples: int = 8, workers: Optional[int] = None) -> dict
     per = int(math.ceil(nsteps / samples))
     dt = T / (per * samples)
     if dt != fl.dt:
-        fl = TubeFlow(R, fl.length, fl.nu, fl.rho, fl.nr, fl.ntheta, fl.nz, dt, omega_max=abs(om), workers=workers,
-                      axis_filter=fl.axis_filter)
+        fl = TubeFlow.from_config(cfg, omega_max=2.0 * math.pi * max(abs(f0), abs(f1)), workers=workers, dt=dt)
         fl.set_velocity(u)
     times, rows, errs = [], [], []
     t0 = time.perf_counter()
@@ -158,7 +157,7 @@ def closed(cfg: Config, workers: Optional[int] = None) -> dict:
     def make():
         return PluggedTubeFlow(R, H, nu, cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, plug_cells=g.plug_cells,
                                omega_max=abs(om), workers=workers, axis_filter=g.axis_filter,
-                               forcing=g.plug_forcing)
+                               forcing=g.plug_forcing, backend=g.backend, device=g.device)
 
     t0 = time.perf_counter()
     a = closed_stokes_mode(make())           # (a)
