@@ -68,7 +68,7 @@ def register(sub) -> None:
                      "{n, steps, seconds, particle_steps_per_s, cpu_seconds, cpu_ns_per_particle_step, "
                      "load_1min, arch, engine, loops, threads, precision, dt, warmup_steps, setup_seconds, "
                      "simulated_seconds_per_hour, fluid, start, start_t_s} and, with the coupled water, "
-                     "fluid_share, fluid_substeps, fluid_dt, fluid_grid, fluid_energy_start_J (the water's "
+                     "fluid_share, fluid_substeps, fluid_dt, fluid_grid, fluid_backend, fluid_device, fluid_energy_start_J (the water's "
                      "kinetic energy in the tube's frame before the warm-up)."))
     add_config_args(b)
     b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
@@ -240,7 +240,8 @@ def _bench(args) -> int:
     if hasattr(fluid, "fluid_seconds"):
         res.update(fluid_share=(fluid.fluid_seconds - f0) / sec, fluid_substeps=fluid.substeps,
                    fluid_energy_start_J=e_water,
-                   fluid_dt=fluid.flow.dt, fluid_grid=[fluid.flow.nr, fluid.flow.ntheta, fluid.flow.nz])
+                   fluid_dt=fluid.flow.dt, fluid_grid=[fluid.flow.nr, fluid.flow.ntheta, fluid.flow.nz],
+                   fluid_backend=cfg.fluid.grid.backend, fluid_device=cfg.fluid.grid.device)
     if args.json:
         print(json.dumps(res))
     else:
