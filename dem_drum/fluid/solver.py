@@ -251,6 +251,9 @@ class TubeFlow:
         # the radial part of the Laplacian, ∂_r² + (1/r)∂_r, one matrix per parity
         self._Lr = {s: self._D2[s] + self._D1[s] / self.r[:, None] for s in (1, -1)}
         self._wr = radial_weights(x) * R ** 2          # Σ w g(r_i) = ∫_0^R g r dr
+        self._wint = self._wr.copy()                   # the interior nodes' weights (the wall's zero)
+        self._wint[-1] = 0.0
+        self._wint_r = self._wint * self.r
         self.cell_volume = (self._wr[:, None, None] * (2.0 * np.pi / self.ntheta)
                             * (self.length / self.nz)) * np.ones((1, 1, 1))
         # radial spacing for the advective bound (mirror node −r_0 included)
@@ -484,21 +487,31 @@ class TubeFlow:
         mr, kz = self._wavenumbers
         lam = _cross_lambda(U, P[0:3], self._hr, mr, kz, check, nl)
         if check:
-            if not math.isfinite(lam):
-                raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
-            self.last_lambda = lam
-            if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
-                raise UnstableError(
-                    f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
-                    f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
-                    f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
+            self._check_bound(lam, omega)
         N = self._to_spec(nl)
         if self._axis_mask is not None:
             N *= self._axis_mask
+        return self._add_linear(N, uh, omega, alpha, fh, self.r)
+
+    def _check_bound(self, lam: float, omega: float) -> None:
+        """Record λ_adv and raise UnstableError when it is not finite or (2|Ω| + λ_adv)Δt > √3."""
+        if not math.isfinite(lam):
+            raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
+        self.last_lambda = lam
+        if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
+            raise UnstableError(
+                f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
+                f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
+                f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
+
+    @staticmethod
+    def _add_linear(N, uh, omega: float, alpha: float, fh, r):
+        """N − 2Ωẑ×u − αẑ×x + f, in place on the spectral N (numpy or torch; ``r`` the radial
+        nodes in N's kind): ẑ×u = (−u_θ, u_r, 0), ẑ×x = (0, r, 0) in the mean mode."""
         N[0] += 2.0 * omega * uh[1]
         N[1] -= 2.0 * omega * uh[0]
         if alpha != 0.0:
-            N[1, :, 0, 0] -= alpha * self.r
+            N[1, :, 0, 0] -= alpha * r
         if fh is not None:
             N += fh
         return N
@@ -511,18 +524,22 @@ class TubeFlow:
     # ------------------------------------------------------------------ public API
     def step(self, omega: float, alpha: float = 0.0, force: Optional[np.ndarray] = None) -> None:
         """Advance one Δt with tube rate ``omega`` [rad/s], angular acceleration ``alpha`` [rad/s²]
-        and body force ``force`` [m/s²] (3, nr, ntheta, nz) cylindrical, all held over the step."""
+        and body force ``force`` [m/s²] (3, nr, ntheta, nz) cylindrical, all held over the step.
+
+        The three substeps of the module text, then the discrete wall impulse; the array work is
+        done by the hooks ``_state``, ``_force_spec``, ``_explicit``, ``_laplacian``,
+        ``_substep_solve`` and ``_set_stepped``, which a backend on other arrays
+        (:class:`~dem_drum.fluid.torchflow.TorchTubeFlow`) replaces — this sequence is the same."""
         fh = None
         if force is not None:
             force = np.asarray(force, dtype=float)
             if force.shape != (3, self.nr, self.ntheta, self.nz):
                 raise InputError(f"fluid force must have shape {(3, self.nr, self.ntheta, self.nz)}, got {force.shape}")
             fh = self._force_spec(force)
-        u = self.uh
+        u = self._state()
         n_prev = None
         dt, nu = self.dt, self.nu
-        wint = self._wr.copy()
-        wint[-1] = 0.0
+        wint, wint_r, w_wall = self._wint, self._wint_r, float(self._wr[-1])
         fz_w = (fh[2, -1, 0, 0].real if fh is not None else 0.0)
         ft_w = (fh[1, -1, 0, 0].real if fh is not None else 0.0) - alpha * self.radius
         imp_z = imp_t = 0.0
@@ -532,26 +549,38 @@ class TubeFlow:
             rhs = u + (_ALPHA[j] * dt * nu) * lap0 + (_GAMMA[j] * dt) * N
             if n_prev is not None:
                 rhs += (_ZETA[j] * dt) * n_prev
-            unew = self._solve(j, rhs)
-            if self.substep_constraint is not None:
-                unew = self.substep_constraint(j, unew)
+            unew = self._substep_solve(j, rhs)
             lap1 = self._laplacian(unew)
             # discrete wall impulse: viscous stress on the interior nodes minus the body force the
             # wall node would have felt (that node is held at rest by the wall)
             vz = nu * (_ALPHA[j] * lap0[2, :, 0, 0].real + _BETA[j] * lap1[2, :, 0, 0].real)
             vt = nu * (_ALPHA[j] * lap0[1, :, 0, 0].real + _BETA[j] * lap1[1, :, 0, 0].real)
             gz = _GAMMA[j] + _ZETA[j]
-            imp_z += dt * (wint @ vz - self._wr[-1] * gz * fz_w)
-            imp_t += dt * ((wint * self.r) @ vt - self._wr[-1] * self.radius * gz * ft_w)
+            imp_z += dt * (wint @ vz - w_wall * gz * fz_w)
+            imp_t += dt * (wint_r @ vt - w_wall * self.radius * gz * ft_w)
             n_prev = N
             u = unew
             lap0 = lap1
-        self.uh = u
+        self._set_stepped(u)
         self._lap_cache = (u, lap0)
         vol = 2.0 * np.pi * self.length * self.rho
-        self._last_wall = (vol * imp_z / dt, vol * imp_t / dt)
+        self._last_wall = (vol * float(imp_z) / dt, vol * float(imp_t) / dt)
         self.time += dt
         self.nstep += 1
+
+    def _state(self):
+        """The spectral state the step starts from (this backend's arrays)."""
+        return self.uh
+
+    def _set_stepped(self, u) -> None:
+        self.uh = u
+
+    def _substep_solve(self, j: int, rhs):
+        """Substep j's mode solve, then the substep constraint (the closed tube's faces), if any."""
+        unew = self._solve(j, rhs)
+        if self.substep_constraint is not None:
+            unew = self.substep_constraint(j, unew)
+        return unew
 
     @property
     def radial_weights(self) -> np.ndarray:

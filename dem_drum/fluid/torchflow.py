@@ -33,14 +33,13 @@ sums except inside the library's FFTs and matrix products, so the two agree to r
 
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError, UnstableError
+from ..errors import InputError
 from .modesolve import MODE_FACTORS
-from .solver import RK3_SQRT3, TubeFlow, _ALPHA, _BETA, _GAMMA, _ZETA, _first_nonzero_row, stable_dt
+from .solver import TubeFlow, _first_nonzero_row
 
 __all__ = ["TorchTubeFlow", "torch_device"]
 
@@ -84,7 +83,6 @@ class TorchTubeFlow(TubeFlow):
         self._upload_grid()
         self._upload_ops()
         self._phys_t = (None, None)          # (the device state, its physical velocity on the device)
-        self._lap_t = (None, None)
 
     @classmethod
     def from_config(cls, cfg, omega_max=None, u_ref=None, workers=None, dt=None) -> "TorchTubeFlow":
@@ -128,7 +126,7 @@ class TorchTubeFlow(TubeFlow):
         self._r_t = self._dev(self.r)
         self._m_t = self._dev(self.m.astype(float))
         self._k_t = self._dev(self.kwave)
-        self._wr_t = self._dev(self._wr)
+        self._wint, self._wint_r = self._dev(self._wint), self._dev(self._wint_r)
         self._hr_t = self._dev(self._hr)
         self._mask_t = None if self._axis_mask is None else self._dev(self._axis_mask)
         ms = self._modes
@@ -148,12 +146,6 @@ class TorchTubeFlow(TubeFlow):
         super()._step_operators()
         if self._ops_t is not None:
             self._upload_ops()
-
-    def change_dt(self, dt: float) -> None:
-        old = self.dt
-        super().change_dt(dt)
-        if self.dt != old:
-            self._lap_t = (None, None)
 
     # ------------------------------------------------------------------ the scheme on tensors
     def _to_spec_t(self, f):
@@ -184,7 +176,7 @@ class TorchTubeFlow(TubeFlow):
         Y = torch.matmul(mats, X.reshape(s[0], s[1], s[2], -1)).reshape(s)
         return torch.view_as_complex(Y).permute(0, 2, 1, 3)
 
-    def _laplacian_t(self, uh):
+    def _laplacian(self, uh):
         r = self._r_t[:, None, None]
         m = self._m_t[None, :, None]
         k2 = (self._k_t ** 2)[None, None, :]
@@ -194,7 +186,7 @@ class TorchTubeFlow(TubeFlow):
         out[1] += -ut / r ** 2 + 2j * m * ur / r ** 2
         return out
 
-    def _explicit_t(self, uh, omega: float, alpha: float, fh, check: bool):
+    def _explicit(self, uh, omega: float, alpha: float, fh, check: bool):
         """As :meth:`TubeFlow._explicit`: N = u×ω − 2Ωẑ×u − αẑ×x + f, and with ``check`` the
         stability bound λ_adv on the field (UnstableError above √3)."""
         torch = self._tt
@@ -213,25 +205,11 @@ class TorchTubeFlow(TubeFlow):
         nl = torch.stack([U[1] * W[2] - U[2] * W[1], U[2] * W[0] - U[0] * W[2], U[0] * W[1] - U[1] * W[0]])
         if check:
             v = U[0].abs() / self._hr_t[:, None, None] + U[1].abs() * self._mr_t[:, None, None] + U[2].abs() * self._kz
-            lam = float(v.max())
-            if not math.isfinite(lam):
-                raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
-            self.last_lambda = lam
-            if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
-                raise UnstableError(
-                    f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
-                    f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
-                    f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
+            self._check_bound(float(v.max()), omega)
         N = self._to_spec_t(nl)
         if self._mask_t is not None:
             N = N * self._mask_t
-        N[0] += 2.0 * omega * uh[1]
-        N[1] -= 2.0 * omega * uh[0]
-        if alpha != 0.0:
-            N[1, :, 0, 0] -= alpha * self._r_t
-        if fh is not None:
-            N += fh
-        return N
+        return self._add_linear(N, uh, omega, alpha, fh, self._r_t)
 
     def _solve_t(self, ops, rhs):
         """As :meth:`ModeSolver.solve` (the gather of :func:`.modesolve._columns`, the factored
@@ -274,53 +252,27 @@ class TorchTubeFlow(TubeFlow):
                 out[:, :ni, :, K + 1:] = abc[..., 1:].flip(-1)        # k = −q sits at 2K+1−q
         return out
 
-    # ------------------------------------------------------------------ public API
-    def step(self, omega: float, alpha: float = 0.0, force: Optional[np.ndarray] = None) -> None:
-        """As :meth:`TubeFlow.step` (the same substeps, constraint and wall impulse), on the device."""
-        torch = self._tt
-        fh = None
-        if force is not None:
-            force = np.asarray(force, dtype=float)
-            if force.shape != (3, self.nr, self.ntheta, self.nz):
-                raise InputError(f"fluid force must have shape {(3, self.nr, self.ntheta, self.nz)}, got {force.shape}")
-            j0 = _first_nonzero_row(force)
-            fh = torch.zeros((3, self.nr, self.M + 1, 2 * self.K + 1), dtype=torch.complex128, device=self.device)
-            if j0 < self.nr:
-                fh[:, j0:] = self._to_spec_t(self._dev(force[:, j0:]))
-        u = self._uh_t
-        n_prev = None
-        dt, nu = self.dt, self.nu
-        wint = self._wr_t.clone()
-        wint[-1] = 0.0
-        w_wall = float(self._wr[-1])
-        fz_w = fh[2, -1, 0, 0].real if fh is not None else 0.0
-        ft_w = (fh[1, -1, 0, 0].real if fh is not None else 0.0) - alpha * self.radius
-        imp_z = imp_t = 0.0
-        lap0 = self._lap_t[1] if self._lap_t[0] is u else self._laplacian_t(u)
-        for j in range(3):
-            N = self._explicit_t(u, omega, alpha, fh, check=(j == 0))
-            rhs = u + (_ALPHA[j] * dt * nu) * lap0 + (_GAMMA[j] * dt) * N
-            if n_prev is not None:
-                rhs = rhs + (_ZETA[j] * dt) * n_prev
-            unew = self._solve_t(self._ops_t[j], rhs)
-            if self.substep_constraint is not None:              # the closed tube's faces: on the host
-                unew = self._dev(self.substep_constraint(j, unew.cpu().numpy()))
-            lap1 = self._laplacian_t(unew)
-            vz = nu * (_ALPHA[j] * lap0[2, :, 0, 0].real + _BETA[j] * lap1[2, :, 0, 0].real)
-            vt = nu * (_ALPHA[j] * lap0[1, :, 0, 0].real + _BETA[j] * lap1[1, :, 0, 0].real)
-            gz = _GAMMA[j] + _ZETA[j]
-            imp_z = imp_z + dt * (torch.dot(wint, vz) - w_wall * gz * fz_w)
-            imp_t = imp_t + dt * (torch.dot(wint * self._r_t, vt) - w_wall * self.radius * gz * ft_w)
-            n_prev = N
-            u = unew
-            lap0 = lap1
+    # ------------------------------------------------------------------ the step's hooks
+    def _state(self):
+        return self._uh_t
+
+    def _set_stepped(self, u) -> None:
         self._uh_t = u
         self._uh_host = None
-        self._lap_t = (u, lap0)
-        vol = 2.0 * np.pi * self.length * self.rho
-        self._last_wall = (vol * float(imp_z) / dt, vol * float(imp_t) / dt)
-        self.time += dt
-        self.nstep += 1
+
+    def _force_spec(self, force: np.ndarray):
+        """The body force's spectrum on the device, transformed from its first non-zero radial row."""
+        j0 = _first_nonzero_row(force)
+        fh = self._tt.zeros((3, self.nr, self.M + 1, 2 * self.K + 1), dtype=self._tt.complex128, device=self.device)
+        if j0 < self.nr:
+            fh[:, j0:] = self._to_spec_t(self._dev(force[:, j0:]))
+        return fh
+
+    def _substep_solve(self, j: int, rhs):
+        unew = self._solve_t(self._ops_t[j], rhs)
+        if self.substep_constraint is not None:              # the closed tube's faces: on the host
+            unew = self._dev(self.substep_constraint(j, unew.cpu().numpy()))
+        return unew
 
     def velocity(self) -> np.ndarray:
         """(u_r, u_θ, u_z) [m/s] on the physical grid (3, nr, ntheta, nz), a read-only host copy
