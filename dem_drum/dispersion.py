@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "water_mode_energy", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows",
-           "window_rates", "profile_series"]
+           "window_rates", "profile_series", "section_scan"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -314,6 +314,35 @@ def window_rates(t, A, edges: Sequence[float]) -> dict:
             out["trend_per_s2"] = float((w * (tm - tb) * sg).sum() / sxx)
             out["trend_err_per_s2"] = math.sqrt(1.0 / sxx)
     return out
+
+
+def section_scan(runs: Sequence[dict], edges: Sequence[float], names: Optional[Sequence[str]] = None) -> list:
+    """The seeded mode's windowed rates (:func:`window_rates`) of dispersion runs on sections of
+    different lengths — σ against the wavelength, one section per seeded wavelength (a periodic
+    section of length L holds q = 2πn/L only, so a scan in λ is a scan in L).  ``runs``: the runs'
+    JSON objects (``f_hz``, ``mode``, ``q_per_m``, ``fluid``, ``analysis`` with the seeded mode's
+    ``t`` and ``A``).  Returns one row per run, sorted by wavelength: ``wavelength_m``
+    (2π/q), ``length_m`` (mode·λ), ``f_hz``, ``fluid``, ``n_beads``, ``t_end_s``, the amplitude
+    ratio over [edges[0], edges[-1]] and the windows' rates (and ``file``, from ``names``); a run
+    that does not reach the last edge is an InputError naming it."""
+    rows = []
+    for i, d in enumerate(runs):
+        try:
+            a = d["analysis"]
+            t, A = np.asarray(a["t"], dtype=float), np.asarray(a["A"], dtype=float)
+            q, n = float(d["q_per_m"]), int(d["mode"])
+        except (KeyError, TypeError) as exc:
+            raise InputError(f"run {i + 1}: not a dispersion run's JSON (missing {exc})")
+        if t.size == 0 or t[-1] < edges[-1] - 1e-6 or t[0] > edges[0] + 1e-6:
+            raise InputError(f"run {i + 1} ({2e3 * math.pi / q:.1f} mm, {d.get('f_hz')} Hz): its A(t) covers "
+                             f"{t[0] if t.size else 0:.3g} … {t[-1] if t.size else 0:.3g} s, not the windows "
+                             f"{edges[0]:g} … {edges[-1]:g} s")
+        ia, ib = int(np.argmin(np.abs(t - edges[0]))), int(np.argmin(np.abs(t - edges[-1])))
+        lam = 2.0 * math.pi / q
+        rows.append({"file": names[i] if names is not None else None, "wavelength_m": lam, "length_m": n * lam, "f_hz": d.get("f_hz"), "fluid": d.get("fluid"),
+                     "n_beads": d.get("n_beads"), "t_end_s": float(t[-1]), "amplitude_ratio": float(A[ib] / A[ia]),
+                     **window_rates(t, A, edges)})
+    return sorted(rows, key=lambda r: r["wavelength_m"])
 
 
 def mode_spectrum(t, prof, length: float, *, transient: float, n_max: int = SPECTRUM_MODES,

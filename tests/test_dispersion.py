@@ -377,6 +377,47 @@ def test_growth_summary_script(tmp_path):
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
 
 
+def test_section_scan_reads_each_sections_rates(tmp_path):
+    """Three sections whose seeded modes grow or decay at known rates (one with a transient that
+    changes sign at 2 s): dispersion.section_scan recovers each window's σ to 1e-9 and orders the
+    rows by wavelength; scripts/section_scan.py writes the table, JSON and figure beside the water's
+    response; a run not reaching the last window and a file that is not a run's JSON exit 2 with
+    one line."""
+    t = np.linspace(0.0, 6.0, 601)
+    runs = []
+    for lam, sig in ((0.052, lambda t: -0.03 * t), (0.0422, lambda t: 0.06 * t), (0.0472, lambda t: 0.01 * (t - 2.0) ** 2)):
+        runs.append({"f_hz": 3.5, "mode": 1, "q_per_m": 2 * np.pi / lam, "fluid": "navier_stokes", "n_beads": 10,
+                     "analysis": {"t": t.tolist(), "A": (0.1 * np.exp(sig(t))).tolist()}})
+    rows = dp.section_scan(runs, [0.3, 2.0, 6.0], names=["a", "b", "c"])
+    assert [round(1e3 * r["wavelength_m"], 1) for r in rows] == [42.2, 47.2, 52.0]
+    assert [r["file"] for r in rows] == ["b", "c", "a"]
+    s = [[w["sigma_per_s"] for w in r["windows"]] for r in rows]
+    assert s[0] == pytest.approx([0.06, 0.06], abs=1e-9) and s[2] == pytest.approx([-0.03, -0.03], abs=1e-9)
+    assert s[1] == pytest.approx([0.01 * (0.3 + 2.0 - 4.0), 0.01 * (2.0 + 6.0 - 4.0)], abs=1e-9)   # d/dt of the square
+    assert rows[0]["amplitude_ratio"] == pytest.approx(math.exp(0.06 * 5.7), rel=1e-12)
+    with pytest.raises(InputError, match="run 2"):
+        dp.section_scan([runs[0], {**runs[1], "analysis": {"t": [0.0, 1.0], "A": [0.1, 0.1]}}], [0.3, 6.0])
+    files = []
+    for i, d in enumerate(runs):
+        files.append(tmp_path / f"run{i}.json")
+        files[-1].write_text(json.dumps(d))
+    resp = tmp_path / "resp.json"
+    resp.write_text(json.dumps({"profile": "wall", "viscous_resonance": {"wavelength_m": 0.0466},
+                                "seed_wavelengths_m": [0.0422], "points": [{"wavelength_m": x, "gain": g}
+                                                                           for x, g in ((0.04, 1.0), (0.0466, 9.0), (0.055, 2.0))]}))
+    script = ROOT / "scripts" / "section_scan.py"
+    out = tmp_path / "scan"
+    r = subprocess.run([sys.executable, str(script), *map(str, files), "--windows", "0.3", "2", "6", "--response",
+                        str(resp), "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    d = json.loads((out / "section_scan.json").read_text())
+    assert [x["file"] for x in d["rows"]] == ["run1.json", "run2.json", "run0.json"]
+    assert "+0.060 ± 0.000" in (out / "section_scan.md").read_text() and (out / "section_scan.png").stat().st_size > 0
+    for args in ([str(files[0]), "--windows", "0.3", "9"], [str(script), "--windows", "0.3", "6"]):
+        bad = subprocess.run([sys.executable, str(script), *args, "-o", str(out)], capture_output=True, text=True)
+        assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
 def test_jobs_configs(tmp_path):
     cfg = load_config(TINY)
     jobs = dp.dispersion_jobs(cfg, [3.4, 3.8], [1, 2], tmp_path, duration=0.3, amplitude=0.15)
