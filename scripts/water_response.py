@@ -124,7 +124,8 @@ def main(argv=None) -> int:
     pts = []
     for lam in sorted(lams):
         r = forced_response(R, float(lam), nu, rho, f, nr=g.nr, ntheta=g.ntheta, nz=g.nz, profile=args.profile,
-                            width=args.width, duration=args.duration, cfl=g.cfl, average=args.average)
+                            width=args.width, duration=args.duration, cfl=g.cfl, average=args.average,
+                            backend=g.backend, device=g.device)
         print(f"lambda = {lam * 1e3:7.2f} mm  gain {r['gain']:.4g}  ({r['wall_s']:.1f} s)", flush=True)
         pts.append(r)
     best = max(pts, key=lambda q: q["gain"])

@@ -217,3 +217,13 @@ def test_same_step_on_a_cuda_device():
                                                                "fluid.grid.backend": "torch",
                                                                "fluid.grid.device": "cuda"})
     assert spinup(cfg, samples=3)["max_rel_error"] < 1e-3
+
+
+def test_forced_response_through_the_torch_backend():
+    """The water's forced response (dem_drum.fluid.response) on either backend: the same gain."""
+    from dem_drum.fluid.response import forced_response
+
+    kw = dict(nr=12, ntheta=8, nz=8, duration=1.0, profile="wall")
+    a = forced_response(0.011865, 0.0466, 1.0e-6, 998.2, 3.5, **kw)
+    b = forced_response(0.011865, 0.0466, 1.0e-6, 998.2, 3.5, backend="torch", **kw)
+    assert a["gain"] > 0 and b["gain"] == pytest.approx(a["gain"], rel=1e-11)

@@ -77,17 +77,23 @@ def _profile(r: np.ndarray, radius: float, profile: str, width: float) -> np.nda
 def forced_response(radius: float, wavelength: float, nu: float, rho: float, frequency: float, *,
                     nr: int = 24, ntheta: int = 8, nz: int = 8, profile: str = "uniform",
                     width: float = 3.0e-4, amplitude: float = 1.0e-4, duration: float = 30.0,
-                    cfl: float = 0.2, average: float = 0.2) -> dict:
+                    cfl: float = 0.2, average: float = 0.2, backend: str = "numpy", device: str = "cpu") -> dict:
     """The water's steady response to the forcing of the module text in a periodic section of
     length ``wavelength`` [m], the tube turning at ``frequency`` [Hz]; returns a dict with
     ``gain`` (G), ``energy_j``, ``fluctuation`` (relative r.m.s. of the energy over the averaging
     window: small once the response is steady), ``settled`` (energy at 60 % over that at the end
-    of the run), ``dt_s``, ``steps``, ``wall_s`` and the inputs."""
+    of the run), ``dt_s``, ``steps``, ``wall_s`` and the inputs.  ``backend``/``device``: the
+    solver's (``fluid.grid.backend``/``device``: numpy on the CPU, or torch on ``device``)."""
     if not (wavelength > 0 and radius > 0 and frequency > 0 and duration > 0 and 0 < average <= 1):
         raise ValueError("wavelength, radius, frequency and duration must be > 0 and average in (0, 1]")
     omega = 2.0 * math.pi * frequency
     dt = cfl * math.sqrt(3.0) / (2.0 * omega)
-    fl = TubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, workers=1)
+    if backend == "torch":
+        from .torchflow import TorchTubeFlow
+
+        fl = TorchTubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, device=device)
+    else:
+        fl = TubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, workers=1)
     k = 2.0 * math.pi / wavelength
     g = _profile(fl.r, radius, profile, width)
     n = max(1, int(round(duration / dt)))
