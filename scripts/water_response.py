@@ -5,7 +5,7 @@ that (dem_drum.fluid.response)?
 
     python scripts/water_response.py configs/fluid_kelvin.yaml --wavelengths 0.0422 0.0466 … \
         [--range 0.015 0.07 56] [--profile uniform|wall] [--width 3e-4] [--duration 25] \
-        [--set key=value …] -o DIR
+        [--mean-flow RUN.h5 [--mean-flow-time T] [--mean-flow-scale S]] [--set key=value …] -o DIR
 
 The tube's radius, the water, the rotation frequency (rotation.frequency) and the grid
 (fluid.grid.nr, ntheta, nz, cfl) come from the config; each wavelength is one periodic section of
@@ -13,6 +13,11 @@ that length, forced from rest. Writes DIR/water_response.json (each wavelength's
 G = <|u|^2>/(F0/Omega)^2 and the theory's resonances), DIR/water_response.md (the table) and
 DIR/water_response.png (G against lambda/R with the inviscid and viscous resonances and the
 seed's 42.2 and 19.7 mm). Bad input exits 2 with one line.
+
+``--mean-flow RUN.h5``: force the water on the mean azimuthal flow U(r) of a coupled run instead of
+on rest — its snapshot nearest ``--mean-flow-time`` (default: the last), averaged over θ and z,
+times ``--mean-flow-scale`` (default 1) — held steady by the body force that balances its viscous
+decay (dem_drum.fluid.response, "On a mean flow"); the gain then counts what the force adds to U.
 """
 
 from __future__ import annotations
@@ -47,6 +52,32 @@ def table(res) -> str:
                          f"half-width in k {fit['half_width_k_per_m']:.2f} 1/m{th}.")
     lines.append("")
     return "\n".join(lines)
+
+
+def run_mean_flow(path, t=None, scale=1.0):
+    """(r, U) [m, m/s]: the θ- and z-mean azimuthal velocity of a coupled run's water (its
+    ``fluid_snapshots/mean_velocity``) at the snapshot nearest ``t`` (None: the last), times
+    ``scale``; and a JSON-ready note of where it came from.  ValueError if the file has none."""
+    import h5py
+    import numpy as np
+
+    try:
+        with h5py.File(path, "r") as h:
+            s = h["fluid_snapshots"]
+            ts = s["t"][:]
+            i = len(ts) - 1 if t is None else int(np.argmin(np.abs(ts - t)))
+            U = np.asarray(s["mean_velocity"][i, 1], dtype=float).mean(axis=-1) * scale
+            r = np.asarray(s["r"][:], dtype=float)
+            omega = 2.0 * math.pi * float(h["timeseries/frequency"][-1]) if "timeseries/frequency" in h else None
+    except (OSError, KeyError) as e:
+        raise ValueError(f"{path}: no water snapshots to read a mean flow from ({e})")
+    if ts.size == 0:
+        raise ValueError(f"{path}: no water snapshots to read a mean flow from")
+    info = {"file": os.path.basename(path), "t_s": float(ts[i]), "scale": scale,
+            "max_u_theta_m_s": float(np.abs(U).max())}
+    if omega:
+        info["max_u_theta_over_omega_r"] = float(np.max(np.abs(U[r > 0]) / (omega * r[r > 0])))
+    return (r, U), info
 
 
 def plot(res, path) -> None:
@@ -84,6 +115,9 @@ def main(argv=None) -> int:
     p.add_argument("--width", type=float, default=3.0e-4, help="wall profile's width [m] (3e-4: the bead layer)")
     p.add_argument("--duration", type=float, default=25.0, help="simulated seconds per wavelength (25)")
     p.add_argument("--average", type=float, default=0.2, help="fraction of the run averaged (0.2)")
+    p.add_argument("--mean-flow", default=None, metavar="RUN.h5", help="a coupled run's output: force on its mean flow")
+    p.add_argument("--mean-flow-time", type=float, default=None, metavar="T", help="the snapshot nearest T [s] (last)")
+    p.add_argument("--mean-flow-scale", type=float, default=1.0, metavar="S", help="U times S (1)")
     p.add_argument("-o", "--outdir", required=True)
     args = p.parse_args(argv)
     from dem_drum.cli import quiet_taichi
@@ -121,11 +155,18 @@ def main(argv=None) -> int:
     R, f = cfg.tube.radius, cfg.rotation.frequency
     nu, rho = cfg.fluid.viscosity / cfg.fluid.density, cfg.fluid.density
     g = cfg.fluid.grid
+    mean, mean_info = None, None
+    if args.mean_flow:
+        try:
+            mean, mean_info = run_mean_flow(args.mean_flow, args.mean_flow_time, args.mean_flow_scale)
+        except ValueError as e:
+            print(f"error: --mean-flow: {e}", file=sys.stderr)
+            return 2
     pts = []
     for lam in sorted(lams):
         r = forced_response(R, float(lam), nu, rho, f, nr=g.nr, ntheta=g.ntheta, nz=g.nz, profile=args.profile,
                             width=args.width, duration=args.duration, cfl=g.cfl, average=args.average,
-                            backend=g.backend, device=g.device)
+                            backend=g.backend, device=g.device, mean_flow=mean)
         print(f"lambda = {lam * 1e3:7.2f} mm  gain {r['gain']:.4g}  ({r['wall_s']:.1f} s)", flush=True)
         pts.append(r)
     best = max(pts, key=lambda q: q["gain"])
@@ -136,7 +177,7 @@ def main(argv=None) -> int:
            "duration_s": args.duration, "inviscid_resonances_m": [float(x) * R for x in resonant_wavelengths(2)],
            "viscous_resonance": viscous_resonance(R, nu, f), "seed_wavelengths_m": list(SEED_WAVELENGTHS),
            "peak_wavelength_m": best["wavelength_m"], "peak_gain": best["gain"],
-           "points": pts}
+           "mean_flow": mean_info, "points": pts}
     # each inviscid resonance's highest computed point within 10 %, and a Lorentzian around it
     res["lorentzians"] = []
     for lam in res["inviscid_resonances_m"]:

@@ -83,3 +83,62 @@ def test_lorentzian_fit_recovers_centre_and_width():
     assert fit["half_width_k_per_m"] == pytest.approx(w, rel=1e-6)
     assert fit["gain"] == pytest.approx(A, rel=1e-6)
     assert lorentzian_fit(pts[:3], 2 * math.pi / k0) is None
+
+
+def test_a_mean_flow_is_held_steady_and_zero_flow_changes_nothing():
+    """The body force −ν𝓛U holds an azimuthal mean flow as an exact steady state of the scheme (200
+    steps of the rotating solver: 1e-11 relative), and forcing on U ≡ 0 gives the plain gain."""
+    from dem_drum.fluid.response import _hold_mean_flow
+    from dem_drum.fluid.solver import TubeFlow
+
+    R, om = 0.011865, 2 * math.pi * 3.5
+    fl = TubeFlow(R, 0.0466, 1e-6, 998.2, 32, 8, 8, 0.005, omega_max=om)
+    r = np.linspace(0.0, R, 300)
+    U = 0.07 * om * r * np.tanh((R - r) / 3e-4)           # a super-rotation with its wall layer
+    hold = _hold_mean_flow(fl, r, U)
+    u0 = fl.uh.copy()
+    assert np.abs(u0[1, :, 0, 0].real - np.interp(fl.r, r, U)).max() < 1e-15 and u0[1, -1, 0, 0] == 0
+    f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    f[1] += hold[:, None, None]
+    for _ in range(200):
+        fl.step(om, 0.0, f)
+    assert np.abs(fl.uh - u0).max() < 1e-11 * np.abs(u0).max()
+    kw = dict(nr=16, ntheta=8, nz=4, duration=1.0, profile="wall")
+    a = forced_response(R, 0.0466, 1e-6, 998.2, 3.5, **kw)
+    b = forced_response(R, 0.0466, 1e-6, 998.2, 3.5, mean_flow=(r, 0.0 * r), **kw)
+    c = forced_response(R, 0.0466, 1e-6, 998.2, 3.5, mean_flow=(r, U), **kw)
+    assert b["mean_flow"] and b["gain"] == pytest.approx(a["gain"], rel=1e-9)
+    assert abs(c["gain"] / a["gain"] - 1.0) > 1e-3                 # the flow does change the response
+    with pytest.raises(ValueError, match="mean_flow"):
+        forced_response(R, 0.0466, 1e-6, 998.2, 3.5, mean_flow=(r[::-1], U), **kw)
+
+
+def test_script_forces_on_a_runs_mean_flow(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    import h5py
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "water_response.py"
+    spec = importlib.util.spec_from_file_location("water_response", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    run = tmp_path / "run.h5"
+    R, om = 0.011865, 2 * math.pi * 3.5
+    r = R * np.sin(0.5 * np.pi * np.linspace(0.05, 1.0, 20))
+    with h5py.File(run, "w") as h:
+        s = h.create_group("fluid_snapshots")
+        s["t"] = [1.0, 2.0]
+        s["r"] = r
+        mv = np.zeros((2, 3, 20, 6))
+        mv[1, 1] = (0.05 * om * r * (1 - (r / R) ** 8))[:, None]
+        s["mean_velocity"] = mv
+        h["timeseries/frequency"] = [3.5, 3.5]
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "fluid_kelvin.yaml"
+    rc = mod.main([str(cfg), "--set", "fluid.grid.nr=12", "--wavelengths", "0.047", "--duration", "0.3",
+                   "--mean-flow", str(run), "--mean-flow-time", "1.9", "--mean-flow-scale", "2", "-o", str(tmp_path / "o")])
+    assert rc == 0
+    m = json.loads((tmp_path / "o" / "water_response.json").read_text())["mean_flow"]
+    assert m["t_s"] == 2.0 and m["scale"] == 2.0
+    assert m["max_u_theta_over_omega_r"] == pytest.approx(0.1 * max(1 - (r / R) ** 8), rel=1e-12)
+    assert mod.main([str(cfg), "--wavelengths", "0.047", "--mean-flow", str(cfg), "-o", str(tmp_path / "x")]) == 2

@@ -34,6 +34,19 @@ G does not depend on F_0, tested); it is held over each step at its mid-step val
 f is constant over a step), which changes a force turning by ΩΔt per step by the factor
 sinc(ΩΔt/2) in amplitude, ≥ 0.998 at the default step; the beads' own response to the water is
 left out: this is the water's half of the coupled problem.
+
+On a mean flow
+--------------
+The coupled runs' water does not stay at rest in the tube's frame: the beads spin it up into a
+mean azimuthal flow U(r) (docs/fluid.md §12). ``mean_flow=(r, U)`` runs the same forced problem on
+that flow instead of on rest: the water starts as u = U(r) θ̂ (interpolated onto the solver's
+nodes, zero at the wall) and a steady body force f_θ = −ν(∂_r² + ∂_r/r − 1/r²)U holds it (the
+solver's own discrete Laplacian of the mean mode). An axisymmetric azimuthal flow is an exact
+steady state of the scheme with that force: its advection u×ω and its Coriolis force are radial
+and go into the pressure, and the RK3/Crank–Nicolson substeps map U onto itself
+(α_j − γ_j − ζ_j = −β_j). The response is then the energy of every mode but the mean one,
+(m, k) = (0, 0) — what the turning force adds to U — and the perturbation feels U's Doppler shift
+and its vorticity through the nonlinear terms.
 """
 
 from __future__ import annotations
@@ -77,13 +90,17 @@ def _profile(r: np.ndarray, radius: float, profile: str, width: float) -> np.nda
 def forced_response(radius: float, wavelength: float, nu: float, rho: float, frequency: float, *,
                     nr: int = 24, ntheta: int = 8, nz: int = 8, profile: str = "uniform",
                     width: float = 3.0e-4, amplitude: float = 1.0e-4, duration: float = 30.0,
-                    cfl: float = 0.2, average: float = 0.2, backend: str = "numpy", device: str = "cpu") -> dict:
+                    cfl: float = 0.2, average: float = 0.2, backend: str = "numpy", device: str = "cpu",
+                    mean_flow: Optional[tuple] = None) -> dict:
     """The water's steady response to the forcing of the module text in a periodic section of
     length ``wavelength`` [m], the tube turning at ``frequency`` [Hz]; returns a dict with
     ``gain`` (G), ``energy_j``, ``fluctuation`` (relative r.m.s. of the energy over the averaging
     window: small once the response is steady), ``settled`` (energy at 60 % over that at the end
     of the run), ``dt_s``, ``steps``, ``wall_s`` and the inputs.  ``backend``/``device``: the
-    solver's (``fluid.grid.backend``/``device``: numpy on the CPU, or torch on ``device``)."""
+    solver's (``fluid.grid.backend``/``device``: numpy on the CPU, or torch on ``device``).
+    ``mean_flow``: None (the water at rest in the tube's frame) or (r [m], U [m/s]), a mean
+    azimuthal flow to force on top of (module text); the gain then counts the energy of the modes
+    other than the mean one."""
     if not (wavelength > 0 and radius > 0 and frequency > 0 and duration > 0 and 0 < average <= 1):
         raise ValueError("wavelength, radius, frequency and duration must be > 0 and average in (0, 1]")
     omega = 2.0 * math.pi * frequency
@@ -99,11 +116,16 @@ def forced_response(radius: float, wavelength: float, nu: float, rho: float, fre
     n = max(1, int(round(duration / dt)))
     energy = np.empty(n)
     f = np.zeros((3, fl.nr, fl.ntheta, fl.nz))
+    hold = None
+    if mean_flow is not None:
+        hold = _hold_mean_flow(fl, *mean_flow)
     t0 = time.perf_counter()
     for s in range(n):
         forcing_field(fl, (s + 0.5) * dt, omega, amplitude, k, g, out=f)
+        if hold is not None:
+            f[1] += hold[:, None, None]
         fl.step(omega, 0.0, f)
-        energy[s] = fl.kinetic_energy()
+        energy[s] = fl.kinetic_energy() if hold is None else _energy_off_mean(fl)
     wall = time.perf_counter() - t0
     tail = energy[-max(1, int(round(average * n))):]
     volume = math.pi * radius ** 2 * wavelength
@@ -113,7 +135,31 @@ def forced_response(radius: float, wavelength: float, nu: float, rho: float, fre
             "gain": mean_u2 / (amplitude / omega) ** 2, "energy_j": float(tail.mean()),
             "fluctuation": float(tail.std() / tail.mean()) if tail.mean() > 0 else 0.0,
             "settled": float(energy[int(0.6 * (n - 1))] / energy[-1]) if energy[-1] > 0 else float("nan"),
-            "grid": [nr, ntheta, nz], "dt_s": dt, "steps": n, "duration_s": n * dt, "wall_s": wall}
+            "grid": [nr, ntheta, nz], "dt_s": dt, "steps": n, "duration_s": n * dt, "wall_s": wall,
+            "mean_flow": mean_flow is not None}
+
+
+def _hold_mean_flow(fl: TubeFlow, r, U) -> np.ndarray:
+    """Set the water to the azimuthal flow U(r) (interpolated onto the nodes, zero at the wall) and
+    return the body force f_θ(r) = −ν𝓛U that holds it steady (module text), on the nodes."""
+    r, U = np.asarray(r, dtype=float), np.asarray(U, dtype=float)
+    if r.ndim != 1 or r.shape != U.shape or r.size < 2 or np.any(np.diff(r) <= 0) or not np.all(np.isfinite(U)):
+        raise ValueError("mean_flow: expected (r, U), two equal 1-D arrays, r ascending, U finite")
+    u = np.interp(fl.r, r, U)
+    u[-1] = 0.0
+    uh = np.zeros_like(fl.uh)
+    uh[1, :, 0, 0] = u
+    fl.set_spectral(uh, project=False)
+    return -fl.nu * TubeFlow._laplacian(fl, uh)[1, :, 0, 0].real      # the host arrays on any backend
+
+
+def _energy_off_mean(fl: TubeFlow) -> float:
+    """(ρ/2)∫|u − ū|² dV [J], ū the mean mode (m, k) = (0, 0)."""
+    uh = fl.uh
+    cm = np.where(fl.m == 0, 1.0, 2.0)[None, None, :, None]
+    e = np.abs(uh) ** 2 * cm
+    e = e.sum(axis=(0, 2, 3)) - (np.abs(uh[:, :, 0, 0]) ** 2).sum(axis=0)
+    return 0.5 * fl.rho * 2.0 * np.pi * fl.length * float(fl.radial_weights @ e)
 
 
 def response_curve(radius: float, wavelengths: Sequence[float], nu: float, rho: float, frequency: float,
