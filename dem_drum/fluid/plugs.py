@@ -158,7 +158,9 @@ class PluggedTubeFlow:
     walls), ``plug_cells`` spacings of solid slab (≥ 2; ≥ 4 with ``forcing="implicit"``),
     ``forcing`` one of :data:`PLUG_FORCINGS` (module docstring); the other arguments as
     :class:`~dem_drum.fluid.solver.TubeFlow`, which runs on the extended periodic grid
-    (nz + plug_cells points over L + plug_cells·Δz) and is :attr:`base`."""
+    (nz + plug_cells points over L + plug_cells·Δz) and is :attr:`base` — with ``backend="torch"``
+    a :class:`~dem_drum.fluid.torchflow.TorchTubeFlow` on ``device``, the end walls applied on the
+    host after each of its substeps."""
 
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, plug_cells: int = 8, omega_max: float = 0.0,
