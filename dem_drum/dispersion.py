@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "water_mode_energy", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows",
-           "window_rates", "profile_series", "section_scan"]
+           "window_rates", "profile_series", "section_scan", "mean_rotation"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -610,6 +610,71 @@ def water_mode_energy(data: dict, modes: Sequence[tuple] = ((1, 1), (1, 0), (0, 
             E = float(sum(Er[i, j] for i, j in cells[(m, n)]))
             out["modes"][f"{m},{n}"]["energy_j"].append(E)
             out["modes"][f"{m},{n}"]["share"].append(E / tot if tot > 0 else 0.0)
+    return out
+
+
+def mean_rotation(data: dict) -> dict:
+    """How far the water and the beads turn ahead of the wall, snapshot by snapshot of a run's
+    output ``data`` (:func:`dem_drum.analysis.read_output`; Ω(t) the wall's rate from the run's
+    rotation schedule, gravity −ŷ).
+
+    * ``water`` (a coupled run's snapshots): at each stored radial node the θ- and z-mean azimuthal
+      velocity relative to the wall's rigid rotation over Ωr (``omega_ratio``, > 0 ahead of the
+      wall), and the water's angular momentum ahead of rigid rotation as a fraction of rigid
+      rotation's, ``angular_momentum_excess`` = ∫ū_θ r² dr / ∫Ωr³ dr (trapezoid over the nodes
+      and the axis).
+    * ``beads`` (bead snapshots): the mean azimuthal velocity relative to the wall, v_θ − Ωr, of
+      the beads on the wall (gap to it below one bead radius, as :func:`transport_analysis`) and of
+      the lifted ones, the lifted fraction, and the quartiles of the lifted beads' angle past the
+      top of the tube in the direction of rotation [deg] (0 at the top, 90 half-way down the
+      descending side).
+
+    Either part is None when its snapshots are missing; both missing is an InputError."""
+    from .dem.schedule import RotationSchedule
+
+    cfg = data["config"]
+    schedule = RotationSchedule.from_config(cfg.rotation)
+    R = float(data["attrs"]["tube_radius"])
+    out = {"water": None, "beads": None}
+    fs = data.get("fluid_snapshots") or {}
+    if "mean_velocity" in fs and len(fs["mean_velocity"]):
+        r = np.asarray(fs["r"], dtype=np.float64)
+        ra = np.concatenate([[0.0], r])
+        w = {"t": [float(x) for x in fs["t"]], "r": r.tolist(), "omega_ratio": [], "angular_momentum_excess": []}
+        for k, t in enumerate(w["t"]):
+            om = float(schedule.omega(t))
+            ut = np.asarray(fs["mean_velocity"][k][1], dtype=np.float64).mean(axis=-1)      # (nr,)
+            w["omega_ratio"].append((ut / (om * r)).tolist() if om != 0 else [math.nan] * r.size)
+            g = np.concatenate([[0.0], ut * r ** 2])
+            num = float(0.5 * ((g[1:] + g[:-1]) * np.diff(ra)).sum())
+            w["angular_momentum_excess"].append(num / (om * R ** 4 / 4.0) if om != 0 else math.nan)
+        out["water"] = w
+    sn = data.get("snapshots") or {}
+    if "position" in sn and len(sn["position"]):
+        rad = np.asarray(sn["radius"], dtype=np.float64)
+        b = {k: [] for k in ("t", "wall_slip_m_s", "lifted_slip_m_s", "lifted_fraction", "lifted_angle_quartiles_deg")}
+        for k in range(len(sn["position"])):
+            t = float(sn["t"][k])
+            om = float(schedule.omega(t))
+            x = np.asarray(sn["position"][k], dtype=np.float64)
+            v = np.asarray(sn["velocity"][k], dtype=np.float64)
+            rr = np.hypot(x[:, 0], x[:, 1])
+            slip = (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0]) / np.maximum(rr, 1e-300) - om * rr
+            wall = (R - rr - rad) < rad
+            b["t"].append(t)
+            b["wall_slip_m_s"].append(float(slip[wall].mean()) if wall.any() else None)
+            b["lifted_slip_m_s"].append(float(slip[~wall].mean()) if (~wall).any() else None)
+            b["lifted_fraction"].append(float((~wall).mean()))
+            if (~wall).any():
+                ang = np.degrees(np.arctan2(x[~wall, 1], x[~wall, 0])) - 90.0
+                ang = (np.sign(om) if om != 0 else 1.0) * ang
+                ang = (ang + 180.0) % 360.0 - 180.0
+                b["lifted_angle_quartiles_deg"].append([float(a) for a in np.percentile(ang, [25, 50, 75])])
+            else:
+                b["lifted_angle_quartiles_deg"].append(None)
+        out["beads"] = b
+    if out["water"] is None and out["beads"] is None:
+        raise InputError(f"{data.get('path', 'output')}: no snapshots of the beads or the water to analyse")
     return out
 
 

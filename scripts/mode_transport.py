@@ -10,7 +10,10 @@ kinematic identity), its wall / lifted parts, σ_water from the θ-mean u_z besi
 Stokes share 1/λ); for a coupled run also the axial spectrum of the water's u_z beside the wall and
 2 mm inside (:func:`dem_drum.dispersion.water_axial_spectrum`, ``water_spectrum``) and its
 kinetic energy per azimuthal × axial mode (:func:`dem_drum.dispersion.water_mode_energy`,
-``water_mode_energy``: (m, n) = (1, 1) is the resonant mode of a section one wavelength long).  Writes
+``water_mode_energy``: (m, n) = (1, 1) is the resonant mode of a section one wavelength long), and
+how far the water and the beads turn ahead of the wall (:func:`dem_drum.dispersion.mean_rotation`,
+``mean_rotation``: the water's ū_θ/(Ωr) and angular momentum excess, the wall and lifted beads'
+azimuthal slip and where the lifted ones are).  Writes
 DIR/transport.json and DIR/transport.png (one panel per run) and, for each coupled run,
 DIR/<run>_meridional.png: the beads' axial line density over the section and the
 water's θ-mean axial velocity ū_z(r, z) with the meridional flow (ū_z, ū_r) in the outer 4 mm, at the
@@ -28,7 +31,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     from dem_drum import analysis as an
-    from dem_drum.dispersion import transport_analysis, water_axial_spectrum, water_mode_energy
+    from dem_drum.dispersion import mean_rotation, transport_analysis, water_axial_spectrum, water_mode_energy
     from dem_drum.errors import DemDrumError
     from dem_drum.protocols import _jsonable
 
@@ -57,6 +60,7 @@ def main(argv=None) -> int:
             if len((d.get("fluid_snapshots") or {}).get("velocity", [])):
                 out["runs"][key]["water_spectrum"] = water_axial_spectrum(d)
                 out["runs"][key]["water_mode_energy"] = water_mode_energy(d)
+            out["runs"][key]["mean_rotation"] = mean_rotation(d)
     except DemDrumError as e:
         print(f"mode_transport.py: error: {e}", file=sys.stderr)
         return 2

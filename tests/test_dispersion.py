@@ -311,6 +311,36 @@ def test_water_mode_energy_integrates_a_known_field():
         dp.water_mode_energy({"fluid_snapshots": {}})
 
 
+def test_mean_rotation_of_water_and_beads():
+    """A water turning 3 % ahead of the wall in solid body (ū_θ = 0.03 Ωr) and beads of known slip:
+    ū_θ/(Ωr) = 0.03 at every node, the angular momentum excess 0.03 (to the trapezoid's 1e-3 on 400
+    nodes); the beads on the wall slip at +1 mm/s, the lifted ones at +20 mm/s, the lifted half at
+    30° past the top in the direction of rotation (at two frequencies)."""
+    for f in (3.5, 2.0):
+        cfg = load_config(None, {"rotation.frequency": f})
+        R, a, om = cfg.tube.radius, cfg.bead.radius, 2 * math.pi * f
+        r = R * np.linspace(0.0025, 1.0, 400)
+        mv = np.zeros((1, 3, r.size, 4))
+        mv[0, 1] = (0.03 * om * r)[:, None]
+        n = 8
+        ang = np.radians(np.where(np.arange(n) < 4, -90.0, 120.0))      # the wall beads at the bottom, the lifted ones past the top
+        rb = np.where(np.arange(n) < 4, R - 1.5 * a, R - 4 * a)
+        x = np.column_stack([rb * np.cos(ang), rb * np.sin(ang), np.zeros(n)])
+        vt = om * rb + np.where(np.arange(n) < 4, 1e-3, 20e-3)
+        v = np.column_stack([-vt * np.sin(ang), vt * np.cos(ang), np.zeros(n)])
+        data = {"config": cfg, "attrs": {"tube_radius": R}, "path": "synthetic",
+                "fluid_snapshots": {"t": [1.0], "r": r, "mean_velocity": mv},
+                "snapshots": {"t": [1.0], "position": [x], "velocity": [v], "radius": np.full(n, a)}}
+        m = dp.mean_rotation(data)
+        assert np.allclose(m["water"]["omega_ratio"][0], 0.03, rtol=1e-12)
+        assert m["water"]["angular_momentum_excess"][0] == pytest.approx(0.03, rel=1e-3)
+        b = m["beads"]
+        assert b["wall_slip_m_s"][0] == pytest.approx(1e-3, rel=1e-9) and b["lifted_slip_m_s"][0] == pytest.approx(20e-3, rel=1e-9)
+        assert b["lifted_fraction"][0] == 0.5 and b["lifted_angle_quartiles_deg"][0] == pytest.approx([30.0] * 3, abs=1e-9)
+    with pytest.raises(InputError, match="no snapshots"):
+        dp.mean_rotation({"config": cfg, "attrs": {"tube_radius": R}, "path": "empty"})
+
+
 def test_growth_bracket_from_the_mode_spectra():
     """Growth at 3.3 Hz (two runs, one without), none at 3.6 and 3.9 Hz: the threshold lies in
     [3.3, 3.6] Hz, within the shortest non-growing run at or above 3.6 Hz; interleaved growth, growth
