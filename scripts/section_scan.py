@@ -110,7 +110,7 @@ def main(argv=None) -> int:
                 response["points"], response["viscous_resonance"]["wavelength_m"]
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise InputError(f"{args.response}: not a water_response.py JSON ({exc})")
-        rows = section_scan(data, args.windows, names=[os.path.basename(f) for f in args.runs])
+        rows = section_scan(data, args.windows, names=[f if not os.path.isabs(f) else os.path.basename(f) for f in args.runs])
     except InputError as exc:
         print(f"section_scan.py: error: {exc}", file=sys.stderr)
         return 2

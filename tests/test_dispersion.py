@@ -441,7 +441,7 @@ def test_section_scan_reads_each_sections_rates(tmp_path):
                         str(resp), "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     d = json.loads((out / "section_scan.json").read_text())
-    assert [x["file"] for x in d["rows"]] == ["run1.json", "run2.json", "run0.json"]
+    assert [os.path.basename(x["file"]) for x in d["rows"]] == ["run1.json", "run2.json", "run0.json"]
     assert "+0.060 ± 0.000" in (out / "section_scan.md").read_text() and (out / "section_scan.png").stat().st_size > 0
     for args in ([str(files[0]), "--windows", "0.3", "9"], [str(script), "--windows", "0.3", "6"]):
         bad = subprocess.run([sys.executable, str(script), *args, "-o", str(out)], capture_output=True, text=True)
