@@ -326,7 +326,12 @@ class TubeFlow:
         dt0, om = cls.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
                    cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,
-                   workers=workers, axis_filter=g.axis_filter)
+                   workers=workers, axis_filter=g.axis_filter, **cls._backend_options(g))
+
+    @staticmethod
+    def _backend_options(grid) -> dict:
+        """The constructor's arguments from ``fluid.grid`` that only a backend has (none here)."""
+        return {}
 
     def _parities(self, m: int):
         sv = -1 if m % 2 == 0 else 1      # u_r, u_θ: (−1)^{m+1}

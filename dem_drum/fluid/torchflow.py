@@ -84,18 +84,13 @@ class TorchTubeFlow(TubeFlow):
         self._upload_ops()
         self._phys_t = (None, None)          # (the device state, its physical velocity on the device)
 
-    @classmethod
-    def from_config(cls, cfg, omega_max=None, u_ref=None, workers=None, dt=None) -> "TorchTubeFlow":
-        g = cfg.fluid.grid
-        dt0, om = cls.config_dt(cfg, omega_max, u_ref)
-        return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
-                   cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,
-                   workers=workers, axis_filter=g.axis_filter, device=g.device)
+    @staticmethod
+    def _backend_options(grid) -> dict:
+        return {"device": grid.device}
 
     # ------------------------------------------------------------------ host ↔ device
-    def _dev(self, a, dtype=None):
-        t = self._tt.as_tensor(np.ascontiguousarray(a), device=self.device)
-        return t if dtype is None else t.to(dtype)
+    def _dev(self, a):
+        return self._tt.as_tensor(np.ascontiguousarray(a), device=self.device)
 
     @property
     def uh(self) -> np.ndarray:
