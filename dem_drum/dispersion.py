@@ -499,7 +499,7 @@ def transport_analysis(data: dict, *, q: float) -> dict:
         m = an.mode_transport(z, vz, q)
         e = np.exp(-1j * q * z)
         nh = e.mean()
-        on = (R - np.hypot(x[:, 0], x[:, 1]) - rad) < rad
+        on = _on_wall(x, rad, R)
         parts = [float(np.real(-1j * q * (vz * e * sel).mean() / nh)) for sel in (on, ~on)]
         out["t"].append(float(sn["t"][k]))
         out["amplitude"].append(m["amplitude"])
@@ -524,6 +524,11 @@ def transport_analysis(data: dict, *, q: float) -> dict:
         out["sigma_seen"].append(ss)
         out["sigma_seen_film"].append(sf)
     return out
+
+
+def _on_wall(x: np.ndarray, rad: np.ndarray, R: float) -> np.ndarray:
+    """The beads counted as on the wall: gap to it below one bead radius (positions x (N, 3))."""
+    return (R - np.hypot(x[:, 0], x[:, 1]) - rad) < rad
 
 
 def _water_snapshots(data: dict) -> dict:
@@ -660,7 +665,7 @@ def mean_rotation(data: dict) -> dict:
             v = np.asarray(sn["velocity"][k], dtype=np.float64)
             rr = np.hypot(x[:, 0], x[:, 1])
             slip = (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0]) / np.maximum(rr, 1e-300) - om * rr
-            wall = (R - rr - rad) < rad
+            wall = _on_wall(x, rad, R)
             b["t"].append(t)
             b["wall_slip_m_s"].append(float(slip[wall].mean()) if wall.any() else None)
             b["lifted_slip_m_s"].append(float(slip[~wall].mean()) if (~wall).any() else None)

@@ -56,7 +56,7 @@ import numpy as np
 
 from ..config import PLUG_FORCINGS
 from ..errors import InputError
-from .solver import TubeFlow
+from .solver import TubeFlow, tube_flow
 
 __all__ = ["PluggedTubeFlow", "FaceConstraint", "ekman_spinup_time", "PLUG_FORCINGS"]
 
@@ -180,13 +180,9 @@ class PluggedTubeFlow:
         self.forcing = forcing
         self.nw, self.plug_cells = int(nz), int(plug_cells)
         dz = float(length) / self.nw
-        flow, kw = TubeFlow, {}
-        if backend == "torch":
-            from .torchflow import TorchTubeFlow
-
-            flow, kw = TorchTubeFlow, {"device": device}
-        self.base = flow(radius, length + self.plug_cells * dz, nu, rho, nr, ntheta, self.nw + self.plug_cells,
-                         dt, omega_max=omega_max, workers=workers, axis_filter=axis_filter, **kw)
+        self.base = tube_flow(radius, length + self.plug_cells * dz, nu, rho, nr, ntheta, self.nw + self.plug_cells,
+                              dt, omega_max=omega_max, workers=workers, axis_filter=axis_filter, backend=backend,
+                              device=device)
         self.water_length = float(length)
         self._inner = slice(1, self.nw)
         keep = np.zeros(self.base.nz)

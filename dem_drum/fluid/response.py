@@ -57,7 +57,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .solver import TubeFlow
+from .solver import TubeFlow, tube_flow
 from .theory import kelvin_viscous, resonant_wavelengths
 
 __all__ = ["PROFILES", "forcing_field", "forced_response", "response_curve", "viscous_resonance", "lorentzian_fit"]
@@ -105,12 +105,8 @@ def forced_response(radius: float, wavelength: float, nu: float, rho: float, fre
         raise ValueError("wavelength, radius, frequency and duration must be > 0 and average in (0, 1]")
     omega = 2.0 * math.pi * frequency
     dt = cfl * math.sqrt(3.0) / (2.0 * omega)
-    if backend == "torch":
-        from .torchflow import TorchTubeFlow
-
-        fl = TorchTubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, device=device)
-    else:
-        fl = TubeFlow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, workers=1)
+    fl = tube_flow(radius, wavelength, nu, rho, nr, ntheta, nz, dt, omega_max=omega, workers=1, backend=backend,
+                   device=device)
     k = 2.0 * math.pi / wavelength
     g = _profile(fl.r, radius, profile, width)
     n = max(1, int(round(duration / dt)))
@@ -125,7 +121,7 @@ def forced_response(radius: float, wavelength: float, nu: float, rho: float, fre
         if hold is not None:
             f[1] += hold[:, None, None]
         fl.step(omega, 0.0, f)
-        energy[s] = fl.kinetic_energy() if hold is None else _energy_off_mean(fl)
+        energy[s] = fl.kinetic_energy(mean=hold is None)
     wall = time.perf_counter() - t0
     tail = energy[-max(1, int(round(average * n))):]
     volume = math.pi * radius ** 2 * wavelength
@@ -151,15 +147,6 @@ def _hold_mean_flow(fl: TubeFlow, r, U) -> np.ndarray:
     uh[1, :, 0, 0] = u
     fl.set_spectral(uh, project=False)
     return -fl.nu * TubeFlow._laplacian(fl, uh)[1, :, 0, 0].real      # the host arrays on any backend
-
-
-def _energy_off_mean(fl: TubeFlow) -> float:
-    """(ρ/2)∫|u − ū|² dV [J], ū the mean mode (m, k) = (0, 0)."""
-    uh = fl.uh
-    cm = np.where(fl.m == 0, 1.0, 2.0)[None, None, :, None]
-    e = np.abs(uh) ** 2 * cm
-    e = e.sum(axis=(0, 2, 3)) - (np.abs(uh[:, :, 0, 0]) ** 2).sum(axis=0)
-    return 0.5 * fl.rho * 2.0 * np.pi * fl.length * float(fl.radial_weights @ e)
 
 
 def response_curve(radius: float, wavelengths: Sequence[float], nu: float, rho: float, frequency: float,

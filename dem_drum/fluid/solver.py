@@ -79,7 +79,7 @@ from ..errors import InputError, UnstableError
 from .modesolve import ModeOperators, ModeSolver
 from .radial import half_grid, radial_weights
 
-__all__ = ["TubeFlow", "stable_dt", "auto_dt", "advective_wavenumbers", "RK3_SQRT3"]
+__all__ = ["TubeFlow", "tube_flow", "stable_dt", "auto_dt", "advective_wavenumbers", "RK3_SQRT3"]
 
 #: imaginary-axis stability bound of 3-stage third-order Runge–Kutta
 RK3_SQRT3 = math.sqrt(3.0)
@@ -203,6 +203,17 @@ def auto_dt(radius: float, length: float, ntheta: int, nz: int, omega_max: float
     if lam == 0.0:
         raise UnstableError("fluid.grid.dt: 'auto' needs a rotation rate or a velocity scale > 0")
     return cfl * RK3_SQRT3 / lam
+
+
+def tube_flow(*args, backend: str = "numpy", device: str = "cpu", **kw) -> "TubeFlow":
+    """A tube flow on ``backend`` (``fluid.grid.backend``): :class:`TubeFlow` for ``numpy``, or
+    :class:`~dem_drum.fluid.torchflow.TorchTubeFlow` on ``device`` for ``torch``; the other
+    arguments are :class:`TubeFlow`'s."""
+    if backend == "torch":
+        from .torchflow import TorchTubeFlow
+
+        return TorchTubeFlow(*args, device=device, **kw)
+    return TubeFlow(*args, **kw)
 
 
 class TubeFlow:
@@ -621,10 +632,14 @@ class TubeFlow:
             uh = self._solve(0, uh, ops=self._proj_ops)
         self.uh = uh
 
-    def kinetic_energy(self) -> float:
-        """(ρ/2)∫|u|² dV [J] (relative to rigid rotation)."""
+    def kinetic_energy(self, mean: bool = True) -> float:
+        """(ρ/2)∫|u|² dV [J] (relative to rigid rotation); ``mean=False`` leaves out the mean mode
+        (m, k) = (0, 0), i.e. (ρ/2)∫|u − ū|² dV with ū the θ- and z-mean."""
         cm = np.where(self.m == 0, 1.0, 2.0)[None, None, :, None]
-        e = (np.abs(self.uh) ** 2 * cm).sum(axis=(0, 2, 3))
+        e = np.abs(self.uh) ** 2 * cm
+        if not mean:
+            e[:, :, 0, 0] = 0.0
+        e = e.sum(axis=(0, 2, 3))
         return 0.5 * self.rho * 2.0 * np.pi * self.length * float(self._wr @ e)
 
     def momentum(self) -> np.ndarray:
