@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 __all__ = ["FLUID_MODELS", "mode_wavenumber", "dispersion_jobs", "run_analysis", "spectrum_modes", "transport_analysis",
            "water_axial_spectrum", "water_mode_energy", "zero_crossing", "extrapolated_threshold", "growth_bracket", "spectrum_verdict",
            "dispersion_summary", "plot_dispersion", "run_dispersion", "format_table", "branch_modes", "last_rows",
-           "window_rates", "profile_series", "section_scan", "mean_rotation"]
+           "window_rates", "profile_series", "section_scan", "mean_rotation", "relaxation_fit", "window_state"]
 
 #: fluid models a scan may name (the config decides which exist: an unknown one is a
 #: ConfigError on ``fluid.model`` when its jobs are built)
@@ -307,7 +307,7 @@ def window_rates(t, A, edges: Sequence[float]) -> dict:
     if len(ok) >= 2:
         tm = np.array([0.5 * sum(r["window_s"]) for r in ok])
         sg = np.array([r["sigma_per_s"] for r in ok])
-        w = 1.0 / np.maximum(np.array([r["sigma_err_per_s"] for r in ok]), 1e-300) ** 2
+        w = 1.0 / np.maximum(np.array([r["sigma_err_per_s"] for r in ok]), 1e-150) ** 2     # finite for exact rows
         tb = float((w * tm).sum() / w.sum())
         sxx = float((w * (tm - tb) ** 2).sum())
         if sxx > 0:
@@ -681,6 +681,117 @@ def mean_rotation(data: dict) -> dict:
     if out["water"] is None and out["beads"] is None:
         raise InputError(f"{data.get('path', 'output')}: no snapshots of the beads or the water to analyse")
     return out
+
+
+def relaxation_fit(t, y) -> dict:
+    """The least-squares fit of a first-order relaxation y(t) = y_∞ + (y₀ − y_∞)·e^{−(t − t₀)/τ}
+    (t₀ the first time) to a series: ``tau_s``, ``y_inf``, ``y0`` with their standard errors
+    (``…_err``, from the fit's covariance scaled by its residual variance, so they are
+    statistical errors for independent residuals; a snapshot series' correlated noise makes them
+    a lower bound), ``rms_residual`` and ``settled``: whether the span holds three τ (else y_∞ is
+    an extrapolation, and a straight line passes for a slow relaxation).  τ is bounded to
+    [10⁻³, 10³]·(t_end − t₀); a series that does not relax (its τ at a bound, or fewer than 5
+    finite points) gives None for the three values and a ``reason``.  The model is the late behaviour of a linear system's slowest mode,
+    e.g. the mean azimuthal flow of a periodic tube after a change of its forcing
+    (:func:`dem_drum.fluid.theory.viscous_spinup_time`)."""
+    from scipy.optimize import curve_fit
+
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    out = {"tau_s": None, "tau_err_s": None, "y_inf": None, "y_inf_err": None, "y0": None, "y0_err": None,
+           "rms_residual": None, "points": int(t.size), "settled": False, "reason": None}
+    if t.size < 5 or float(np.ptp(t)) <= 0.0:
+        out["reason"] = f"{t.size} finite points: a relaxation fit needs at least 5 at different times"
+        return out
+    t0, span = float(t[0]), float(np.ptp(t))
+    lo, hi = 1e-3 * span, 1e3 * span
+
+    def model(tt, yinf, y0, tau):
+        return yinf + (y0 - yinf) * np.exp(-(tt - t0) / tau)
+
+    p0 = (float(np.mean(y[-max(2, t.size // 5):])), float(y[0]), span / 3.0)
+    try:
+        p, C = curve_fit(model, t, y, p0=p0, bounds=([-np.inf, -np.inf, lo], [np.inf, np.inf, hi]), maxfev=20000)
+    except (RuntimeError, ValueError) as exc:
+        out["reason"] = f"the fit did not converge ({exc})"
+        return out
+    if not (lo * 1.001 < p[2] < hi / 1.001) or not np.all(np.isfinite(C)):
+        out["reason"] = f"no relaxation within the series (tau at its bound, {p[2]:.3g} s)"
+        return out
+    err = np.sqrt(np.maximum(np.diag(C), 0.0))
+    out["settled"] = bool(span >= 3.0 * p[2])
+    out.update(tau_s=float(p[2]), tau_err_s=float(err[2]), y_inf=float(p[0]), y_inf_err=float(err[0]),
+               y0=float(p[1]), y0_err=float(err[1]), rms_residual=float(np.sqrt(np.mean((y - model(t, *p)) ** 2))))
+    return out
+
+
+def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell: float = 0.9) -> dict:
+    """What the layer and the water do while a mode's windowed rate (:func:`window_rates`)
+    changes: the snapshot series of :func:`mean_rotation` of a run's output ``data``, averaged
+    over the windows [edges[i], edges[i+1]], and its slow relaxation over [edges[0], edges[-1]].
+
+    * ``windows``: per window the number of snapshots and the means of the water's angular
+      momentum excess, its lead ū_θ/(Ωr) at the radial node nearest ``core``·R (the core, which
+      the beads' forcing reaches by diffusion from the wall) and at the node nearest ``shell``·R
+      (the shell beside the layer, which the lifted beads drive), the beads' lifted fraction and
+      the wall and lifted beads' azimuthal slip [m/s] (None where the run stored no such
+      snapshots).
+    * ``relaxation``: :func:`relaxation_fit` of the core lead, of the angular momentum excess and
+      of the lifted fraction over the whole span.
+    * ``viscous_spinup_time_s``: R²/(j₁,₁²ν), the slowest decay time of the mean azimuthal flow of
+      a periodic tube (:func:`dem_drum.fluid.theory.viscous_spinup_time`), the water's own time
+      to answer a change of the beads' forcing; its ν is the config's fluid.viscosity/density.
+
+    Raises InputError (from :func:`mean_rotation`) for an output without snapshots, and for
+    windows that are not increasing."""
+    from .fluid.theory import viscous_spinup_time
+
+    edges = [float(e) for e in edges]
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise InputError(f"--windows: need at least two increasing times, got {edges}")
+    mr = mean_rotation(data)
+    R = float(data["attrs"]["tube_radius"])
+    cfg = data["config"]
+    series = {}
+    w = mr["water"]
+    if w is not None:
+        r = np.asarray(w["r"], dtype=float)
+        jc = int(np.argmin(np.abs(r - core * R)))
+        om = np.asarray(w["omega_ratio"], dtype=float)
+        tw = np.asarray(w["t"], dtype=float)
+        series["core_lead"] = (tw, om[:, jc])
+        series["shell_lead"] = (tw, om[:, int(np.argmin(np.abs(r - shell * R)))])
+        series["angular_momentum_excess"] = (tw, np.asarray(w["angular_momentum_excess"], dtype=float))
+    b = mr["beads"]
+    if b is not None:
+        tb = np.asarray(b["t"], dtype=float)
+        for key in ("lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s"):
+            series[key] = (tb, np.array([math.nan if x is None else float(x) for x in b[key]]))
+    names = ("angular_momentum_excess", "core_lead", "shell_lead", "lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s")
+    rows = []
+    for a, c in zip(edges, edges[1:]):
+        row = {"window_s": [a, c], "snapshots": 0}
+        for k in names:
+            row[k] = None
+            if k in series:
+                tt, yy = series[k]
+                sel = (tt >= a - 1e-9) & (tt <= c + 1e-9) & np.isfinite(yy)
+                row["snapshots"] = max(row["snapshots"], int(sel.sum()))
+                if sel.any():
+                    row[k] = float(yy[sel].mean())
+        rows.append(row)
+    relax = {}
+    for k in ("core_lead", "angular_momentum_excess", "lifted_fraction"):
+        if k in series:
+            tt, yy = series[k]
+            sel = (tt >= edges[0] - 1e-9) & (tt <= edges[-1] + 1e-9)
+            relax[k] = relaxation_fit(tt[sel], yy[sel])
+    nu = float(cfg.fluid.viscosity) / float(cfg.fluid.density)
+    return {"windows": rows, "relaxation": relax, "core_radius_m": (float(r[jc]) if w is not None else None),
+            "shell_radius_m": (float(r[int(np.argmin(np.abs(r - shell * R)))]) if w is not None else None),
+            "viscous_spinup_time_s": viscous_spinup_time(R, nu), "kinematic_viscosity_m2_s": nu}
 
 
 def zero_crossing(f: Sequence[float], sigma: Sequence[float], sigma_err: Sequence[float]) -> dict:

@@ -2,14 +2,18 @@
 (eq. (1)), or relax (rates falling towards zero)?  :func:`dem_drum.dispersion.window_rates` per
 mode n (q = 2πn/L), the errors inflated for the rows' correlation in time.
 
-    python scripts/window_rates.py RUN.h5[+BRANCH.h5 …] --windows 0.3 5 10 15 20 [--modes 1 2 …] -o DIR
+    python scripts/window_rates.py RUN.h5[+BRANCH.h5 …] --windows 0.3 5 10 15 20 [--modes 1 2 …] [--state] -o DIR
 
 A run given as ``A.h5+B.h5`` is a chain (B continued A; :func:`dem_drum.dispersion.profile_series`).
 ``--modes`` defaults to every mode a run of that length reports
 (:func:`dem_drum.dispersion.spectrum_modes`).  Writes DIR/window_rates.json (per mode: n, q,
 wavelength, the windows' σ ± error and e-folds, the correlation time and the trend dσ/dt),
 DIR/window_rates.md (one table) and DIR/window_rates.png (ln A against t with each window's
-line).  A file that is not a run's output, or windows outside the run, exit 2 with one line.
+line).  ``--state`` (one run with snapshots, not a chain) adds what the layer and the water do
+over the same windows (:func:`dem_drum.dispersion.window_state`: the water's lead over the tube
+in the core and beside the layer, its angular momentum excess, the lifted fraction, the beads'
+slip) and the relaxation fits of the slow ones against the water's viscous spin-up time, as
+``state`` in the JSON and a second table.  A file that is not a run's output, or windows outside the run, exit 2 with one line.
 """
 
 import argparse
@@ -53,6 +57,29 @@ def _table(res) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _state_table(st) -> str:
+    def cell(x, scale=1.0, fmt="{:.2f}"):
+        return "–" if x is None else fmt.format(scale * x)
+
+    lines = ["", "The layer and the water per window (`dem_drum.dispersion.window_state`)", "",
+             "| window [s] | snapshots | water's lead, core | shell | angular momentum excess | lifted fraction | "
+             "wall slip [mm/s] | lifted slip [mm/s] |", "|---|---|---|---|---|---|---|---|"]
+    for w in st["windows"]:
+        lines.append(f"| {w['window_s'][0]:g}–{w['window_s'][1]:g} | {w['snapshots']} | "
+                     f"{cell(w['core_lead'], 100, '{:.2f} %')} | {cell(w['shell_lead'], 100, '{:.2f} %')} | "
+                     f"{cell(w['angular_momentum_excess'], 100, '{:.2f} %')} | {cell(w['lifted_fraction'], 100, '{:.2f} %')} | "
+                     f"{cell(w['wall_slip_m_s'], 1e3)} | {cell(w['lifted_slip_m_s'], 1e3)} |")
+    lines += ["", f"Relaxation y_inf + (y0 - y_inf) exp(-(t - t0)/tau) over the windows; the water's viscous "
+                  f"spin-up time R²/(j₁,₁²ν) = {st['viscous_spinup_time_s']:.2f} s:", ""]
+    for k, f in st["relaxation"].items():
+        if f["tau_s"] is None:
+            lines.append(f"- {k}: {f['reason']}")
+        else:
+            lines.append(f"- {k}: tau = {f['tau_s']:.2f} ± {f['tau_err_s']:.2f} s, "
+                         f"from {f['y0']:.4g} to {f['y_inf']:.4g} ± {f['y_inf_err']:.2g}")
+    return "\n".join(lines) + "\n"
+
+
 def _plot(res, series, path):
     import matplotlib
 
@@ -92,18 +119,27 @@ def main(argv=None) -> int:
     ap.add_argument("run", help="a run's HDF5 output (A.h5+B.h5: B continues A)")
     ap.add_argument("--windows", type=float, nargs="+", required=True, help="window edges [s], increasing")
     ap.add_argument("--modes", type=int, nargs="+", default=None, help="mode numbers n (q = 2 pi n / L)")
+    ap.add_argument("--state", action="store_true",
+                    help="add the layer's and the water's state per window (one run with snapshots)")
     ap.add_argument("-o", "--outdir", required=True)
     a = ap.parse_args(argv)
     from dem_drum.errors import DemDrumError
 
     try:
+        if a.state and "+" in a.run:
+            raise ValueError("--state: give one run, not a chain")
         res, series = rates(a.run, a.windows, a.modes)
+        if a.state:
+            from dem_drum import analysis as an
+            from dem_drum.dispersion import window_state
+
+            res["state"] = window_state(an.read_output(a.run), a.windows)
     except (DemDrumError, OSError, KeyError, ValueError, TypeError) as e:
         print(f"window_rates.py: {e}", file=sys.stderr)
         return 2
     from dem_drum.protocols import write_report
 
-    table = _table(res)
+    table = _table(res) + (_state_table(res["state"]) if "state" in res else "")
     write_report(a.outdir, "window_rates", res, table)
     _plot(res, series, os.path.join(a.outdir, "window_rates.png"))
     print(table, end="")

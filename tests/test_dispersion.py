@@ -341,6 +341,89 @@ def test_mean_rotation_of_water_and_beads():
         dp.mean_rotation({"config": cfg, "attrs": {"tube_radius": R}, "path": "empty"})
 
 
+@pytest.mark.parametrize("radius, nu", [(0.01186, 1.0034e-6), (0.02, 3.0e-6)])
+def test_relaxation_fit_recovers_the_spinup_series_slowest_decay(radius, nu):
+    """The exact spin-up series (theory.spinup_profile, 400 Bessel terms) sampled in the core
+    (r = R/2) from two to eight slowest decay times: the relaxation fit's τ is R²/(j₁,₁²ν)
+    (theory.viscous_spinup_time) within 0.5 % and its final value Δω r within 0.1 %, for two tubes
+    (the next term decays (7.016/3.832)² = 3.35 times faster: at 2τ it holds 0.4 % of the first)."""
+    from dem_drum.fluid.theory import spinup_profile, viscous_spinup_time
+
+    tau = viscous_spinup_time(radius, nu)
+    t = np.linspace(2 * tau, 8 * tau, 60)
+    y = np.array([spinup_profile(np.array([0.5 * radius]), tt, radius, nu, 2.0)[0] for tt in t])
+    f = dp.relaxation_fit(t, y)
+    assert f["reason"] is None and f["settled"]
+    assert f["tau_s"] == pytest.approx(tau, rel=5e-3)
+    assert f["y_inf"] == pytest.approx(2.0 * 0.5 * radius, rel=1e-3)
+    assert viscous_spinup_time(0.01186, 1.0016e-3 / 998.2) == pytest.approx(9.55, abs=0.01)
+    with pytest.raises(ValueError, match="radius and nu"):
+        viscous_spinup_time(0.0, nu)
+
+
+def test_relaxation_fit_errors_cover_and_a_series_that_does_not_relax_says_so():
+    """A noisy relaxation (τ = 4 s over 40 s, noise 5 % of the step): τ and y_inf within three of
+    their own standard errors in each of 20 draws; a straight line is not ``settled`` (its τ, if
+    any, exceeds a third of the span); too few points give None and a reason."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 40.0, 80)
+    for _ in range(20):
+        y = 0.02 - 0.03 * np.exp(-t / 4.0) + 0.0015 * rng.standard_normal(t.size)
+        f = dp.relaxation_fit(t, y)
+        assert abs(f["tau_s"] - 4.0) < 3 * f["tau_err_s"] and abs(f["y_inf"] - 0.02) < 3 * f["y_inf_err"]
+        assert f["rms_residual"] == pytest.approx(0.0015, rel=0.3)
+        assert f["settled"]
+    line = dp.relaxation_fit(t, 1e-3 * t)
+    assert not line["settled"]
+    few = dp.relaxation_fit(t[:4], t[:4])
+    assert few["tau_s"] is None and "at least 5" in few["reason"]
+
+
+def test_window_state_averages_the_snapshots_and_fits_the_water_spinup():
+    """Snapshots every 0.5 s of water whose lead over the wall relaxes as 0.025(1 − e^{−t/6 s}) at
+    every radius, and of beads whose lifted fraction relaxes from 1/2 towards 1/4 in the same way:
+    the windows' means are those of the snapshots inside them, the fits return τ = 6 s (exact data,
+    to 1e-6), and the viscous spin-up time is the config's R²/(j₁,₁²ν)."""
+    from dem_drum.fluid.theory import viscous_spinup_time
+
+    cfg = load_config(None, {"rotation.frequency": 3.75})
+    R, a, om = cfg.tube.radius, cfg.bead.radius, 2 * math.pi * 3.75
+    r = R * np.linspace(0.02, 1.0, 50)
+    ts = np.arange(0.0, 30.01, 0.5)
+    lead = 0.025 * (1.0 - np.exp(-ts / 6.0))
+    mv = np.zeros((ts.size, 3, r.size, 4))
+    mv[:, 1] = (lead[:, None] * om * r[None, :])[..., None]
+    n = 400
+    pos, vel = [], []
+    lifted = 0.25 + 0.25 * np.exp(-ts / 6.0)
+    for k, t in enumerate(ts):
+        up = np.arange(n) < round(lifted[k] * n)
+        rb = np.where(up, R - 4 * a, R - 1.5 * a)
+        ang = np.radians(np.where(up, 100.0, -90.0))
+        x = np.column_stack([rb * np.cos(ang), rb * np.sin(ang), np.zeros(n)])
+        vt = om * rb
+        pos.append(x)
+        vel.append(np.column_stack([-vt * np.sin(ang), vt * np.cos(ang), np.zeros(n)]))
+    data = {"config": cfg, "attrs": {"tube_radius": R}, "path": "synthetic",
+            "fluid_snapshots": {"t": ts, "r": r, "mean_velocity": mv},
+            "snapshots": {"t": ts, "position": pos, "velocity": vel, "radius": np.full(n, a)}}
+    st = dp.window_state(data, [0.0, 10.0, 30.0])
+    w0 = st["windows"][0]
+    sel = ts <= 10.0
+    assert w0["snapshots"] == int(sel.sum())
+    assert w0["core_lead"] == pytest.approx(lead[sel].mean(), rel=1e-9)
+    assert w0["shell_lead"] == pytest.approx(lead[sel].mean(), rel=1e-9)
+    assert w0["lifted_fraction"] == pytest.approx(np.round(lifted[sel] * n).mean() / n, rel=1e-12)
+    assert abs(w0["wall_slip_m_s"]) < 1e-12
+    assert st["relaxation"]["core_lead"]["tau_s"] == pytest.approx(6.0, rel=1e-6)
+    assert st["relaxation"]["angular_momentum_excess"]["tau_s"] == pytest.approx(6.0, rel=1e-6)
+    assert st["relaxation"]["lifted_fraction"]["tau_s"] == pytest.approx(6.0, rel=0.05)
+    nu = cfg.fluid.viscosity / cfg.fluid.density
+    assert st["viscous_spinup_time_s"] == pytest.approx(viscous_spinup_time(R, nu), rel=1e-12)
+    with pytest.raises(InputError, match="increasing"):
+        dp.window_state(data, [5.0, 1.0])
+
+
 def test_growth_bracket_from_the_mode_spectra():
     """Growth at 3.3 Hz (two runs, one without), none at 3.6 and 3.9 Hz: the threshold lies in
     [3.3, 3.6] Hz, within the shortest non-growing run at or above 3.6 Hz; interleaved growth, growth

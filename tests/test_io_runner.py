@@ -537,7 +537,7 @@ def test_window_rates_script_reads_a_run_and_a_chain(tmp_path):
     import sys
 
     from dem_drum import analysis as an
-    from dem_drum.dispersion import window_rates
+    from dem_drum.dispersion import window_rates, window_state
 
     long = run(scene(duration=0.04, **{"initial.seed": 2}), tmp_path / "b.h5", engine_factory=fake)
     script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "window_rates.py"
@@ -567,6 +567,16 @@ def test_window_rates_script_reads_a_run_and_a_chain(tmp_path):
     chain = json.loads((tmp_path / "c" / "window_rates.json").read_text())["modes"][0]["windows"]
     for g, e in zip(chain, res["modes"][0]["windows"]):
         assert g["sigma_per_s"] == pytest.approx(e["sigma_per_s"], rel=1e-9)
+    r = go(str(long), "--modes", "1", "--state", "-o", str(tmp_path / "s"))
+    assert r.returncode == 0, r.stderr
+    st = json.loads((tmp_path / "s" / "window_rates.json").read_text())["state"]
+    ref = window_state(an.read_output(long), [0.002, 0.02, 0.04])
+    assert [w["lifted_fraction"] for w in st["windows"]] == [w["lifted_fraction"] for w in ref["windows"]]
+    assert [w["snapshots"] for w in st["windows"]] == [4, 5]
+    assert st["windows"][0]["core_lead"] is None                      # rigid water: no water snapshots
+    assert "lifted fraction" in (tmp_path / "s" / "window_rates.md").read_text()
+    r = go(f"{half}+{rest}", "--state", "-o", str(tmp_path / "cs"))
+    assert r.returncode == 2 and "one run, not a chain" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for bad in ([str(long), "--windows", "0.01", "0.08"], [str(script), "--windows", "0", "1"]):
         r = subprocess.run([sys.executable, str(script), *bad, "-o", str(tmp_path / "e")], capture_output=True,
                            text=True)

@@ -50,7 +50,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import j0, j1, jn_zeros, jv, jvp
 
-__all__ = ["spinup_profile", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths", "retrograde_orders",
+__all__ = ["spinup_profile", "viscous_spinup_time", "kelvin_retrograde", "kelvin_mode", "resonant_roots", "resonant_wavelengths", "retrograde_orders",
            "kelvin_boundary_layer_decay", "kelvin_viscous"]
 
 
@@ -63,6 +63,16 @@ def spinup_profile(r, t, radius: float, nu: float, domega: float, nterms: int = 
         return np.zeros_like(r)
     ser = (j1(jn * x) * np.exp(-(jn ** 2) * nu * t / radius ** 2) / (jn * j0(jn))).sum(axis=-1)
     return domega * r + 2.0 * domega * radius * ser
+
+
+def viscous_spinup_time(radius: float, nu: float) -> float:
+    """τ₁ = R²/(j₁,₁²ν) [s], j₁,₁ = 3.8317 the first zero of J₁: the e-folding time of the slowest
+    term of the spin-up series above, the last part of the mean azimuthal flow of a periodic tube
+    (no end walls, so no Ekman layers) to settle after a change of the wall's rate or of a steady
+    forcing.  For the seed's tube (R = 11.86 mm, water at 20 °C) about 9.6 s."""
+    if radius <= 0.0 or nu <= 0.0:
+        raise ValueError(f"viscous_spinup_time: radius and nu must be > 0, got {radius}, {nu}")
+    return float(radius ** 2 / (float(jn_zeros(1, 1)[0]) ** 2 * nu))
 
 
 def _roots(fun, count: int = 1, xmax: float = 60.0, n: int = 60000) -> list:
