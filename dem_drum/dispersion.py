@@ -324,7 +324,8 @@ def section_scan(runs: Sequence[dict], edges: Sequence[float], names: Optional[S
     ``t`` and ``A``).  Returns one row per run, sorted by wavelength: ``wavelength_m``
     (2π/q), ``length_m`` (mode·λ), ``f_hz``, ``fluid``, ``n_beads``, ``t_end_s``, the amplitude
     ratio over [edges[0], edges[-1]] and the windows' rates (and ``file``, from ``names``); a run
-    that does not reach the last edge is an InputError naming it."""
+    that does not reach the last edge (within half its row spacing: the last row of a 6 s run may
+    lie a DEM step short of 6 s) is an InputError naming it."""
     rows = []
     for i, d in enumerate(runs):
         try:
@@ -333,7 +334,8 @@ def section_scan(runs: Sequence[dict], edges: Sequence[float], names: Optional[S
             q, n = float(d["q_per_m"]), int(d["mode"])
         except (KeyError, TypeError) as exc:
             raise InputError(f"run {i + 1}: not a dispersion run's JSON (missing {exc})")
-        if t.size == 0 or t[-1] < edges[-1] - 1e-6 or t[0] > edges[0] + 1e-6:
+        tol = 0.5 * float(np.median(np.diff(t))) if t.size > 1 else 1e-6      # a row's time is a DEM step's multiple
+        if t.size == 0 or t[-1] < edges[-1] - tol or t[0] > edges[0] + tol:
             raise InputError(f"run {i + 1} ({2e3 * math.pi / q:.1f} mm, {d.get('f_hz')} Hz): its A(t) covers "
                              f"{t[0] if t.size else 0:.3g} … {t[-1] if t.size else 0:.3g} s, not the windows "
                              f"{edges[0]:g} … {edges[-1]:g} s")

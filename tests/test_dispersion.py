@@ -510,6 +510,10 @@ def test_section_scan_reads_each_sections_rates(tmp_path):
     assert rows[0]["amplitude_ratio"] == pytest.approx(math.exp(0.06 * 5.7), rel=1e-12)
     with pytest.raises(InputError, match="run 2"):
         dp.section_scan([runs[0], {**runs[1], "analysis": {"t": [0.0, 1.0], "A": [0.1, 0.1]}}], [0.3, 6.0])
+    short = {**runs[1], "analysis": {"t": (t - 1.8e-6).tolist(), "A": runs[1]["analysis"]["A"]}}   # a DEM step short
+    assert dp.section_scan([short], [0.3, 6.0])[0]["t_end_s"] == pytest.approx(6.0 - 1.8e-6, abs=1e-12)
+    with pytest.raises(InputError, match="run 1"):
+        dp.section_scan([{**runs[1], "analysis": {"t": (t - 0.006).tolist(), "A": runs[1]["analysis"]["A"]}}], [0.3, 6.0])
     files = []
     for i, d in enumerate(runs):
         files.append(tmp_path / f"run{i}.json")
