@@ -691,7 +691,8 @@ def relaxation_fit(t, y) -> dict:
     (``…_err``, from the fit's covariance scaled by its residual variance, so they are
     statistical errors for independent residuals; a snapshot series' correlated noise makes them
     a lower bound), ``rms_residual`` and ``settled``: whether the span holds three τ (else y_∞ is
-    an extrapolation, and a straight line passes for a slow relaxation).  τ is bounded to
+    an extrapolation, and a straight line passes for a slow relaxation) and τ is determined to
+    better than half itself (else a flat, noisy series passes for a fast relaxation).  τ is bounded to
     [10⁻³, 10³]·(t_end − t₀); a series that does not relax (its τ at a bound, or fewer than 5
     finite points) gives None for the three values and a ``reason``.  The model is the late behaviour of a linear system's slowest mode,
     e.g. the mean azimuthal flow of a periodic tube after a change of its forcing
@@ -723,7 +724,7 @@ def relaxation_fit(t, y) -> dict:
         out["reason"] = f"no relaxation within the series (tau at its bound, {p[2]:.3g} s)"
         return out
     err = np.sqrt(np.maximum(np.diag(C), 0.0))
-    out["settled"] = bool(span >= 3.0 * p[2])
+    out["settled"] = bool(span >= 3.0 * p[2] and err[2] < 0.5 * p[2])
     out.update(tau_s=float(p[2]), tau_err_s=float(err[2]), y_inf=float(p[0]), y_inf_err=float(err[0]),
                y0=float(p[1]), y0_err=float(err[1]), rms_residual=float(np.sqrt(np.mean((y - model(t, *p)) ** 2))))
     return out

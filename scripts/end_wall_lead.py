@@ -44,13 +44,15 @@ def mean_flow(path, window):
 def _table(res) -> str:
     lines = [f"{res['file']}: its mean lead U(r) over {res['window_s'][0]:g}–{res['window_s'][1]:g} s, held by "
              f"its force; the water alone from rest for {res['duration_s']:g} s", "",
-             "| tube | grid (nr × nθ × nz) | core lead at the end (z-mean / mid-length) | / periodic steady | "
-             "estimate k_s/(k_s + k_E) | wall [s] |", "|---|---|---|---|---|---|"]
+             "| tube | grid (nr × nθ × nz) | step [s] | core lead at the end (z-mean / mid-length) | / periodic steady | "
+             "shell (0.9 R) / periodic | end walls' share of the torque | estimate k_s/(k_s + k_E) | wall [s] |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in res["cases"]:
         name = "periodic" if not c["closed"] else f"closed, {1e3 * c['length_m']:g} mm"
         g = " × ".join(str(x) for x in c["grid"])
-        lines.append(f"| {name} | {g} | {100 * c['core_lead'][-1]:.3f} % / {100 * c['core_lead_mid'][-1]:.3f} % | "
-                     f"{c['ratio']:.3f} / {c['ratio_mid']:.3f} | {c['rate_estimate']:.3f} | {c['wall_s']:.0f} |")
+        lines.append(f"| {name} | {g} | {c['dt_s']:g} | {100 * c['core_lead'][-1]:.3f} % / {100 * c['core_lead_mid'][-1]:.3f} % | "
+                     f"{c['ratio']:.3f} / {c['ratio_mid']:.3f} | {c['shell_ratio']:.3f} | {c['end_wall_share']:.3f} | "
+                     f"{c['rate_estimate']:.3f} | {c['wall_s']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -85,6 +87,7 @@ def main(argv=None) -> int:
     ap.add_argument("run", help="a coupled run's HDF5 output at one frequency")
     ap.add_argument("--window", type=float, nargs=2, required=True, help="times [s] to average the run's mean flow over")
     ap.add_argument("--lengths", type=float, nargs="*", default=[], help="distances between the end walls [m]")
+    ap.add_argument("--no-periodic", action="store_true", help="leave out the periodic case")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated time from rest [s] (default 30)")
     ap.add_argument("--nr", type=int, default=24)
     ap.add_argument("--ntheta", type=int, default=8)
@@ -98,11 +101,13 @@ def main(argv=None) -> int:
     try:
         if a.window[1] <= a.window[0]:
             raise ValueError(f"--window: {a.window[0]:g} {a.window[1]:g} is not increasing")
+        if a.no_periodic and not a.lengths:
+            raise ValueError("--no-periodic: give --lengths, else there is nothing to run")
         if any(x <= 0 for x in a.lengths):
             raise ValueError(f"--lengths: each must be > 0, got {a.lengths}")
         r, U, f, R, nu, rho = mean_flow(a.run, a.window)
         cases = []
-        for L in [None, *a.lengths]:
+        for L in ([] if a.no_periodic else [None]) + list(a.lengths):
             cases.append(end_wall_lead(R, nu, rho, f, r, U, length=L, nr=a.nr, ntheta=a.ntheta, dt=a.dt,
                                        duration=a.duration, dz_over_delta=a.dz_over_delta))
             print(f"{'periodic' if L is None else f'closed {1e3 * L:g} mm'}: core lead {100 * cases[-1]['core_lead'][-1]:.3f} %"

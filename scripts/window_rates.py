@@ -75,8 +75,9 @@ def _state_table(st) -> str:
         if f["tau_s"] is None:
             lines.append(f"- {k}: {f['reason']}")
         elif not f["settled"]:
-            lines.append(f"- {k}: does not settle within the windows (a fitted tau of {f['tau_s']:.3g} s, "
-                         f"the windows span fewer than three of it)")
+            lines.append(f"- {k}: no relaxation resolved within the windows (a fitted tau of {f['tau_s']:.3g} "
+                         f"± {f['tau_err_s']:.2g} s: the windows span fewer than three of it, or it is not "
+                         f"determined to half itself)")
         else:
             lines.append(f"- {k}: tau = {f['tau_s']:.2f} ± {f['tau_err_s']:.2f} s, "
                          f"from {f['y0']:.4g} to {f['y_inf']:.4g} ± {f['y_inf_err']:.2g}")

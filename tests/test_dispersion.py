@@ -364,7 +364,8 @@ def test_relaxation_fit_recovers_the_spinup_series_slowest_decay(radius, nu):
 def test_relaxation_fit_errors_cover_and_a_series_that_does_not_relax_says_so():
     """A noisy relaxation (τ = 4 s over 40 s, noise 5 % of the step): τ and y_inf within three of
     their own standard errors in each of 20 draws; a straight line is not ``settled`` (its τ, if
-    any, exceeds a third of the span); too few points give None and a reason."""
+    any, exceeds a third of the span), nor is noise about a constant (its τ, if any, undetermined);
+    too few points give None and a reason."""
     rng = np.random.default_rng(3)
     t = np.linspace(0.0, 40.0, 80)
     for _ in range(20):
@@ -375,6 +376,8 @@ def test_relaxation_fit_errors_cover_and_a_series_that_does_not_relax_says_so():
         assert f["settled"]
     line = dp.relaxation_fit(t, 1e-3 * t)
     assert not line["settled"]
+    flat = dp.relaxation_fit(t, 0.2 + 0.002 * rng.standard_normal(t.size))     # noise about a constant
+    assert not flat["settled"]
     few = dp.relaxation_fit(t[:4], t[:4])
     assert few["tau_s"] is None and "at least 5" in few["reason"]
 

@@ -58,13 +58,15 @@ def holding_force(radius: float, nu: float, rho: float, nr: int, r, U) -> tuple:
 def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, *, length: Optional[float] = None,
                   nr: int = 24, ntheta: int = 8, dz_over_delta: float = 0.5, nz: Optional[int] = None,
                   dt: float = 0.01, duration: float = 40.0, sample: float = 0.5, core: float = 0.5,
-                  plug_cells: int = 8) -> dict:
+                  shell: float = 0.9, plug_cells: int = 8) -> dict:
     """The lead of the water under the force holding U(r) (module text), periodic (``length``
     None: a section of 4 spacings, the problem being z-independent) or closed between end walls
     ``length`` apart [m].  Returns a JSON-ready dict: ``t_s`` and ``core_lead`` (the θ- and z-mean
     ū_θ/(Ωr) at ``core_radius_m``) and ``core_lead_mid`` (at mid-length) per sample,
     ``final_profile`` (the z-mean ū_θ/(Ωr) per radial node ``r_m`` at the end), ``target_profile``
-    (U/(Ωr) on the nodes: the periodic steady state), ``ratio`` (final core lead over the target's),
+    (U/(Ωr) on the nodes: the periodic steady state), ``ratio`` (final core lead over the target's;
+    ``ratio_mid`` at mid-length), ``shell_ratio`` (the same at the node nearest ``shell``·R, beside
+    the layer, where the lifted beads fly),
     ``rate_estimate`` (the additive-rate guess k_s/(k_s + 2√(νΩ)/H), k_s = 1/viscous_spinup_time),
     the torques on the water over the last step [N m] (``torque_force_n_m`` ρ∫r f_θ dV, the side
     wall's and the end walls'; their sum is the rate of change of the water's angular momentum,
@@ -89,6 +91,7 @@ def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, 
     force = np.zeros(shape)
     force[1] = f_theta[:, None, None]
     j = int(np.argmin(np.abs(fl.r - core * radius)))
+    js = int(np.argmin(np.abs(fl.r - shell * radius)))
     target = np.where(fl.r > 0, np.interp(fl.r, np.asarray(r, float), np.asarray(U, float)), 0.0)
     target[-1] = 0.0
     every = max(1, int(round(sample / dt)))
@@ -122,6 +125,7 @@ def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, 
             "r_m": fl.r.tolist(), "final_profile": prof.tolist(), "target_profile": tprof.tolist(),
             "ratio": lead[-1] / float(tprof[j]) if tprof[j] != 0 else None,
             "ratio_mid": mid[-1] / float(tprof[j]) if tprof[j] != 0 else None,
+            "shell_radius_m": float(fl.r[js]), "shell_ratio": float(prof[js] / tprof[js]) if tprof[js] != 0 else None,
             "rate_estimate": k_s / (k_s + k_e), "ekman_rate_per_s": k_e, "side_wall_rate_per_s": k_s,
             "torque_force_n_m": t_force, "torque_side_wall_n_m": t_side, "torque_end_walls_n_m": t_ends,
             "end_wall_share": -t_ends / t_force if t_force != 0 else None,
