@@ -264,6 +264,14 @@ def _ar1_correlation_time(x: np.ndarray) -> float:
     return (1.0 + rho) / (1.0 - rho)
 
 
+def _window_edges(edges: Sequence[float]) -> list:
+    """Window edges as floats, or InputError unless there are at least two, increasing."""
+    edges = [float(e) for e in edges]
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise InputError(f"--windows: need at least two increasing times, got {edges}")
+    return edges
+
+
 def window_rates(t, A, edges: Sequence[float]) -> dict:
     """A mode's rate of change σ over successive windows [edges[i], edges[i+1]] of its relative
     amplitude A(t): per window the least-squares slope of ln A [1/s] and its standard error,
@@ -282,9 +290,7 @@ def window_rates(t, A, edges: Sequence[float]) -> dict:
     zero).  Windows with fewer than 6 rows are reported with ``sigma_per_s`` None.  JSON-ready."""
     t = np.asarray(t, dtype=np.float64)
     A = np.asarray(A, dtype=np.float64)
-    edges = [float(e) for e in edges]
-    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
-        raise InputError(f"--windows: need at least two increasing times, got {edges}")
+    edges = _window_edges(edges)
     every = (t >= edges[0] - 1e-9) & (t <= edges[-1] + 1e-9) & (A > 0)
     tau = 1.0
     if every.sum() >= 12:
@@ -692,11 +698,11 @@ def relaxation_fit(t, y) -> dict:
     statistical errors for independent residuals; a snapshot series' correlated noise makes them
     a lower bound), ``rms_residual`` and ``settled``: whether the span holds three τ (else y_∞ is
     an extrapolation, and a straight line passes for a slow relaxation) and τ is determined to
-    better than half itself (else a flat, noisy series passes for a fast relaxation).  τ is bounded to
-    [10⁻³, 10³]·(t_end − t₀); a series that does not relax (its τ at a bound, or fewer than 5
-    finite points) gives None for the three values and a ``reason``.  The model is the late behaviour of a linear system's slowest mode,
-    e.g. the mean azimuthal flow of a periodic tube after a change of its forcing
-    (:func:`dem_drum.fluid.theory.viscous_spinup_time`)."""
+    better than half itself (else a flat, noisy series passes for a fast relaxation).  τ is
+    bounded to [10⁻³, 10³]·(t_end − t₀); a series that does not relax (its τ at a bound, or fewer
+    than 5 finite points) gives None for the three values and a ``reason``.  The model is the late
+    behaviour of a linear system's slowest mode, e.g. the mean azimuthal flow of a periodic tube
+    after a change of its forcing (:func:`dem_drum.fluid.theory.viscous_spinup_time`)."""
     from scipy.optimize import curve_fit
 
     t = np.asarray(t, dtype=np.float64)
@@ -751,9 +757,7 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
     windows that are not increasing."""
     from .fluid.theory import viscous_spinup_time
 
-    edges = [float(e) for e in edges]
-    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
-        raise InputError(f"--windows: need at least two increasing times, got {edges}")
+    edges = _window_edges(edges)
     mr = mean_rotation(data)
     R = float(data["attrs"]["tube_radius"])
     cfg = data["config"]
@@ -765,7 +769,8 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
         om = np.asarray(w["omega_ratio"], dtype=float)
         tw = np.asarray(w["t"], dtype=float)
         series["core_lead"] = (tw, om[:, jc])
-        series["shell_lead"] = (tw, om[:, int(np.argmin(np.abs(r - shell * R)))])
+        js = int(np.argmin(np.abs(r - shell * R)))
+        series["shell_lead"] = (tw, om[:, js])
         series["angular_momentum_excess"] = (tw, np.asarray(w["angular_momentum_excess"], dtype=float))
     b = mr["beads"]
     if b is not None:
@@ -793,7 +798,7 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
             relax[k] = relaxation_fit(tt[sel], yy[sel])
     nu = float(cfg.fluid.viscosity) / float(cfg.fluid.density)
     return {"windows": rows, "relaxation": relax, "core_radius_m": (float(r[jc]) if w is not None else None),
-            "shell_radius_m": (float(r[int(np.argmin(np.abs(r - shell * R)))]) if w is not None else None),
+            "shell_radius_m": (float(r[js]) if w is not None else None),
             "viscous_spinup_time_s": viscous_spinup_time(R, nu), "kinematic_viscosity_m2_s": nu}
 
 

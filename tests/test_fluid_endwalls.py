@@ -36,8 +36,8 @@ def test_periodic_water_settles_on_the_held_flow_in_the_viscous_spinup_time(nu):
     sel = t >= 2 * tau
     f = relaxation_fit(t[sel], y[sel])
     assert f["tau_s"] == pytest.approx(tau, rel=0.02)
-    rn, fth = holding_force(R, nu, RHO, 16, r, U)
-    assert rn.shape == fth.shape == (16,) and np.all(np.isfinite(fth))
+    un, fth = holding_force(R, nu, RHO, 16, r, U)
+    assert un.shape == fth.shape == (16,) and np.all(np.isfinite(fth))
 
 
 def test_end_walls_keep_less_lead_the_closer_they_are():

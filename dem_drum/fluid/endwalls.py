@@ -38,21 +38,21 @@ from typing import Optional
 import numpy as np
 
 from .plugs import PluggedTubeFlow, ekman_spinup_time
-from .solver import TubeFlow, tube_flow
+from .solver import tube_flow
 from .theory import viscous_spinup_time
 
 __all__ = ["holding_force", "end_wall_lead"]
 
 
 def holding_force(radius: float, nu: float, rho: float, nr: int, r, U) -> tuple:
-    """(r_nodes, f_θ) on the solver's radial nodes for ``nr`` radii: the azimuthal body force
-    [m/s²] that holds the axisymmetric flow U(r) [m/s] (interpolated onto the nodes, zero at the
-    wall) steady in a periodic tube, −ν𝓛U with the solver's discrete operator."""
+    """(U_nodes, f_θ) on the solver's radial nodes for ``nr`` radii: the flow U(r) [m/s] as the
+    solver holds it (interpolated onto the nodes, zero at the wall) and the azimuthal body force
+    [m/s²] that holds it steady in a periodic tube, −ν𝓛U with the solver's discrete operator."""
     from .response import _hold_mean_flow
 
     probe = tube_flow(radius, 1.0, nu, rho, nr, 8, 4, 1e-3, workers=1)
     f = _hold_mean_flow(probe, r, U)
-    return probe.r.copy(), f
+    return probe.uh[1, :, 0, 0].real.copy(), f
 
 
 def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, *, length: Optional[float] = None,
@@ -75,7 +75,7 @@ def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, 
     if not (radius > 0 and nu > 0 and rho > 0 and frequency > 0 and duration > 0 and dt > 0):
         raise ValueError("end_wall_lead: radius, nu, rho, frequency, duration and dt must be > 0")
     omega = 2.0 * math.pi * frequency
-    rn, f_theta = holding_force(radius, nu, rho, nr, r, U)
+    target, f_theta = holding_force(radius, nu, rho, nr, r, U)      # U on the nodes, the periodic steady state
     delta = math.sqrt(nu / omega)
     if length is None:
         n_z = 4
@@ -92,8 +92,6 @@ def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, 
     force[1] = f_theta[:, None, None]
     j = int(np.argmin(np.abs(fl.r - core * radius)))
     js = int(np.argmin(np.abs(fl.r - shell * radius)))
-    target = np.where(fl.r > 0, np.interp(fl.r, np.asarray(r, float), np.asarray(U, float)), 0.0)
-    target[-1] = 0.0
     every = max(1, int(round(sample / dt)))
     n = max(1, int(round(duration / dt)))
     ts, lead, mid = [0.0], [0.0], [0.0]
@@ -108,10 +106,11 @@ def end_wall_lead(radius: float, nu: float, rho: float, frequency: float, r, U, 
             if not np.isfinite(lead[-1]):
                 raise FloatingPointError("end_wall_lead: the water's velocity became non-finite")
     wall = time.perf_counter() - t0
-    # the torques on the water over the last step [N m]: the force's, the side wall's, the end walls'
-    n_water = fl.nz                                   # water nodes (the closed tube's exclude the faces)
-    dz = fl.length / fl.nz if length is None else length / (fl.nz + 1)
-    t_force = float(rho * 2.0 * math.pi * dz * n_water * ((fl._wr * fl.r) @ f_theta))
+    # the torques on the water over the last step [N m]: the force's (on the fl.nz water nodes,
+    # one spacing each: the closed tube's nz − 1 nodes lie strictly between its nz spacings' ends),
+    # the side wall's, the end walls'
+    dz = fl.length / (fl.nz if length is None else fl.nz + 1)
+    t_force = float(rho * 2.0 * math.pi * dz * fl.nz * ((fl._wr * fl.r) @ f_theta))
     t_side = float(fl.wall_shear_force()[1])
     t_ends = float(fl.plug_force()[1]) if length is not None else 0.0
     ut = fl.velocity()[1].mean(axis=1).mean(axis=1)
