@@ -23,7 +23,7 @@ the closed tube's no-slip end plugs (:class:`~dem_drum.fluid.plugs.PluggedTubeFl
 walls) a distance ``length`` apart.  It records, every ``sample`` seconds, the lead ū_θ/(Ωr) at the
 radial node nearest ``core``·R, averaged over θ and over the water's length and at mid-length,
 and at the end the z-mean lead profile.  Assumptions: the beads' drive is held at the periodic
-section's (in a closed tube a smaller lead would lift more beads and drive more); the linear,
+section's (in a closed tube a smaller lead may lift more beads and drive more); the linear,
 axisymmetric problem (the force is weak: the lead is a few per cent); the end-wall Ekman layers
 need Δz ≤ δ/2, δ = √(ν/Ω) (docs/fluid.md §11), which sets the grid: ``nz`` from
 ``dz_over_delta``.
