@@ -234,7 +234,12 @@ class FluidCoupling:
     at 0.6), so that a homogeneous suspension settles at Richardson & Zaki's U_t(1 − φ)^n
     (dem_drum.fluid.hindered); ``none`` (default) leaves the single-bead drag.  ``hindered_exponent``:
     n (null: Garside & Al-Dibouni's n(Re_t) at the single bead's terminal Reynolds number with
-    the run's drag law, ≈ 3.7 for the seed's beads in Stokes drag)."""
+    the run's drag law, ≈ 3.7 for the seed's beads in Stokes drag).
+    ``step_rule``: how the sub-cycling's fluid step follows the water (dem_drum.fluid.coupled):
+    ``target`` (default) retunes it, on a ladder of factors 2^(1/4), to 0.45 of the explicit
+    terms' stability limit whenever it leaves 0.3–0.6 of it; ``doubling`` halves it above 0.6
+    and doubles it below 0.2.  It may change when a run resumes (the resumed run is then not
+    bit-identical to one uninterrupted)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
@@ -243,9 +248,12 @@ class FluidCoupling:
     wall_lubrication: str = "wall"
     hindered_settling: str = "none"
     hindered_exponent: Optional[float] = None
+    step_rule: str = "target"
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
+        _require(self.step_rule in ("target", "doubling"), f"{p}.step_rule",
+                 f"must be 'target' or 'doubling', got {self.step_rule!r}")
         if self.kernel_width_radial is not None:
             _positive(self.kernel_width_radial, f"{p}.kernel_width_radial")
         if isinstance(self.substeps, str):

@@ -119,6 +119,9 @@ KEYS: dict[str, tuple[str, str]] = {
                                              "`none` (default): the single-bead drag (docs/fluid.md §10)."),
     "fluid.coupling.hindered_exponent": ("", "Richardson–Zaki's n; null: Garside & Al-Dibouni's n(Re_t) at the "
                                              "single bead's terminal Reynolds number with the run's drag law."),
+    "fluid.coupling.step_rule": ("", "How the fluid step follows the water: `target` retunes it to 0.45 of the "
+                                     "explicit terms' stability limit when it leaves 0.3–0.6 of it; `doubling` "
+                                     "halves it above 0.6 and doubles it below 0.2. May change on resume."),
     # single particle
     "single_particle.f_min": ("Hz", "Lowest frequency of the d_max(f) scan that brackets f_c."),
     "single_particle.f_max": ("Hz", "Highest frequency of the scan."),

@@ -402,20 +402,21 @@ def test_self_correction_with_the_lubrication_drag_fails_clearly():
         _monolayer_water("fluid", "stokes")
 
 
-def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
-    """The step rule: a swirl with λ_adv Δt_f near the stability limit (q > 0.6) halves the fluid
-    step at once; as the swirl decays the step doubles back to the CFL rule's."""
+def _swirl_fluid(rule):
+    """A coupled fluid whose water swirls with λ_adv = 0.75 √3/Δt_f at the CFL rule's 64 DEM steps
+    (u_θ M/r the same at every r), decaying at ≈ 13 1/s (ν = 2e-4 m²/s), under step rule ``rule``."""
     from dem_drum.fluid.factory import make_fluid
 
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "rotation.frequency": 0.5,
                              "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 16,
                              "fluid.grid.nz": 4, "fluid.coupling.substeps": 64, "fluid.viscosity": 0.2,
-                             "fluid.density": 1000.0})
+                             "fluid.density": 1000.0, "fluid.coupling.step_rule": rule})
     _, eng0 = _scene(0.5)
     eng = NumbaEngine(cfg, eng0.n)
     eng.set_state({k: v for k, v in eng0.get_state().items() if k in ("position", "velocity", "angular_velocity",
                                                                        "radius")})
     fl = make_fluid(cfg, RotationSchedule.from_config(cfg.rotation), eng.dt)
+    assert fl.step_rule == rule
     M = fl.flow.M
     dtf = 64 * eng.dt
     U = 0.75 * 1.7320508 / dtf * cfg.tube.radius / M          # u_θ M/r = 0.75 √3/Δt_f at every r
@@ -423,6 +424,13 @@ def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
     rr = fl.flow.r[:, None, None] / cfg.tube.radius
     u[1] = U * rr * (1.0 - rr ** 2)                          # no-slip swirl
     fl.flow.set_velocity(u)
+    return fl, eng
+
+
+def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
+    """The doubling rule: a swirl with λ_adv Δt_f near the stability limit (q > 0.6) halves the
+    fluid step at once; as the swirl decays the step doubles back to the CFL rule's."""
+    fl, eng = _swirl_fluid("doubling")
     fl.advance(eng, 0, 64)
     assert fl.substeps == 32 and fl.flow.dt == pytest.approx(32 * eng.dt, rel=1e-15)
     k = 64
@@ -438,6 +446,73 @@ def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
     two_omega = 2.0 * 2.0 * math.pi * 0.5
     assert (two_omega + fl.flow.last_lambda) * 32 * eng.dt / 1.7320508 < 0.2
     assert (two_omega + lam[-2]) * 32 * eng.dt / 1.7320508 >= 0.2
+
+
+def test_fluid_step_follows_the_water_on_the_target_ladder():
+    """The target rule on the same swirl: the first step (q ≈ 0.76 at 64 DEM steps) goes at once
+    to the ladder's level 38 = ⌊64·2^(−3/4)⌋, where q ≈ 0.45; as the swirl decays the step climbs
+    the ladder back to 64, each change made only when q has left [0.3, 0.6] and landing within
+    (0.378, 0.45]; every step taken is a ladder level."""
+    from dem_drum.fluid.coupled import target_substeps
+    from dem_drum.fluid.solver import RK3_SQRT3
+
+    fl, eng = _swirl_fluid("target")
+    two_omega = 2.0 * 2.0 * math.pi * 0.5
+    ladder = {int(math.floor(64 * 2.0 ** (-k / 4) * (1 + 1e-12))) for k in range(30)} | {1}
+    k, seen, changes = 0, [], 0
+    for _ in range(400):
+        n = fl.substeps
+        fl.advance(eng, k, n)
+        k += n
+        q = (two_omega + fl.flow.last_lambda) * n * eng.dt / RK3_SQRT3
+        seen.append(fl.substeps)
+        assert fl.substeps == target_substeps(n, q, 64) and fl.flow.dt == pytest.approx(fl.substeps * eng.dt)
+        if fl.substeps != n:
+            changes += 1
+            assert not 0.3 <= q <= 0.6
+            assert 0.378 < q * fl.substeps / n <= 0.45 or fl.substeps == 64
+        if fl.substeps == 64 and changes > 1:
+            break
+    assert seen[0] == 38 and fl.substeps == 64 and np.all(np.isfinite(fl.flow.velocity()))
+    assert set(seen) <= ladder and changes >= 2
+
+
+@pytest.mark.parametrize("n_max", [1, 7, 64, 397, 1000])
+def test_target_step_rule_lands_inside_its_band(n_max):
+    """coupled.target_substeps over q from 10⁻³ to 10 and every N up to N_max: N is kept while
+    q ∈ [0.3, 0.6]; otherwise the new N is the largest ladder level ⌊N_max 2^(−k/4)⌋ (or 1)
+    that puts q·N′/N at or below 0.45, at most N_max, moved in the direction q asks for; q·N′/N
+    then exceeds 0.45/2^(1/4) but for the floors' coarsening, (1 − 1/N′), unless N_max binds."""
+    from dem_drum.fluid.coupled import target_substeps
+
+    ladder = {max(1, int(math.floor(n_max * 2.0 ** (-k / 4) * (1 + 1e-12)))) for k in range(80)}
+    for n in sorted(n for n in {1, 2, 3, n_max // 3, n_max // 2, n_max - 1, n_max} if 1 <= n <= n_max):
+        for q in np.geomspace(1e-3, 10.0, 157):
+            m = target_substeps(n, q, n_max)
+            if 0.3 <= q <= 0.6:
+                assert m == n
+                continue
+            assert 1 <= m <= n_max
+            if (q < 0.3 and n == n_max) or (q > 0.6 and n == 1):
+                assert m == n
+                continue
+            assert m in ladder
+            assert (m >= n) if q < 0.3 else (m < n)
+            q2 = q * m / n
+            assert q2 <= 0.45 + 1e-12 or m == 1
+            above = [L for L in ladder if L > m]
+            assert not above or q * min(above) / n > 0.45 - 1e-12        # the largest level that fits
+            if m < n_max:                                                 # the floors coarsen low rungs only
+                assert q2 > 0.45 / 2 ** 0.25 * (1.0 - 1.0 / m) - 1e-12
+
+
+def test_step_rule_is_validated_and_may_change_on_resume():
+    from dem_drum.config import ConfigError
+    from dem_drum.dem.runner import RESUME_MUTABLE
+
+    assert "fluid.coupling.step_rule" in RESUME_MUTABLE
+    with pytest.raises(ConfigError, match="fluid.coupling.step_rule"):
+        load_config(None, {"fluid.coupling.step_rule": "halving"})
 
 
 @pytest.mark.parametrize("g", [0.05, 0.48, 3.0])

@@ -61,13 +61,19 @@ unbounded Stokes flow; an approximation for the anisotropic kernel, near walls, 
 rotating flow — the settling test in tests/test_fluid_coupling.py states what it achieves).
 
 The step: N starts at the largest whole number of DEM steps within the fluid's CFL step
-(:mod:`.factory`); after every fluid step it is halved when the explicit terms come within 0.6 of
-their stability limit, q = (2|Ω| + λ_adv)Δt_f/√3 > 0.6 (the beads' rain stirs the water), and
-doubled back when q < 0.2 (:meth:`CoupledFluid._adapt`), up to the CFL rule's N — or, in a run
-branched from another's checkpoint, up to the step it was handed if that is larger (the parent's
-rule allowed it; a schedule with a frequency step has a smaller CFL rule); the solver's
-operators are rebuilt for the new step.  The decision uses the state only (chunk- and
-resume-independent).
+(:mod:`.factory`), N_max; after every fluid step the explicit terms' nearness to their stability
+limit, q = (2|Ω| + λ_adv)Δt_f/√3 (q = 1 the limit; the beads' rain stirs the water), decides it
+(:meth:`CoupledFluid._adapt`).  ``step_rule: target`` (the default): when q leaves [0.3, 0.6],
+N becomes the largest level N_max·2^(−k/4) (floored, at least 1) not above N·q*/q with
+q* = 0.45, so that q returns into (0.38, 0.45] after the change (for a field that holds); the
+levels are a fixed ladder, so a run that goes back and forth revisits the same steps (the closed
+tube keeps the operators of the last few).  ``step_rule: doubling``: halve N when q > 0.6,
+double it back when q < 0.2 (between changes q then spans a factor 3, and sits near 0.27 in a
+ring run's late phase where the target rule holds it near 0.45, docs/performance.md §0.15).
+Either rule stays at or below N_max — or, in a run branched from another's checkpoint, below
+the step it was handed if that is larger (the parent's rule allowed it; a schedule with a
+frequency step has a smaller CFL rule); the solver's operators are rebuilt for the new step.
+The decision uses the state only (chunk- and resume-independent).
 
 The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
 and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
@@ -88,7 +94,36 @@ from .frames import rotation_matrix
 log = logging.getLogger(__name__)
 from .kernel import TransferGrid, interpolate, interpolate_scalar, spread, spread_scalar
 
-__all__ = ["CoupledFluid", "exchange_map"]
+__all__ = ["CoupledFluid", "exchange_map", "target_substeps", "STEP_RULES"]
+
+#: the sub-cycling's step rules (module docstring)
+STEP_RULES = ("target", "doubling")
+#: the target rule's band of q = (2|Ω| + λ_adv)Δt_f/√3 and the q it retunes to
+TARGET_BAND = (0.3, 0.6)
+TARGET_Q = 0.45
+#: the target rule's ladder: N_max·LADDER_RATIO^(−k)
+LADDER_RATIO = 2.0 ** 0.25
+
+
+def target_substeps(n: int, q: float, n_max: int) -> int:
+    """The ``target`` step rule: N unchanged while q (the explicit terms' fraction of their
+    stability limit at N DEM steps per fluid step) lies in [0.3, 0.6]; otherwise the largest
+    level ⌊N_max·2^(−k/4)⌋ (k = 0, 1, …; at least 1) not above N·0.45/q.  q scales with N (the
+    field's λ_adv held), so after the change q ∈ (0.45/2^(1/4), 0.45] = (0.378, 0.45] unless
+    N_max or 1 binds."""
+    n, n_max = int(n), int(n_max)
+    lo, hi = TARGET_BAND
+    if lo <= q <= hi or (q < lo and n >= n_max) or (q > hi and n <= 1):
+        return n
+    want = n * TARGET_Q / q if q > 0 else math.inf
+    level = n_max
+    k = 0
+    while level > want and level > 1:
+        k += 1
+        level = max(1, int(math.floor(n_max * LADDER_RATIO ** (-k) * (1.0 + 1e-12))))
+    return level
+
+
 
 
 def exchange_map(mass_loading: float, step_over_response: float, lam: float = 1.0) -> np.ndarray:
@@ -135,7 +170,7 @@ class CoupledFluid:
 
     def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
                  self_mobility: float = 0.0, stokes_share=None, viscosity: float = 0.0,
-                 hindered_exponent: Optional[float] = None):
+                 hindered_exponent: Optional[float] = None, step_rule: str = "target"):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -145,6 +180,10 @@ class CoupledFluid:
         self.rho = float(fluid_density)
         if self.substeps < 1:
             raise ValueError("substeps must be >= 1")
+        if step_rule not in STEP_RULES:
+            raise ValueError(f"step_rule must be one of {', '.join(STEP_RULES)}, got {step_rule!r}")
+        #: the sub-cycling's step rule (module docstring): ``target`` or ``doubling``
+        self.step_rule = step_rule
         self._u: Optional[np.ndarray] = None   # fluid velocity at the beads (lab frame), this fluid step
         self._J: Optional[np.ndarray] = None   # drag impulses so far in this fluid step [N s]
         #: 1/(6πη a_k) [s/kg] of the self-interaction correction (0: none)
@@ -268,19 +307,23 @@ class CoupledFluid:
                 self.fluid_seconds += time.perf_counter() - t0
 
     def _adapt(self, omega: float, dt: float) -> None:
-        """The step rule of the sub-cycling, after every fluid step: with q = (2|Ω| + λ_adv)Δt_f/√3
-        (λ_adv of the field at the step's start; q = 1 is the explicit terms' stability limit),
-        halve N when q > 0.6, double it (up to its initial value, the CFL rule's) when q < 0.2.
+        """The step rule of the sub-cycling, after every fluid step (module docstring): with
+        q = (2|Ω| + λ_adv)Δt_f/√3 (λ_adv of the field at the step's start; q = 1 is the explicit
+        terms' stability limit), N goes to :func:`target_substeps` (``target``) or is halved at
+        q > 0.6 and doubled at q < 0.2 (``doubling``), never above :attr:`max_substeps`.
         Decided from the state alone, so chunking and resuming do not change it."""
         from .solver import RK3_SQRT3
 
         N = self.substeps
         q = (2.0 * abs(omega) + self.flow.last_lambda) * N * dt / RK3_SQRT3
-        new = N
-        if q > 0.6 and N > 1:
-            new = max(1, N // 2)
-        elif q < 0.2 and 2 * N <= self.max_substeps:
-            new = 2 * N
+        if self.step_rule == "target":
+            new = target_substeps(N, q, self.max_substeps)
+        else:
+            new = N
+            if q > 0.6 and N > 1:
+                new = max(1, N // 2)
+            elif q < 0.2 and 2 * N <= self.max_substeps:
+                new = 2 * N
         if new != N:
             log.info("fluid step %d -> %d DEM steps (%.3g s) at q = %.2f", N, new, new * dt, q)
             self.substeps = new

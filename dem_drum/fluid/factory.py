@@ -65,7 +65,8 @@ def make_fluid(cfg, schedule, dem_dt: float):
     if c.wall_lubrication == "wall" and cfg.forces.drag and cfg.forces.brenner:
         share = _stokes_share(cfg.tube.radius, cfg.tube.roughness, cfg.bead.radius)
     return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share,
-                        viscosity=cfg.fluid.viscosity, hindered_exponent=hindered_exponent(cfg))
+                        viscosity=cfg.fluid.viscosity, hindered_exponent=hindered_exponent(cfg),
+                        step_rule=c.step_rule)
 
 
 def hindered_exponent(cfg):
