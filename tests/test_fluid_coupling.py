@@ -544,7 +544,8 @@ def test_exchange_map_conserves_momentum_and_is_stable_below_coth(g):
 def test_bench_from_a_coupled_checkpoint(tmp_path, capsys):
     """dem-drum bench --from CKPT times a run's late state: with the run's config the water's
     state comes along (fluid share, the checkpoint's water step and time), with
-    --set fluid.model=rigid the same beads in rigid water; another bead config, another water
+    --set fluid.model=rigid the same beads in rigid water, with --phases the DEM's phases of
+    either (within the timed wall time); another bead config, another water
     grid and a missing file are one-line errors (exit 2)."""
     import json
 
@@ -581,6 +582,12 @@ def test_bench_from_a_coupled_checkpoint(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["fluid_energy_start_J"] == 0.0
     rc, rig = bench("--set", "fluid.model=rigid")
     assert rc == 0 and rig["fluid"] == "rigid" and "fluid_share" not in rig and rig["start_t_s"] == res["start_t_s"]
+    for extra in ((), ("--set", "fluid.model=rigid")):            # the DEM's phases, either water
+        rc, ph = bench("--phases", *extra)
+        ms = ph["dem_ms_per_step"]
+        assert rc == 0 and set(ms) == {"kick_drift", "neighbour_rebuild", "contacts", "final_kick"}
+        assert ms["kick_drift"] > 0 and ms["contacts"] > 0
+        assert 0 < sum(ms.values()) * 1e-3 * ph["steps"] <= ph["seconds"]
     for extra, key in ((("--set", "bead.radius=1.4e-4"), "bead.radius"), (("--set", "fluid.grid.nz=8"), "fluid.grid.nz")):
         rc, err = bench(*extra)
         assert rc == 2 and key in err and len(err.strip().splitlines()) == 1, err

@@ -69,12 +69,16 @@ def register(sub) -> None:
                      "load_1min, arch, engine, loops, threads, precision, dt, warmup_steps, setup_seconds, "
                      "simulated_seconds_per_hour, fluid, start, start_t_s} and, with the coupled water, "
                      "fluid_share, fluid_substeps, fluid_dt, fluid_grid, fluid_backend, fluid_device, fluid_energy_start_J (the water's "
-                     "kinetic energy in the tube's frame before the warm-up)."))
+                     "kinetic energy in the tube's frame before the warm-up).  --phases (the numba engine) times "
+                     "the DEM's phases too, with the same kernels stepped from Python (bit-identical): "
+                     "dem_ms_per_step {kick_drift, neighbour_rebuild, contacts, final_kick}."))
     add_config_args(b)
     b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
     b.add_argument("--warmup", type=int, default=None, metavar="W",
                    help="untimed steps before (default: min(S, 200))")
     b.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    b.add_argument("--phases", action="store_true",
+                   help="also time the DEM's phases (numba engine: kicks and drift, rebuilds, contacts, final kick)")
     b.add_argument("--from", dest="start_from", metavar="CKPT.h5", default=None,
                    help="time from a run's checkpoint (beads, springs and, with its fluid config, the water) "
                         "instead of the initial state; CONFIG may differ from that run's in fluid.* (e.g. "
@@ -175,6 +179,31 @@ def _load():
         return None
 
 
+class _PhaseTimer:
+    """An engine whose ``advance`` runs :meth:`NumbaEngine.advance_profiled` (the same kernels in
+    the same order, bit-identical) and sums the seconds per phase while ``on``; everything else
+    is the engine's.  The fluid objects call ``advance`` through it unchanged."""
+
+    PHASES = ("kick_drift", "neighbour_rebuild", "contacts", "final_kick")
+
+    def __init__(self, eng):
+        self._eng = eng
+        self.on = False
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)
+        self.steps = 0
+
+    def __getattr__(self, name):
+        return getattr(self._eng, name)
+
+    def advance(self, omega_wall, omega_fluid, **seam):
+        if not self.on:
+            return self._eng.advance(omega_wall, omega_fluid, **seam)
+        p = self._eng.advance_profiled(omega_wall, omega_fluid, **seam)
+        for k in self.PHASES:
+            self.seconds[k] += p[k]
+        self.steps += int(p["steps"])
+
+
 def _bench(args) -> int:
     from ..cli import load_from_args
     from ..config import ConfigError
@@ -206,6 +235,10 @@ def _bench(args) -> int:
     kind = resolve_engine(cfg, args.arch)
     eng = make_engine(cfg, n, arch=args.arch, debug=args.debug)
     eng.set_state(state)
+    if args.phases:
+        if not hasattr(eng, "advance_profiled"):
+            raise ConfigError("--phases", f"times the numba engine's phases only; this scene runs the {kind} engine")
+        eng = _PhaseTimer(eng)
     dt = eng.dt
     if ck is not None:
         from ..dem.runner import _same_dt
@@ -223,6 +256,8 @@ def _bench(args) -> int:
     eng.positions()  # synchronise (the GPU runs asynchronously)
     t_setup = time.perf_counter() - t0
     f0 = getattr(fluid, "fluid_seconds", 0.0)
+    if args.phases:
+        eng.on = True
     t1 = time.perf_counter()
     c1 = time.process_time()
     fluid.advance(eng, step0 + warm, args.steps)
@@ -237,6 +272,8 @@ def _bench(args) -> int:
                warmup_steps=warm, setup_seconds=t_setup, cpu_seconds=cpu,
                cpu_ns_per_particle_step=1e9 * cpu / (n * args.steps), load_1min=_load(), fluid=cfg.fluid.model,
                start="initial state" if ck is None else str(args.start_from), start_t_s=step0 * dt)
+    if args.phases:
+        res["dem_ms_per_step"] = {k: 1e3 * v / eng.steps for k, v in eng.seconds.items()}
     if hasattr(fluid, "fluid_seconds"):
         res.update(fluid_share=(fluid.fluid_seconds - f0) / sec, fluid_substeps=fluid.substeps,
                    fluid_energy_start_J=e_water,
@@ -252,4 +289,6 @@ def _bench(args) -> int:
               f"[{args.arch}, {res['engine']} engine ({res['loops']} loops), {res['threads']} threads, {cfg.precision}; "
               f"setup+warm-up {t_setup:.1f} s; {res['cpu_ns_per_particle_step']:.4g} CPU ns per particle-step, "
               f"load {res['load_1min']}]")
+        if args.phases:
+            print("DEM ms per step: " + ", ".join(f"{k} {v:.3f}" for k, v in res["dem_ms_per_step"].items()))
     return 0
