@@ -154,6 +154,8 @@ class Bead:
 
 #: how the closed tube's end walls are held (``fluid.grid.plug_forcing``; dem_drum.fluid.plugs)
 PLUG_FORCINGS = ("implicit", "direct")
+#: the coupled water's sub-cycling step rules (dem_drum.fluid.coupled)
+STEP_RULES = ("target", "doubling")
 
 #: the fluid solver's array backends (dem_drum.fluid.solver, dem_drum.fluid.torchflow)
 FLUID_BACKENDS = ("numpy", "torch")
@@ -252,8 +254,8 @@ class FluidCoupling:
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
-        _require(self.step_rule in ("target", "doubling"), f"{p}.step_rule",
-                 f"must be 'target' or 'doubling', got {self.step_rule!r}")
+        _require(self.step_rule in STEP_RULES, f"{p}.step_rule",
+                 f"must be one of {', '.join(STEP_RULES)}, got {self.step_rule!r}")
         if self.kernel_width_radial is not None:
             _positive(self.kernel_width_radial, f"{p}.kernel_width_radial")
         if isinstance(self.substeps, str):

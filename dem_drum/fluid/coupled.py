@@ -89,6 +89,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..config import STEP_RULES
 from .frames import rotation_matrix
 
 log = logging.getLogger(__name__)
@@ -96,8 +97,6 @@ from .kernel import TransferGrid, interpolate, interpolate_scalar, spread, sprea
 
 __all__ = ["CoupledFluid", "exchange_map", "target_substeps", "STEP_RULES"]
 
-#: the sub-cycling's step rules (module docstring)
-STEP_RULES = ("target", "doubling")
 #: the target rule's band of q = (2|Ω| + λ_adv)Δt_f/√3 and the q it retunes to
 TARGET_BAND = (0.3, 0.6)
 TARGET_Q = 0.45
@@ -122,8 +121,6 @@ def target_substeps(n: int, q: float, n_max: int) -> int:
         k += 1
         level = max(1, int(math.floor(n_max * LADDER_RATIO ** (-k) * (1.0 + 1e-12))))
     return level
-
-
 
 
 def exchange_map(mass_loading: float, step_over_response: float, lam: float = 1.0) -> np.ndarray:
