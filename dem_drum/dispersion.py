@@ -640,7 +640,13 @@ def mean_rotation(data: dict) -> dict:
       the beads on the wall (gap to it below one bead radius, as :func:`transport_analysis`) and of
       the lifted ones, the lifted fraction, and the quartiles of the lifted beads' angle past the
       top of the tube in the direction of rotation [deg] (0 at the top, 90 half-way down the
-      descending side).
+      descending side); and where along the axis they lift, against the section's longest wave
+      q = 2π/L (a dispersion section's seeded mode): with φ the phase of all beads' axial density
+      mode ⟨e^{iqz}⟩, the lifted fraction at its crest (cos(qz − φ) > ½, a third of the length)
+      and at its trough (cos(qz − φ) < −½), and the ratio of the wall beads' numbers there
+      (``crest_lifted_fraction``, ``trough_lifted_fraction``, ``wall_crest_over_trough``; None
+      where a region is empty).  A crest whose wall beads stop outnumbering the trough's while its
+      lifted fraction rises is a ring grown up to the wall layer's packing.
 
     Either part is None when its snapshots are missing; both missing is an InputError."""
     from .dem.schedule import RotationSchedule
@@ -665,7 +671,10 @@ def mean_rotation(data: dict) -> dict:
     sn = data.get("snapshots") or {}
     if "position" in sn and len(sn["position"]):
         rad = np.asarray(sn["radius"], dtype=np.float64)
-        b = {k: [] for k in ("t", "wall_slip_m_s", "lifted_slip_m_s", "lifted_fraction", "lifted_angle_quartiles_deg")}
+        keys = ("t", "wall_slip_m_s", "lifted_slip_m_s", "lifted_fraction", "lifted_angle_quartiles_deg",
+                "crest_lifted_fraction", "trough_lifted_fraction", "wall_crest_over_trough")
+        b = {k: [] for k in keys}
+        q = 2.0 * math.pi / float(cfg.tube.length)
         for k in range(len(sn["position"])):
             t = float(sn["t"][k])
             om = float(schedule.omega(t))
@@ -678,6 +687,12 @@ def mean_rotation(data: dict) -> dict:
             b["wall_slip_m_s"].append(float(slip[wall].mean()) if wall.any() else None)
             b["lifted_slip_m_s"].append(float(slip[~wall].mean()) if (~wall).any() else None)
             b["lifted_fraction"].append(float((~wall).mean()))
+            phase = np.cos(q * x[:, 2] - np.angle(np.exp(1j * q * x[:, 2]).mean()))
+            crest, trough = phase > 0.5, phase < -0.5
+            b["crest_lifted_fraction"].append(float((~wall[crest]).mean()) if crest.any() else None)
+            b["trough_lifted_fraction"].append(float((~wall[trough]).mean()) if trough.any() else None)
+            nt = int((wall & trough).sum())
+            b["wall_crest_over_trough"].append(float((wall & crest).sum()) / nt if nt else None)
             if (~wall).any():
                 ang = np.degrees(np.arctan2(x[~wall, 1], x[~wall, 0])) - 90.0
                 ang = (np.sign(om) if om != 0 else 1.0) * ang
@@ -745,8 +760,9 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
       momentum excess, its lead ū_θ/(Ωr) at the radial node nearest ``core``·R (the core, which
       the beads' forcing reaches by diffusion from the wall) and at the node nearest ``shell``·R
       (the shell beside the layer, which the lifted beads drive), the beads' lifted fraction and
-      the wall and lifted beads' azimuthal slip [m/s] (None where the run stored no such
-      snapshots).
+      the wall and lifted beads' azimuthal slip [m/s], and the lifted fractions at the crest and
+      the trough of the section's longest wave with the wall beads' ratio there (None where the
+      run stored no such snapshots).
     * ``relaxation``: :func:`relaxation_fit` of the core lead, of the angular momentum excess and
       of the lifted fraction over the whole span.
     * ``viscous_spinup_time_s``: R²/(j₁,₁²ν), the slowest decay time of the mean azimuthal flow of
@@ -775,9 +791,11 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
     b = mr["beads"]
     if b is not None:
         tb = np.asarray(b["t"], dtype=float)
-        for key in ("lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s"):
+        for key in ("lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s", "crest_lifted_fraction",
+                    "trough_lifted_fraction", "wall_crest_over_trough"):
             series[key] = (tb, np.array([math.nan if x is None else float(x) for x in b[key]]))
-    names = ("angular_momentum_excess", "core_lead", "shell_lead", "lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s")
+    names = ("angular_momentum_excess", "core_lead", "shell_lead", "lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s",
+             "crest_lifted_fraction", "trough_lifted_fraction", "wall_crest_over_trough")
     rows = []
     for a, c in zip(edges, edges[1:]):
         row = {"window_s": [a, c], "snapshots": 0}

@@ -11,7 +11,8 @@ wavelength, the windows' σ ± error and e-folds, the correlation time and the t
 DIR/window_rates.md (one table) and DIR/window_rates.png (ln A against t with each window's
 line).  ``--state`` (one run with snapshots, not a chain) adds what the layer and the water do
 over the same windows (:func:`dem_drum.dispersion.window_state`: the water's lead over the tube
-in the core and beside the layer, its angular momentum excess, the lifted fraction, the beads'
+in the core and beside the layer, its angular momentum excess, the lifted fraction (also at the
+crest and the trough of the section's longest wave), the beads'
 slip) and the relaxation fits of the slow ones against the water's viscous spin-up time, as
 ``state`` in the JSON and a second table.  A file that is not a run's output, or windows outside the run, exit 2 with one line.
 """
@@ -63,12 +64,15 @@ def _state_table(st) -> str:
 
     lines = ["", "The layer and the water per window (`dem_drum.dispersion.window_state`)", "",
              "| window [s] | snapshots | water's lead, core | shell | angular momentum excess | lifted fraction | "
-             "wall slip [mm/s] | lifted slip [mm/s] |", "|---|---|---|---|---|---|---|---|"]
+             "wall slip [mm/s] | lifted slip [mm/s] | lifted at the crest / trough | wall beads crest/trough |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for w in st["windows"]:
         lines.append(f"| {w['window_s'][0]:g}–{w['window_s'][1]:g} | {w['snapshots']} | "
                      f"{cell(w['core_lead'], 100, '{:.2f} %')} | {cell(w['shell_lead'], 100, '{:.2f} %')} | "
                      f"{cell(w['angular_momentum_excess'], 100, '{:.2f} %')} | {cell(w['lifted_fraction'], 100, '{:.2f} %')} | "
-                     f"{cell(w['wall_slip_m_s'], 1e3)} | {cell(w['lifted_slip_m_s'], 1e3)} |")
+                     f"{cell(w['wall_slip_m_s'], 1e3)} | {cell(w['lifted_slip_m_s'], 1e3)} | "
+                     f"{cell(w['crest_lifted_fraction'], 100, '{:.1f} %')} / "
+                     f"{cell(w['trough_lifted_fraction'], 100, '{:.1f} %')} | {cell(w['wall_crest_over_trough'], 1, '{:.3f}')} |")
     lines += ["", f"Relaxation y_inf + (y0 - y_inf) exp(-(t - t0)/tau) over the windows; the water's viscous "
                   f"spin-up time R²/(j₁,₁²ν) = {st['viscous_spinup_time_s']:.2f} s:", ""]
     for k, f in st["relaxation"].items():

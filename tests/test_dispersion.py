@@ -427,6 +427,34 @@ def test_window_state_averages_the_snapshots_and_fits_the_water_spinup():
         dp.window_state(data, [5.0, 1.0])
 
 
+def test_lifting_at_the_crest_and_the_trough_of_the_longest_wave():
+    """Wall beads evenly spaced along the section (with a phase offset z₀), lifted beads only
+    within L/12 of z₀: the density mode's crest is at z₀, so a third of the wall beads lie in the
+    crest region, and the crest's lifted fraction is n_l/(n_l + n_w/3), the trough's 0, the wall
+    beads' ratio crest/trough 1; window_state averages them like the other series."""
+    cfg = load_config(None, {"tube.length": 0.04, "rotation.frequency": 3.5})
+    R, a, L = cfg.tube.radius, cfg.bead.radius, cfg.tube.length
+    n_w, n_l, z0 = 600, 90, 0.013
+    zw = z0 + (np.arange(n_w) + 0.5) * L / n_w - L / 2
+    zl = z0 + np.linspace(-L / 12, L / 12, n_l)
+    rb = np.concatenate([np.full(n_w, R - 1.5 * a), np.full(n_l, R - 4 * a)])
+    ang = np.radians(np.concatenate([np.full(n_w, -90.0), np.full(n_l, 100.0)]))
+    x = np.column_stack([rb * np.cos(ang), rb * np.sin(ang), np.mod(np.concatenate([zw, zl]), L)])
+    v = np.zeros_like(x)
+    ts = np.array([0.0, 0.5, 1.0])
+    data = {"config": cfg, "attrs": {"tube_radius": R}, "path": "synthetic",
+            "snapshots": {"t": ts, "position": [x] * 3, "velocity": [v] * 3, "radius": np.full(n_w + n_l, a)}}
+    b = dp.mean_rotation(data)["beads"]
+    crest_wall = n_w / 3
+    for k in range(3):
+        assert b["crest_lifted_fraction"][k] == pytest.approx(n_l / (n_l + crest_wall), rel=0.02)
+        assert b["trough_lifted_fraction"][k] == 0.0
+        assert b["wall_crest_over_trough"][k] == pytest.approx(1.0, abs=0.02)
+    st = dp.window_state(data, [0.0, 1.0])
+    assert st["windows"][0]["crest_lifted_fraction"] == pytest.approx(b["crest_lifted_fraction"][0], rel=1e-12)
+    assert st["windows"][0]["wall_crest_over_trough"] == pytest.approx(b["wall_crest_over_trough"][0], rel=1e-12)
+
+
 def test_growth_bracket_from_the_mode_spectra():
     """Growth at 3.3 Hz (two runs, one without), none at 3.6 and 3.9 Hz: the threshold lies in
     [3.3, 3.6] Hz, within the shortest non-growing run at or above 3.6 Hz; interleaved growth, growth
