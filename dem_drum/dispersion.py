@@ -788,14 +788,13 @@ def window_state(data: dict, edges: Sequence[float], *, core: float = 0.5, shell
         js = int(np.argmin(np.abs(r - shell * R)))
         series["shell_lead"] = (tw, om[:, js])
         series["angular_momentum_excess"] = (tw, np.asarray(w["angular_momentum_excess"], dtype=float))
+    names = ("angular_momentum_excess", "core_lead", "shell_lead", "lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s",
+             "crest_lifted_fraction", "trough_lifted_fraction", "wall_crest_over_trough")
     b = mr["beads"]
     if b is not None:
         tb = np.asarray(b["t"], dtype=float)
-        for key in ("lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s", "crest_lifted_fraction",
-                    "trough_lifted_fraction", "wall_crest_over_trough"):
+        for key in (k for k in names if k in b):                  # the beads' scalar series
             series[key] = (tb, np.array([math.nan if x is None else float(x) for x in b[key]]))
-    names = ("angular_momentum_excess", "core_lead", "shell_lead", "lifted_fraction", "wall_slip_m_s", "lifted_slip_m_s",
-             "crest_lifted_fraction", "trough_lifted_fraction", "wall_crest_over_trough")
     rows = []
     for a, c in zip(edges, edges[1:]):
         row = {"window_s": [a, c], "snapshots": 0}
