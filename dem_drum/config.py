@@ -156,6 +156,10 @@ class Bead:
 PLUG_FORCINGS = ("implicit", "direct")
 #: the coupled water's sub-cycling step rules (dem_drum.fluid.coupled)
 STEP_RULES = ("target", "doubling")
+#: the target rule's q* by default and at most (fluid.coupling.step_target); at the largest its
+#: band [2q*/3, 4q*/3] reaches the stability limit q = 1
+DEFAULT_STEP_TARGET = 0.7
+MAX_STEP_TARGET = 0.75
 
 #: the fluid solver's array backends (dem_drum.fluid.solver, dem_drum.fluid.torchflow)
 FLUID_BACKENDS = ("numpy", "torch")
@@ -238,10 +242,13 @@ class FluidCoupling:
     n (null: Garside & Al-Dibouni's n(Re_t) at the single bead's terminal Reynolds number with
     the run's drag law, ≈ 3.7 for the seed's beads in Stokes drag).
     ``step_rule``: how the sub-cycling's fluid step follows the water (dem_drum.fluid.coupled):
-    ``target`` (default) retunes it, on a ladder of factors 2^(1/4), to 0.45 of the explicit
-    terms' stability limit whenever it leaves 0.3–0.6 of it; ``doubling`` halves it above 0.6
-    and doubles it below 0.2.  It may change when a run resumes (the resumed run is then not
-    bit-identical to one uninterrupted)."""
+    ``target`` (default) retunes it, on a ladder of factors 2^(1/4), to ``step_target`` of the
+    explicit terms' stability limit whenever it leaves 2/3–4/3 of that; ``doubling`` halves it above 0.6
+    and doubles it below 0.2.  ``step_target``: the target rule's q* (default 0.7, at most 0.75):
+    the fraction of the stability limit it retunes to, its band [2q*/3, 4q*/3].  A fluid step
+    whose field fails the stability check is taken in shorter pieces with the same force.  Both
+    may change when a run resumes (the resumed run is then not bit-identical to one
+    uninterrupted)."""
 
     kernel_width: float = 1.0e-3
     kernel_width_radial: Optional[float] = None
@@ -251,9 +258,13 @@ class FluidCoupling:
     hindered_settling: str = "none"
     hindered_exponent: Optional[float] = None
     step_rule: str = "target"
+    step_target: float = DEFAULT_STEP_TARGET
 
     def validate(self, p: str) -> None:
         _positive(self.kernel_width, f"{p}.kernel_width")
+        _require(isinstance(self.step_target, (int, float)) and math.isfinite(self.step_target)
+                 and 0.0 < self.step_target <= MAX_STEP_TARGET, f"{p}.step_target",
+                 f"must be in (0, {MAX_STEP_TARGET}], got {self.step_target!r}")
         _require(self.step_rule in STEP_RULES, f"{p}.step_rule",
                  f"must be one of {', '.join(STEP_RULES)}, got {self.step_rule!r}")
         if self.kernel_width_radial is not None:

@@ -119,9 +119,13 @@ KEYS: dict[str, tuple[str, str]] = {
                                              "`none` (default): the single-bead drag (docs/fluid.md §10)."),
     "fluid.coupling.hindered_exponent": ("", "Richardson–Zaki's n; null: Garside & Al-Dibouni's n(Re_t) at the "
                                              "single bead's terminal Reynolds number with the run's drag law."),
-    "fluid.coupling.step_rule": ("", "How the fluid step follows the water: `target` retunes it to 0.45 of the "
-                                     "explicit terms' stability limit when it leaves 0.3–0.6 of it; `doubling` "
-                                     "halves it above 0.6 and doubles it below 0.2. May change on resume."),
+    "fluid.coupling.step_rule": ("", "How the fluid step follows the water: `target` retunes it to `step_target` "
+                                     "of the explicit terms' stability limit when it leaves 2/3–4/3 of that; "
+                                     "`doubling` halves it above 0.6 and doubles it below 0.2. May change on resume."),
+    "fluid.coupling.step_target": ("–", "The `target` rule's q*: the fraction of the explicit terms' stability "
+                                        "limit it retunes to (band 2q*/3 … 4q*/3; 0.7 default, at most 0.75). "
+                                        "A step whose field fails the check is taken in shorter pieces. May "
+                                        "change on resume."),
     # single particle
     "single_particle.f_min": ("Hz", "Lowest frequency of the d_max(f) scan that brackets f_c."),
     "single_particle.f_max": ("Hz", "Highest frequency of the scan."),

@@ -19,3 +19,8 @@ class UnstableError(DemDrumError):
     non-finite state detected).  The message says what to change."""
 
     exit_code = 3
+
+
+class StepLimitError(UnstableError):
+    """A finite field whose explicit terms exceed their stability limit at the requested step.
+    Raised before the state changes, so a caller that can shorten the step may retry it."""

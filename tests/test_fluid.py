@@ -303,6 +303,36 @@ def test_unstable_dt_is_an_error():
         TubeFlow.from_config(cfg)
 
 
+def test_a_step_over_the_bound_leaves_the_state_and_may_be_retaken_shorter():
+    """A finite field too fast for Δt: StepLimitError (an UnstableError) before anything changes —
+    the spectral state, time and step count as they were — so the step can be retaken at a
+    shorter Δt, which then gives bit for bit what a flow built at that Δt gives; a non-finite
+    field is not a step-limit failure."""
+    from dem_drum.errors import StepLimitError
+
+    def flow(dt):
+        return _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, dt, omega_max=OM), 0.5, seed=4)
+
+    fl = flow(4e-3)
+    uh0, t0, n0 = fl.uh.copy(), fl.time, fl.nstep
+    with pytest.raises(StepLimitError, match="stable limit"):
+        fl.step(OM)
+    assert np.array_equal(fl.uh, uh0) and fl.time == t0 and fl.nstep == n0
+    assert (2 * OM + fl.last_lambda) * 4e-3 > math.sqrt(3)
+    dt = 0.4 * math.sqrt(3) / (2 * OM + fl.last_lambda)
+    fl.change_dt(dt)
+    fl.step(OM)
+    ref = flow(dt)
+    ref.step(OM)
+    assert np.array_equal(fl.uh, ref.uh) and fl.nstep == 1
+    bad = ref.uh.copy()
+    bad[0, 2, 1, 1] = np.inf
+    ref.uh = bad
+    with pytest.raises(UnstableError, match="non-finite") as e:
+        ref.step(OM)
+    assert not isinstance(e.value, StepLimitError)
+
+
 def test_non_finite_velocity_is_an_error_and_lambda_is_the_bound():
     """The step's check: λ_adv = max |u_r|/h_r + |u_θ| min(M, m_f, m*)/r + |u_z| min(2πK/L, k*) on
     the grid, m* = 1 + √3 r/(0.6√(νΔt)), k* = √3/(0.6√(νΔt)), m_f = max(1, ⌈4Mr/R⌉) with the axis

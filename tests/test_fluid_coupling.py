@@ -402,15 +402,16 @@ def test_self_correction_with_the_lubrication_drag_fails_clearly():
         _monolayer_water("fluid", "stokes")
 
 
-def _swirl_fluid(rule):
-    """A coupled fluid whose water swirls with λ_adv = 0.75 √3/Δt_f at the CFL rule's 64 DEM steps
+def _swirl_fluid(rule, q_adv=0.75, step_target=0.45):
+    """A coupled fluid whose water swirls with λ_adv = q_adv √3/Δt_f at the CFL rule's 64 DEM steps
     (u_θ M/r the same at every r), decaying at ≈ 13 1/s (ν = 2e-4 m²/s), under step rule ``rule``."""
     from dem_drum.fluid.factory import make_fluid
 
     cfg = load_config(None, {"tube.periodic": True, "tube.length": 0.004, "rotation.frequency": 0.5,
                              "fluid.model": "navier_stokes", "fluid.grid.nr": 12, "fluid.grid.ntheta": 16,
                              "fluid.grid.nz": 4, "fluid.coupling.substeps": 64, "fluid.viscosity": 0.2,
-                             "fluid.density": 1000.0, "fluid.coupling.step_rule": rule})
+                             "fluid.density": 1000.0, "fluid.coupling.step_rule": rule,
+                             "fluid.coupling.step_target": step_target})
     _, eng0 = _scene(0.5)
     eng = NumbaEngine(cfg, eng0.n)
     eng.set_state({k: v for k, v in eng0.get_state().items() if k in ("position", "velocity", "angular_velocity",
@@ -419,7 +420,7 @@ def _swirl_fluid(rule):
     assert fl.step_rule == rule
     M = fl.flow.M
     dtf = 64 * eng.dt
-    U = 0.75 * 1.7320508 / dtf * cfg.tube.radius / M          # u_θ M/r = 0.75 √3/Δt_f at every r
+    U = q_adv * 1.7320508 / dtf * cfg.tube.radius / M         # u_θ M/r = q_adv √3/Δt_f at every r
     u = np.zeros((3, fl.flow.nr, fl.flow.ntheta, fl.flow.nz))
     rr = fl.flow.r[:, None, None] / cfg.tube.radius
     u[1] = U * rr * (1.0 - rr ** 2)                          # no-slip swirl
@@ -449,7 +450,7 @@ def test_fluid_step_halves_when_the_water_moves_fast_and_returns():
 
 
 def test_fluid_step_follows_the_water_on_the_target_ladder():
-    """The target rule on the same swirl: the first step (q ≈ 0.76 at 64 DEM steps) goes at once
+    """The target rule at q* = 0.45 on the same swirl: the first step (q ≈ 0.76 at 64 DEM steps) goes at once
     to the ladder's level 38 = ⌊64·2^(−3/4)⌋, where q ≈ 0.45; as the swirl decays the step climbs
     the ladder back to 64, each change made only when q has left [0.3, 0.6] and landing within
     (0.378, 0.45]; every step taken is a ladder level."""
@@ -466,7 +467,7 @@ def test_fluid_step_follows_the_water_on_the_target_ladder():
         k += n
         q = (two_omega + fl.flow.last_lambda) * n * eng.dt / RK3_SQRT3
         seen.append(fl.substeps)
-        assert fl.substeps == target_substeps(n, q, 64) and fl.flow.dt == pytest.approx(fl.substeps * eng.dt)
+        assert fl.substeps == target_substeps(n, q, 64, 0.45) and fl.flow.dt == pytest.approx(fl.substeps * eng.dt)
         if fl.substeps != n:
             changes += 1
             assert not 0.3 <= q <= 0.6
@@ -477,42 +478,137 @@ def test_fluid_step_follows_the_water_on_the_target_ladder():
     assert set(seen) <= ladder and changes >= 2
 
 
-@pytest.mark.parametrize("n_max", [1, 7, 64, 397, 1000])
-def test_target_step_rule_lands_inside_its_band(n_max):
-    """coupled.target_substeps over q from 10⁻³ to 10 and every N up to N_max: N is kept while
-    q ∈ [0.3, 0.6]; otherwise the new N is the largest ladder level ⌊N_max 2^(−k/4)⌋ (or 1)
-    that puts q·N′/N at or below 0.45, at most N_max, moved in the direction q asks for; q·N′/N
-    then exceeds 0.45/2^(1/4) but for the floors' coarsening, (1 − 1/N′), unless N_max binds."""
-    from dem_drum.fluid.coupled import target_substeps
+@pytest.mark.parametrize("n_max,qt", [(1, 0.7), (7, 0.7), (64, 0.7), (397, 0.7), (1000, 0.7),
+                                       (64, 0.45), (397, 0.6), (1000, 0.2), (7, 0.75)])
+def test_target_step_rule_lands_inside_its_band(n_max, qt):
+    """coupled.target_substeps over q from 10⁻³ to 10 and every N up to N_max, for q* = ``qt``: N
+    is kept while q ∈ [2q*/3, 4q*/3] ([0.467, 0.933] at the default 0.7); otherwise the new N is the
+    largest ladder level ⌊N_max 2^(−k/4)⌋ (or 1) that puts q·N′/N at or below q*, at most N_max,
+    moved in the direction q asks for; q·N′/N then exceeds q*/2^(1/4) but for the floors'
+    coarsening, (1 − 1/N′), unless N_max binds."""
+    from dem_drum.fluid.coupled import TARGET_BAND, TARGET_Q, target_substeps
 
+    assert TARGET_Q == 0.7 and TARGET_BAND == pytest.approx((0.7 * 2 / 3, 0.7 * 4 / 3), rel=1e-15)
+    lo, hi = 2.0 * qt / 3.0, 4.0 * qt / 3.0
     ladder = {max(1, int(math.floor(n_max * 2.0 ** (-k / 4) * (1 + 1e-12)))) for k in range(80)}
     for n in sorted(n for n in {1, 2, 3, n_max // 3, n_max // 2, n_max - 1, n_max} if 1 <= n <= n_max):
         for q in np.geomspace(1e-3, 10.0, 157):
-            m = target_substeps(n, q, n_max)
-            if 0.3 <= q <= 0.6:
+            m = target_substeps(n, q, n_max, qt) if qt != TARGET_Q else target_substeps(n, q, n_max)
+            if lo <= q <= hi:
                 assert m == n
                 continue
             assert 1 <= m <= n_max
-            if (q < 0.3 and n == n_max) or (q > 0.6 and n == 1):
+            if (q < lo and n == n_max) or (q > hi and n == 1):
                 assert m == n
                 continue
             assert m in ladder
-            assert (m >= n) if q < 0.3 else (m < n)
+            assert (m >= n) if q < lo else (m < n)
             q2 = q * m / n
-            assert q2 <= 0.45 + 1e-12 or m == 1
+            assert q2 <= qt + 1e-12 or m == 1
             above = [L for L in ladder if L > m]
-            assert not above or q * min(above) / n > 0.45 - 1e-12        # the largest level that fits
+            assert not above or q * min(above) / n > qt - 1e-12          # the largest level that fits
             if m < n_max:                                                 # the floors coarsen low rungs only
-                assert q2 > 0.45 / 2 ** 0.25 * (1.0 - 1.0 / m) - 1e-12
+                assert q2 > qt / 2 ** 0.25 * (1.0 - 1.0 / m) - 1e-12
+
+
+class LimitedFlow(GivenFlow):
+    """A stand-in flow with the solver's stability check: λ_adv fixed, a step with
+    (2|Ω| + λ_adv)Δt > √3 refused with StepLimitError before anything changes."""
+
+    def __init__(self, grid, lam, dt):
+        super().__init__(grid, np.zeros(3), dt)
+        self.lam = lam
+        self.dts, self.refused = [], 0
+
+    def step(self, omega, alpha, force=None):
+        from dem_drum.errors import StepLimitError
+
+        self.last_lambda = self.lam
+        if (2.0 * abs(omega) + self.lam) * self.dt > math.sqrt(3.0):
+            self.refused += 1
+            raise StepLimitError("over the limit")
+        self.dts.append(self.dt)
+        super().step(omega, alpha, force)
+
+
+@pytest.mark.parametrize("rule,qt", [("target", 0.7), ("doubling", 0.7), ("target", 0.45)])
+def test_a_fluid_step_over_its_limit_is_taken_in_pieces(rule, qt):
+    """A fluid step whose field fails the stability check (q = 1.37 at 50 DEM steps) is taken in
+    n = ⌈q/q*⌉ pieces of Δt_f/n (q* = 0.7, the default: 2; 0.45: 4; with the doubling rule too),
+    each with the same force (so the water receives the beads' impulse whole), and the rule then
+    shortens N so that the next steps pass the check unsplit."""
+    cfg, eng = _scene()
+    sched = RotationSchedule.from_config(cfg.rotation)
+    grid = _grid(cfg)
+    N = 50
+    dtf = N * eng.dt
+    two_omega = 2.0 * 2.0 * math.pi * cfg.rotation.frequency
+    lam = 1.37 * math.sqrt(3.0) / dtf - two_omega               # q = 1.37 at N
+    flow = LimitedFlow(grid, lam, dtf)
+    kw = {} if qt == 0.7 else {"step_target": qt}
+    fl = CoupledFluid(flow, sched, grid, N, cfg.fluid.density, step_rule=rule, **kw)
+    fl.advance(eng, 0, N)
+    pieces = 2 if qt == 0.7 else 4
+    assert flow.refused == 1 and fl.split_steps == 1 and flow.steps == pieces
+    assert flow.dts == [dtf / pieces] * pieces and sum(flow.dts) == pytest.approx(dtf, rel=1e-14)
+    assert all(np.array_equal(f, flow.forces[0]) for f in flow.forces[1:]) and np.abs(flow.forces[0]).max() > 0
+    # target: the largest level ⌊50·2^(−k/4)⌋ ≤ 50·q*/1.37 (25.5; 16.4) is 25 (14); doubling: halved once
+    assert fl.substeps == ((25 if qt == 0.7 else 14) if rule == "target" else 25) and flow.dt == fl.substeps * eng.dt
+    k = N
+    for _ in range(3):                                        # the shortened step passes the check
+        n = fl.substeps
+        fl.advance(eng, k, n)
+        k += n
+    assert flow.refused == 1 and fl.split_steps == 1 and flow.steps == pieces + 3
+
+
+def test_swirl_over_the_limit_is_split_and_followed_down_the_ladder():
+    """The real solver: a swirl at q ≈ 1.3 at the CFL rule's 64 DEM steps fails the check in the
+    first fluid step, which is taken in ⌈q/0.45⌉ = 3 pieces; the step rule then moves to the
+    ladder level that brings q to ≤ 0.45, and the swirl decays on, the water finite and
+    divergence-free, with no further split."""
+    from dem_drum.fluid.solver import RK3_SQRT3
+
+    fl, eng = _swirl_fluid("target", q_adv=1.3)
+    two_omega = 2.0 * 2.0 * math.pi * 0.5
+    e0 = fl.flow.kinetic_energy()
+    fl.advance(eng, 0, 64)
+    assert fl.split_steps == 1 and fl.flow.nstep == 3
+    assert fl.flow.time == pytest.approx(64 * eng.dt, rel=1e-14)
+    q = (two_omega + fl.flow.last_lambda) * 64 * eng.dt / RK3_SQRT3
+    assert q > 1.0 and fl.substeps < 64 and q * fl.substeps / 64 <= 0.45
+    k, e = 64, [fl.flow.kinetic_energy()]
+    for _ in range(20):
+        n = fl.substeps
+        fl.advance(eng, k, n)
+        k += n
+        e.append(fl.flow.kinetic_energy())
+    assert fl.split_steps == 1 and e[0] < e0 and np.all(np.diff(e) < 0)
+    assert np.all(np.isfinite(fl.flow.velocity())) and fl.flow.max_divergence() < 1e-8
+
+
+def test_a_higher_step_target_keeps_the_step_in_its_wider_band():
+    """q* = 0.7 (the default): the band is [0.467, 0.933], so the swirl at q ≈ 0.76 keeps the CFL
+    rule's 64 DEM steps that q* = 0.45 cuts to 38 at once."""
+    fl, eng = _swirl_fluid("target", step_target=0.7)
+    fl.advance(eng, 0, 64)
+    assert fl.substeps == 64 and fl.step_target == 0.7
+    fl45, eng45 = _swirl_fluid("target")
+    fl45.advance(eng45, 0, 64)
+    assert fl45.substeps == 38
 
 
 def test_step_rule_is_validated_and_may_change_on_resume():
     from dem_drum.config import ConfigError
     from dem_drum.dem.runner import RESUME_MUTABLE
 
-    assert "fluid.coupling.step_rule" in RESUME_MUTABLE
+    assert "fluid.coupling.step_rule" in RESUME_MUTABLE and "fluid.coupling.step_target" in RESUME_MUTABLE
     with pytest.raises(ConfigError, match="fluid.coupling.step_rule"):
         load_config(None, {"fluid.coupling.step_rule": "halving"})
+    for bad in (0.0, -0.1, 0.76, float("nan"), "fast"):
+        with pytest.raises(ConfigError, match="fluid.coupling.step_target"):
+            load_config(None, {"fluid.coupling.step_target": bad})
+    assert load_config(None, {"fluid.coupling.step_target": 0.75}).fluid.coupling.step_target == 0.75
 
 
 @pytest.mark.parametrize("g", [0.05, 0.48, 3.0])

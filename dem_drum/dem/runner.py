@@ -68,7 +68,7 @@ log = logging.getLogger(__name__)
 
 #: dotted keys that may differ between a checkpoint's config and the one a resume runs with
 RESUME_MUTABLE = ("time.duration", "output.cadence", "output.snapshot_cadence", "output.checkpoint_cadence",
-                  "single_particle", "fluid.coupling.step_rule")
+                  "single_particle", "fluid.coupling.step_rule", "fluid.coupling.step_target")
 #: and those a branch may change besides: the schedule, and the water's step-numerics that leave
 #: the state's layout as it is (the axis filter of its advective term)
 BRANCH_MUTABLE = RESUME_MUTABLE + ("rotation", "fluid.grid.axis_filter")

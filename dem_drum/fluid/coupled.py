@@ -63,17 +63,29 @@ rotating flow — the settling test in tests/test_fluid_coupling.py states what 
 The step: N starts at the largest whole number of DEM steps within the fluid's CFL step
 (:mod:`.factory`), N_max; after every fluid step the explicit terms' nearness to their stability
 limit, q = (2|Ω| + λ_adv)Δt_f/√3 (q = 1 the limit; the beads' rain stirs the water), decides it
-(:meth:`CoupledFluid._adapt`).  ``step_rule: target`` (the default): when q leaves [0.3, 0.6],
-N becomes the largest level N_max·2^(−k/4) (floored, at least 1) not above N·q*/q with
-q* = 0.45, so that q returns into (0.38, 0.45] after the change (for a field that holds); the
+(:meth:`CoupledFluid._adapt`).  ``step_rule: target`` (the default): when q leaves
+[2q*/3, 4q*/3], N becomes the largest level N_max·2^(−k/4) (floored, at least 1) not above N·q*/q,
+q* = ``step_target`` (0.7 by default: the band [0.467, 0.933]; 0.45: [0.3, 0.6]), so that q
+returns into (q*/2^(1/4), q*] after the change (for a field that holds); the
 levels are a fixed ladder, so a run that goes back and forth revisits the same steps (the closed
 tube keeps the operators of the last few).  ``step_rule: doubling``: halve N when q > 0.6,
 double it back when q < 0.2 (between changes q then spans a factor 3, and sits near 0.27 in a
-ring run's late phase where the target rule holds it near 0.45, docs/performance.md §0.15).
+ring run's late phase where the target rule at q* = 0.45 holds it near 0.45, docs/performance.md
+§0.15).  The default q* = 0.7 takes 1.54× fewer water steps than 0.45 late in the 3.3 Hz ring run,
+with the same result at the end of a 2 s branch (§0.16); the exchange stays far inside its
+stability bound there (Δt_f/τ_p ≈ 0.27, so coth(Δt_f/2τ_p) ≈ 7.5 against a largest
+kernel-smoothed loading of 2.7: :func:`exchange_map`).
 Either rule stays at or below N_max — or, in a run branched from another's checkpoint, below
 the step it was handed if that is larger (the parent's rule allowed it; a schedule with a
 frequency step has a smaller CFL rule); the solver's operators are rebuilt for the new step.
-The decision uses the state only (chunk- and resume-independent).
+The decision uses the state only (chunk- and resume-independent).  A fluid step whose field
+fails the solver's stability check (q > 1; the check runs before the state changes) is taken in
+n equal pieces with the same Ω, α and force, n the least that brings each to q* (at least 2),
+and the rule then shortens N (:meth:`CoupledFluid._split_step`); at N = 1 the check's
+UnstableError stands (the exchange runs away at the DEM's own step).  Over one fluid step the bound
+moved by at most 3.8 % late in the 3.3 Hz ring run (230 steps at 99–140 DEM steps;
+docs/performance.md §0.16), so the default band's top, 0.933, keeps clear of the limit and the
+split is a safeguard, not the rule (none in that 2 s branch).
 
 The coupling is explicit (first order in Δt_f for the exchange); the drag law, the wall factor
 and the body forces are the engine's (one law, one place).  A chunk of DEM steps may end
@@ -89,7 +101,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..config import STEP_RULES
+from ..config import DEFAULT_STEP_TARGET, MAX_STEP_TARGET, STEP_RULES
+from ..errors import StepLimitError
 from .frames import rotation_matrix
 
 log = logging.getLogger(__name__)
@@ -97,24 +110,26 @@ from .kernel import TransferGrid, interpolate, interpolate_scalar, spread, sprea
 
 __all__ = ["CoupledFluid", "exchange_map", "target_substeps", "STEP_RULES"]
 
-#: the target rule's band of q = (2|Ω| + λ_adv)Δt_f/√3 and the q it retunes to
-TARGET_BAND = (0.3, 0.6)
-TARGET_Q = 0.45
+#: the target rule's default q* (``fluid.coupling.step_target``) and its band [2q*/3, 4q*/3]
+#: of q = (2|Ω| + λ_adv)Δt_f/√3 outside which it retunes
+TARGET_Q = DEFAULT_STEP_TARGET
+TARGET_BAND_FACTORS = (2.0 / 3.0, 4.0 / 3.0)
+TARGET_BAND = (TARGET_BAND_FACTORS[0] * TARGET_Q, TARGET_BAND_FACTORS[1] * TARGET_Q)
 #: the target rule's ladder: N_max·LADDER_RATIO^(−k)
 LADDER_RATIO = 2.0 ** 0.25
 
 
-def target_substeps(n: int, q: float, n_max: int) -> int:
+def target_substeps(n: int, q: float, n_max: int, q_target: float = TARGET_Q) -> int:
     """The ``target`` step rule: N unchanged while q (the explicit terms' fraction of their
-    stability limit at N DEM steps per fluid step) lies in [0.3, 0.6]; otherwise the largest
-    level ⌊N_max·2^(−k/4)⌋ (k = 0, 1, …; at least 1) not above N·0.45/q.  q scales with N (the
-    field's λ_adv held), so after the change q ∈ (0.45/2^(1/4), 0.45] = (0.378, 0.45] unless
-    N_max or 1 binds."""
+    stability limit at N DEM steps per fluid step) lies in [2q*/3, 4q*/3] (q* = ``q_target``;
+    [0.467, 0.933] at the default 0.7, [0.3, 0.6] at 0.45); otherwise the largest level
+    ⌊N_max·2^(−k/4)⌋ (k = 0, 1, …; at least 1) not above N·q*/q.  q scales with N (the field's
+    λ_adv held), so after the change q ∈ (q*/2^(1/4), q*] (= (0.589, 0.7]) unless N_max or 1 binds."""
     n, n_max = int(n), int(n_max)
-    lo, hi = TARGET_BAND
+    lo, hi = (f * q_target for f in TARGET_BAND_FACTORS)
     if lo <= q <= hi or (q < lo and n >= n_max) or (q > hi and n <= 1):
         return n
-    want = n * TARGET_Q / q if q > 0 else math.inf
+    want = n * q_target / q if q > 0 else math.inf
     level = n_max
     k = 0
     while level > want and level > 1:
@@ -167,7 +182,8 @@ class CoupledFluid:
 
     def __init__(self, flow, schedule, grid: TransferGrid, substeps: int, fluid_density: float,
                  self_mobility: float = 0.0, stokes_share=None, viscosity: float = 0.0,
-                 hindered_exponent: Optional[float] = None, step_rule: str = "target"):
+                 hindered_exponent: Optional[float] = None, step_rule: str = "target",
+                 step_target: float = TARGET_Q):
         self.flow = flow
         self.schedule = schedule
         self.grid = grid
@@ -181,6 +197,12 @@ class CoupledFluid:
             raise ValueError(f"step_rule must be one of {', '.join(STEP_RULES)}, got {step_rule!r}")
         #: the sub-cycling's step rule (module docstring): ``target`` or ``doubling``
         self.step_rule = step_rule
+        if not (0.0 < step_target <= MAX_STEP_TARGET):
+            raise ValueError(f"step_target must be in (0, {MAX_STEP_TARGET}], got {step_target!r}")
+        #: the target rule's q* (module docstring)
+        self.step_target = float(step_target)
+        #: fluid steps that failed the stability check and were taken in shorter pieces
+        self.split_steps = 0
         self._u: Optional[np.ndarray] = None   # fluid velocity at the beads (lab frame), this fluid step
         self._J: Optional[np.ndarray] = None   # drag impulses so far in this fluid step [N s]
         #: 1/(6πη a_k) [s/kg] of the self-interaction correction (0: none)
@@ -295,13 +317,35 @@ class CoupledFluid:
                     self.wall_impulse += (self._J - Jf).sum(axis=0)
                 f = self.forcing(x, Jf, tm, dtf, t_pos=k * dt)      # x: the positions at the step's end
                 om = float(self.schedule.omega(tm))
-                self.flow.step(om, float(self.schedule.angular_acceleration(tm)), force=f)
+                al = float(self.schedule.angular_acceleration(tm))
+                try:
+                    self.flow.step(om, al, force=f)
+                except StepLimitError:
+                    if N == 1:           # already one DEM step: the exchange itself runs away
+                        raise
+                    self._split_step(om, al, f, dtf)
                 self._u = None
                 self._Jprev = Jf
                 self._dtf_prev = dtf
                 self._k0 = k
                 self._adapt(om, dt)
                 self.fluid_seconds += time.perf_counter() - t0
+
+    def _split_step(self, omega: float, alpha: float, force, dtf: float) -> None:
+        """The fluid step Δt_f whose field failed the stability check (raised before the state
+        changed) in n equal pieces with the same Ω, α and body force (so the same impulse reaches
+        the water), n the least with (2|Ω| + λ_adv)Δt_f/(n√3) ≤ q* for the λ_adv the check found
+        (at least 2).  The step rule then shortens N (:meth:`_adapt`).  Not at N = 1: a field
+        too fast for a fluid step of one DEM step is a runaway of the exchange (UnstableError)."""
+        from .solver import RK3_SQRT3
+
+        q = (2.0 * abs(omega) + self.flow.last_lambda) * dtf / RK3_SQRT3
+        n = max(2, int(math.ceil(q / self.step_target)))
+        log.warning("fluid step of %.3g s over its stability limit (q = %.3f): taken in %d pieces", dtf, q, n)
+        self.flow.change_dt(dtf / n)
+        for _ in range(n):
+            self.flow.step(omega, alpha, force=force)
+        self.split_steps += 1
 
     def _adapt(self, omega: float, dt: float) -> None:
         """The step rule of the sub-cycling, after every fluid step (module docstring): with
@@ -314,7 +358,7 @@ class CoupledFluid:
         N = self.substeps
         q = (2.0 * abs(omega) + self.flow.last_lambda) * N * dt / RK3_SQRT3
         if self.step_rule == "target":
-            new = target_substeps(N, q, self.max_substeps)
+            new = target_substeps(N, q, self.max_substeps, self.step_target)
         else:
             new = N
             if q > 0.6 and N > 1:
@@ -324,7 +368,7 @@ class CoupledFluid:
         if new != N:
             log.info("fluid step %d -> %d DEM steps (%.3g s) at q = %.2f", N, new, new * dt, q)
             self.substeps = new
-            self.flow.change_dt(new * dt)
+        self.flow.change_dt(self.substeps * dt)      # no-op unless N changed or the step was split
 
     def observables(self, bead_radius: float) -> dict:
         """The water's kinetic energy relative to rigid rotation [J], the rms over θ and z of u_z

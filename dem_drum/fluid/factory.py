@@ -66,7 +66,7 @@ def make_fluid(cfg, schedule, dem_dt: float):
         share = _stokes_share(cfg.tube.radius, cfg.tube.roughness, cfg.bead.radius)
     return CoupledFluid(flow, schedule, grid, n, cfg.fluid.density, self_mobility=mob, stokes_share=share,
                         viscosity=cfg.fluid.viscosity, hindered_exponent=hindered_exponent(cfg),
-                        step_rule=c.step_rule)
+                        step_rule=c.step_rule, step_target=float(c.step_target))
 
 
 def hindered_exponent(cfg):

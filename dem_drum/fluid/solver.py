@@ -75,7 +75,7 @@ import numba as nb
 import numpy as np
 import scipy.fft as sfft
 
-from ..errors import InputError, UnstableError
+from ..errors import InputError, StepLimitError, UnstableError
 from .modesolve import ModeOperators, ModeSolver
 from .radial import half_grid, radial_weights
 
@@ -510,12 +510,13 @@ class TubeFlow:
         return self._add_linear(N, uh, omega, alpha, fh, self.r)
 
     def _check_bound(self, lam: float, omega: float) -> None:
-        """Record λ_adv and raise UnstableError when it is not finite or (2|Ω| + λ_adv)Δt > √3."""
+        """Record λ_adv and raise UnstableError when it is not finite, StepLimitError (the state
+        not yet changed: the check runs before the first substep's update) when (2|Ω| + λ_adv)Δt > √3."""
         if not math.isfinite(lam):
             raise UnstableError(f"fluid: non-finite velocity at t = {self.time:.6g} s (step {self.nstep})")
         self.last_lambda = lam
         if (2.0 * abs(omega) + lam) * self.dt > RK3_SQRT3 * (1.0 + 1e-12):
-            raise UnstableError(
+            raise StepLimitError(
                 f"fluid dt = {self.dt:.4g} s exceeds the stable limit √3/(2|Ω| + λ_adv) = "
                 f"{stable_dt(omega, lam):.4g} s at t = {self.time:.6g} s (|Ω| = {abs(omega):.4g} rad/s, "
                 f"λ_adv = {lam:.4g} 1/s); use a smaller dt")
