@@ -299,6 +299,11 @@ class Fluid:
     (dem_drum.fluid) on the grid ``grid``, two-way coupled to the beads as ``coupling`` says
     (a periodic section, or the closed tube with no-slip end plugs: dem_drum.fluid.plugs; the
     fluid's own spin-up replaces ``spinup_time``).
+    ``initial_water``: a checkpoint of a coupled run on the same periodic section and grid whose
+    water a fresh run starts in (null: at rest relative to the wall), turned so that it keeps its
+    place relative to gravity; ``initial_water_axial``: ``mean`` (default) keeps only its axially
+    uniform part, ``all`` all of it (dem_drum.fluid.initial_water).  A resumed or branched run
+    takes its water from its own checkpoint.
     """
 
     density: float = 998.2
@@ -308,9 +313,18 @@ class Fluid:
     viscosity_range: Optional[tuple[float, float]] = None
     grid: FluidGrid = field(default_factory=FluidGrid)
     coupling: FluidCoupling = field(default_factory=FluidCoupling)
+    initial_water: Optional[str] = None
+    initial_water_axial: str = "mean"
 
     def validate(self, p: str) -> None:
         _positive(self.density, f"{p}.density")
+        _require(self.initial_water_axial in ("mean", "all"), f"{p}.initial_water_axial",
+                 f"must be 'mean' or 'all', got {self.initial_water_axial!r}")
+        if self.initial_water is not None:
+            _require(isinstance(self.initial_water, str) and self.initial_water.strip() != "", f"{p}.initial_water",
+                     f"must be a checkpoint's path or null, got {self.initial_water!r}")
+            _require(self.model == "navier_stokes", f"{p}.initial_water",
+                     "needs fluid.model: navier_stokes (rigid water has no state to start from)")
         _positive(self.viscosity, f"{p}.viscosity")
         _require(self.model in ("rigid", "navier_stokes"), f"{p}.model",
                  f"unknown fluid model {self.model!r} (known: rigid, navier_stokes)")

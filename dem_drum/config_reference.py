@@ -81,6 +81,11 @@ KEYS: dict[str, tuple[str, str]] = {
                                "R²/(j₁²ν) ≈ 9.6 s)."),
     "fluid.viscosity_range": ("Pa·s", "[min, max] bracketing `fluid.viscosity` (temperature range) for the "
                                       "uncertainty of f_c; null: none."),
+    "fluid.initial_water": ("", "A coupled run's checkpoint (same periodic section and grid) whose water a fresh "
+                                "run starts in, turned to keep its place relative to gravity; null: water at "
+                                "rest relative to the wall. Resumed and branched runs ignore it."),
+    "fluid.initial_water_axial": ("", "`mean` (default): only the checkpoint water's axially uniform part "
+                                      "(k = 0), without the imprint of its beads' pattern; `all`: every mode."),
     "fluid.grid.nr": ("", "Chebyshev nodes in (0, R], the last on the wall (clustered there: the boundary layer "
                           "√(ν/Ω) ≈ 0.21 mm holds several)."),
     "fluid.grid.ntheta": ("", "Fourier points in θ (2/3 of the modes kept)."),
