@@ -303,7 +303,8 @@ class Fluid:
     water a fresh run starts in (null: at rest relative to the wall), turned so that it keeps its
     place relative to gravity; ``initial_water_axial``: ``mean`` (default) keeps only its axially
     uniform part, ``all`` all of it (dem_drum.fluid.initial_water).  A resumed or branched run
-    takes its water from its own checkpoint.
+    takes its water from its own checkpoint; rigid water has no state and ignores it (so that a
+    family of runs may put the same seed in rigid and in spun-up coupled water side by side).
     """
 
     density: float = 998.2
@@ -323,8 +324,6 @@ class Fluid:
         if self.initial_water is not None:
             _require(isinstance(self.initial_water, str) and self.initial_water.strip() != "", f"{p}.initial_water",
                      f"must be a checkpoint's path or null, got {self.initial_water!r}")
-            _require(self.model == "navier_stokes", f"{p}.initial_water",
-                     "needs fluid.model: navier_stokes (rigid water has no state to start from)")
         _positive(self.viscosity, f"{p}.viscosity")
         _require(self.model in ("rigid", "navier_stokes"), f"{p}.model",
                  f"unknown fluid model {self.model!r} (known: rigid, navier_stokes)")

@@ -83,7 +83,7 @@ KEYS: dict[str, tuple[str, str]] = {
                                       "uncertainty of f_c; null: none."),
     "fluid.initial_water": ("", "A coupled run's checkpoint (same periodic section and grid) whose water a fresh "
                                 "run starts in, turned to keep its place relative to gravity; null: water at "
-                                "rest relative to the wall. Resumed and branched runs ignore it."),
+                                "rest relative to the wall. Resumed and branched runs, and rigid water, ignore it."),
     "fluid.initial_water_axial": ("", "`mean` (default): only the checkpoint water's axially uniform part "
                                       "(k = 0), without the imprint of its beads' pattern; `all`: every mode."),
     "fluid.grid.nr": ("", "Chebyshev nodes in (0, R], the last on the wall (clustered there: the boundary layer "

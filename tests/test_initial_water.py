@@ -110,11 +110,13 @@ def test_bad_initial_water_is_a_one_line_error_that_keeps_earlier_output(tmp_pat
     from dem_drum.dem.runner import run
 
     with pytest.raises(ConfigError, match="fluid.initial_water"):
-        load_config(None, {"fluid.initial_water": "x.ckpt.h5"})            # rigid water has no state
+        load_config(None, {"fluid.initial_water": ""})
     with pytest.raises(ConfigError, match="fluid.initial_water_axial"):
         _over(**{"fluid.initial_water_axial": "median"})
     run(_over(**{"time.duration": 0.0035}), tmp_path / "p.h5")
-    run(_over(**{"time.duration": 0.001, "fluid.model": "rigid"}), tmp_path / "rigid.h5")
+    # rigid water has no state: the key is ignored there (a family may hold both waters)
+    run(_over(**{"time.duration": 0.001, "fluid.model": "rigid", "fluid.initial_water": str(tmp_path / "p.ckpt.h5")}),
+        tmp_path / "rigid.h5")
     keep = tmp_path / "c.h5"
     keep.write_bytes(b"earlier output")
     cases = [

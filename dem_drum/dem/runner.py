@@ -37,7 +37,7 @@
    same fluid step.  The output starts at k₀ and records the checkpoint it branched from
    (``branched_from``, ``branched_at_step``, ``branched_at_t``).
 8. A fresh run (neither resumed nor branched) with ``fluid.initial_water`` starts its coupled
-   water from that checkpoint's (dem_drum.fluid.initial_water) and records it in the output's
+   water (rigid water has no state and ignores the key) from that checkpoint's (dem_drum.fluid.initial_water) and records it in the output's
    attributes (``initial_water``, ``initial_water_t``, ``initial_water_axial``,
    ``initial_water_turn``).
 
@@ -286,7 +286,7 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         fluid = make_fluid(cfg, schedule, dt)     # before any file is touched: a bad fluid config fails here
         if fluid_state is not None:
             fluid.set_state(fluid_state)
-        elif cfg.fluid.initial_water is not None:
+        elif cfg.fluid.initial_water is not None and cfg.fluid.model == "navier_stokes":
             from ..fluid.initial_water import start_water
 
             extra_attrs.update(start_water(cfg, fluid, schedule))
