@@ -37,9 +37,9 @@
    same fluid step.  The output starts at k₀ and records the checkpoint it branched from
    (``branched_from``, ``branched_at_step``, ``branched_at_t``).
 8. A fresh run (neither resumed nor branched) with ``fluid.initial_water`` starts its coupled
-   water (rigid water has no state and ignores the key) from that checkpoint's (dem_drum.fluid.initial_water) and records it in the output's
-   attributes (``initial_water``, ``initial_water_t``, ``initial_water_axial``,
-   ``initial_water_turn``).
+   water from that checkpoint's (dem_drum.fluid.initial_water; rigid water has no state and
+   ignores the key) and records it in the output's attributes (``initial_water``,
+   ``initial_water_t``, ``initial_water_axial``, ``initial_water_turn``).
 
 Files: ``OUT.h5`` (``docs/hdf5_schema.md``), ``OUT.ckpt.h5`` (atomic), ``OUT.yaml`` (the
 resolved config).  An existing ``OUT.h5`` or checkpoint is never overwritten unless
