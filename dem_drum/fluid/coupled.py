@@ -331,6 +331,11 @@ class CoupledFluid:
                 self._adapt(om, dt)
                 self.fluid_seconds += time.perf_counter() - t0
 
+    def _bound(self, omega: float) -> float:
+        """2|Ω| + λ_adv [1/s], λ_adv of the field the last check saw: the explicit terms' largest
+        rate, q = bound·Δt_f/√3 their nearness to the stability limit."""
+        return 2.0 * abs(omega) + self.flow.last_lambda
+
     def _split_step(self, omega: float, alpha: float, force, dtf: float) -> None:
         """The fluid step Δt_f whose field failed the stability check (raised before the state
         changed) in n equal pieces with the same Ω, α and body force (so the same impulse reaches
@@ -339,7 +344,7 @@ class CoupledFluid:
         too fast for a fluid step of one DEM step is a runaway of the exchange (UnstableError)."""
         from .solver import RK3_SQRT3
 
-        q = (2.0 * abs(omega) + self.flow.last_lambda) * dtf / RK3_SQRT3
+        q = self._bound(omega) * dtf / RK3_SQRT3
         n = max(2, int(math.ceil(q / self.step_target)))
         log.warning("fluid step of %.3g s over its stability limit (q = %.3f): taken in %d pieces", dtf, q, n)
         self.flow.change_dt(dtf / n)
@@ -356,7 +361,7 @@ class CoupledFluid:
         from .solver import RK3_SQRT3
 
         N = self.substeps
-        q = (2.0 * abs(omega) + self.flow.last_lambda) * N * dt / RK3_SQRT3
+        q = self._bound(omega) * N * dt / RK3_SQRT3
         if self.step_rule == "target":
             new = target_substeps(N, q, self.max_substeps, self.step_target)
         else:

@@ -73,14 +73,15 @@ def start_water(cfg, fluid, schedule) -> dict:
         raise InputError(f"{KEY}: {path}: holds no water of a periodic section (a rigid-water or closed-tube run?)")
     flow = fluid.flow
     g = np.asarray(fst["flow"]["grid"], dtype=float)
-    mine = np.array([flow.radius, flow.length, flow.nu, flow.rho, flow.nr, flow.ntheta, flow.nz])
-    if g.shape != (8,) or not np.array_equal(g[:7], mine):
+    mine = flow.grid_signature()
+    if g.shape != (mine.size + 1,) or not np.array_equal(g[:-1], mine):
         raise InputError(f"{KEY}: {path}: its water lies on another tube or grid (R, L, ν, ρ, nr, nθ, nz = "
-                         f"{', '.join(f'{x:.6g}' for x in g[:7])} against {', '.join(f'{x:.6g}' for x in mine)})")
+                         f"{', '.join(f'{x:.6g}' for x in g[:-1])} against {', '.join(f'{x:.6g}' for x in mine)})")
     old = config_from_dict(yaml_load(ck["config_yaml"]), source=str(path))
     phi_c = float(RotationSchedule.from_config(old.rotation).angle(ck["t"]))
     phi_0 = float(schedule.angle(0.0))
     axial = cfg.fluid.initial_water_axial
-    flow.set_spectral(turned_spectrum(fst["flow"]["uh"], flow.m, phi_0 - phi_c, axial), project=False)
+    turn = math.fmod(phi_0 - phi_c, 2.0 * math.pi)
+    flow.set_spectral(turned_spectrum(fst["flow"]["uh"], flow.m, turn, axial), project=False)
     return {"initial_water": str(cfg.fluid.initial_water), "initial_water_t": float(ck["t"]),
-            "initial_water_axial": axial, "initial_water_turn": math.fmod(phi_0 - phi_c, 2.0 * math.pi)}
+            "initial_water_axial": axial, "initial_water_turn": turn}

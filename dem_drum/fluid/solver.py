@@ -685,16 +685,20 @@ class TubeFlow:
             self._step_operators()
             self._lap_cache = (None, None)
 
+    def grid_signature(self) -> np.ndarray:
+        """(R, L, ν, ρ, n_r, n_θ, n_z): what a saved state must share with this flow to be set on
+        it (the saved ``grid`` is this followed by the step Δt)."""
+        return np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta, self.nz], dtype=float)
+
     def get_state(self) -> dict:
         """Plain dict of numpy arrays; :meth:`set_state` resumes bit-identically."""
         return {"uh": self.uh.copy(), "time": np.array(self.time), "nstep": np.array(self.nstep),
-                "grid": np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta,
-                                  self.nz, self.dt])}
+                "grid": np.append(self.grid_signature(), self.dt)}
 
     def set_state(self, d: dict) -> None:
         g = np.asarray(d["grid"], dtype=float)
-        mine = np.array([self.radius, self.length, self.nu, self.rho, self.nr, self.ntheta, self.nz, self.dt])
-        if g.shape != mine.shape or not np.array_equal(g[:7], mine[:7]):
+        mine = self.grid_signature()
+        if g.shape != (mine.size + 1,) or not np.array_equal(g[:-1], mine):
             raise InputError("fluid state was saved with another grid or fluid")
         self.change_dt(float(g[7]))                 # the step it was saved with (it may have adapted)
         self.uh = np.array(d["uh"], dtype=complex).copy()
