@@ -299,10 +299,11 @@ class Fluid:
     (dem_drum.fluid) on the grid ``grid``, two-way coupled to the beads as ``coupling`` says
     (a periodic section, or the closed tube with no-slip end plugs: dem_drum.fluid.plugs; the
     fluid's own spin-up replaces ``spinup_time``).
-    ``initial_water``: a checkpoint of a coupled run on the same periodic section and grid whose
-    water a fresh run starts in (null: at rest relative to the wall), turned so that it keeps its
-    place relative to gravity; ``initial_water_axial``: ``mean`` (default) keeps only its axially
-    uniform part, ``all`` all of it (dem_drum.fluid.initial_water).  A resumed or branched run
+    ``initial_water``: a checkpoint of a coupled run on a periodic section of the same tube and
+    grid whose water a fresh run starts in (null: at rest relative to the wall), turned so that it
+    keeps its place relative to gravity; ``initial_water_axial``: ``mean`` (default) keeps only its
+    axially uniform part (then the checkpoint's section may have another length and n_z), ``all``
+    all of it (dem_drum.fluid.initial_water).  A resumed or branched run
     takes its water from its own checkpoint; rigid water has no state and ignores it (so that a
     family of runs may put the same seed in rigid and in spun-up coupled water side by side).
     """

@@ -106,6 +106,44 @@ def test_a_fresh_run_starts_in_the_water_of_a_checkpoint(tmp_path):
     assert 0 < energies["mean"] < energies["all"]
 
 
+@pytest.mark.parametrize("length,nz", [(0.0042, 8), (0.0024, 4)])
+def test_the_mean_water_starts_a_section_of_another_length(tmp_path, length, nz):
+    """With ``mean`` only the axially uniform part is taken, which does not depend on the
+    section's length: a checkpoint of a 3.0 mm section (n_z = 6) starts a longer or shorter one
+    (another n_z).  Every axial plane of the new water is the checkpoint's turned axial mean, to
+    round-off; its energy is that of the mean part times the ratio of the lengths; the run
+    steps on finite."""
+    import h5py
+
+    from dem_drum.dem.io import read_checkpoint
+    from dem_drum.dem.runner import run
+    from dem_drum.dem.schedule import RotationSchedule
+    from dem_drum.fluid.factory import make_fluid
+    from dem_drum.fluid.initial_water import start_water
+
+    run(_over(**{"time.duration": 0.0035}), tmp_path / "p.h5")
+    ck = read_checkpoint(tmp_path / "p.ckpt.h5")
+    src_cfg = _over()
+    src = make_fluid(src_cfg, RotationSchedule.from_config(src_cfg.rotation), ck["dt"])
+    cfg = _over(**{"time.duration": 0.002, "tube.length": length, "fluid.grid.nz": nz,
+                   "fluid.initial_water": str(tmp_path / "p.ckpt.h5")})
+    sched = RotationSchedule.from_config(cfg.rotation)
+    new = make_fluid(cfg, sched, ck["dt"])
+    prov = start_water(cfg, new, sched)
+    src.flow.set_spectral(turned_spectrum(ck["state"]["fluid"]["flow"]["uh"], src.flow.m, prov["initial_water_turn"],
+                                          "mean"), project=False)
+    old_plane = src.flow.velocity()[..., :1]
+    scale = np.abs(old_plane).max()
+    assert scale > 0 and new.flow.velocity().shape[-1] == nz
+    assert np.abs(new.flow.velocity() - old_plane).max() < 1e-12 * scale
+    e_mean = src.flow.kinetic_energy()
+    assert new.flow.kinetic_energy() == pytest.approx(e_mean * length / 0.003, rel=1e-12)
+    out = run(cfg, tmp_path / "c.h5")
+    with h5py.File(out) as f:
+        assert f["fluid_series/kinetic_energy"][0] == pytest.approx(e_mean * length / 0.003, rel=1e-12)
+    assert np.all(np.isfinite(read_checkpoint(tmp_path / "c.ckpt.h5")["state"]["fluid"]["flow"]["uh"]))
+
+
 def test_bad_initial_water_is_a_one_line_error_that_keeps_earlier_output(tmp_path):
     from dem_drum.dem.runner import run
 
@@ -121,8 +159,14 @@ def test_bad_initial_water_is_a_one_line_error_that_keeps_earlier_output(tmp_pat
     keep.write_bytes(b"earlier output")
     cases = [
         ({"fluid.initial_water": str(tmp_path / "missing.ckpt.h5")}, "fluid.initial_water: .*not found"),
-        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "fluid.grid.nz": 8}, "another tube or grid"),
-        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "tube.length": 0.004}, "another tube or grid"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "fluid.grid.nz": 8,
+          "fluid.initial_water_axial": "all"}, "another tube or grid"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "tube.length": 0.004,
+          "fluid.initial_water_axial": "all"}, "another tube or grid"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "fluid.grid.ntheta": 16}, "cross-section grid"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "fluid.grid.nr": 10}, "cross-section grid"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "tube.radius": 0.0118}, "tube radius"),
+        ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "fluid.viscosity": 1.2e-3}, "water"),
         ({"fluid.initial_water": str(tmp_path / "rigid.ckpt.h5")}, "holds no water"),
         ({"fluid.initial_water": str(tmp_path / "p.h5")}, "fluid.initial_water"),     # an output, not a checkpoint
         ({"fluid.initial_water": str(tmp_path / "p.ckpt.h5"), "tube.periodic": False}, "periodic sections only"),

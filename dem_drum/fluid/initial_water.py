@@ -7,13 +7,17 @@ needs to show its rate, so a new run of beads placed with a small seed is starte
 of a long run's checkpoint.
 
 What is taken.  The checkpoint's spectral state û(r; m, k) of u, the water's velocity relative to
-rigid rotation with the wall, in the tube's frame (:mod:`dem_drum.fluid.solver`), on the same
-tube and grid (radius, length, ν, ρ and n_r × n_θ × n_z must be equal; a periodic section).
+rigid rotation with the wall, in the tube's frame (:mod:`dem_drum.fluid.solver`), from a
+periodic section of the same tube radius, water (ν, ρ) and cross-section grid (n_r × n_θ).
 
 * ``fluid.initial_water_axial: mean`` (default) keeps only the axially uniform part, k = 0: the
   spun-up mean flow of the long run without the axial imprint of the pattern its beads formed.
   Each Fourier mode is divergence-free and zero at the wall by itself, so the kept field is too.
-* ``all`` keeps every mode.
+  That part, û(r; m, 0) = the z-average of u's m-th azimuthal mode, does not depend on the
+  section's length, so the checkpoint's section may have another length and n_z: the water of
+  a 40.0 mm run starts a 42.2 mm one (at the same radial and azimuthal nodes the field is the
+  same; the new run's k ≠ 0 modes start at zero).
+* ``all`` keeps every mode; the length and n_z must then be equal too.
 
 Where it is put.  The field is fixed to the beads' frame, not the tube's: its structure follows
 gravity (the bed lies at the bottom in the lab).  A point at lab angle Θ lies at tube angle
@@ -72,16 +76,24 @@ def start_water(cfg, fluid, schedule) -> dict:
     if not isinstance(fst, dict) or "flow" not in fst or "plugs" in fst["flow"]:
         raise InputError(f"{KEY}: {path}: holds no water of a periodic section (a rigid-water or closed-tube run?)")
     flow = fluid.flow
+    axial = cfg.fluid.initial_water_axial
     g = np.asarray(fst["flow"]["grid"], dtype=float)
     mine = flow.grid_signature()
-    if g.shape != (mine.size + 1,) or not np.array_equal(g[:-1], mine):
-        raise InputError(f"{KEY}: {path}: its water lies on another tube or grid (R, L, ν, ρ, nr, nθ, nz = "
+    # (R, L, ν, ρ, nr, nθ, nz): with the mean part only, L and nz (indices 1 and 6) may differ
+    same = np.ones(mine.size, dtype=bool) if axial == "all" else np.isin(np.arange(mine.size), (1, 6), invert=True)
+    if g.shape != (mine.size + 1,) or not np.array_equal(g[:-1][same], mine[same]):
+        what = "tube or grid" if axial == "all" else "tube radius, water or cross-section grid"
+        raise InputError(f"{KEY}: {path}: its water lies on another {what} (R, L, ν, ρ, nr, nθ, nz = "
                          f"{', '.join(f'{x:.6g}' for x in g[:-1])} against {', '.join(f'{x:.6g}' for x in mine)})")
+    uh = np.asarray(fst["flow"]["uh"])
+    if axial == "mean":                     # the k = 0 column onto this section's axial modes
+        col = uh[..., :1]
+        uh = np.zeros(flow.uh.shape, dtype=complex)
+        uh[..., :1] = col
     old = config_from_dict(yaml_load(ck["config_yaml"]), source=str(path))
     phi_c = float(RotationSchedule.from_config(old.rotation).angle(ck["t"]))
     phi_0 = float(schedule.angle(0.0))
-    axial = cfg.fluid.initial_water_axial
     turn = math.fmod(phi_0 - phi_c, 2.0 * math.pi)
-    flow.set_spectral(turned_spectrum(fst["flow"]["uh"], flow.m, turn, axial), project=False)
+    flow.set_spectral(turned_spectrum(uh, flow.m, turn, axial), project=False)
     return {"initial_water": str(cfg.fluid.initial_water), "initial_water_t": float(ck["t"]),
             "initial_water_axial": axial, "initial_water_turn": turn}
