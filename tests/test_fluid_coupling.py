@@ -684,6 +684,7 @@ def test_bench_from_a_coupled_checkpoint(tmp_path, capsys):
         assert rc == 0 and set(ms) == {"kick_drift", "neighbour_rebuild", "contacts", "final_kick"}
         assert ms["kick_drift"] > 0 and ms["contacts"] > 0
         assert 0 < sum(ms.values()) * 1e-3 * ph["steps"] <= ph["seconds"]
+        assert isinstance(ph["dem_rebuilds"], int) and 0 <= ph["dem_rebuilds"] <= ph["steps"]
     for extra, key in ((("--set", "bead.radius=1.4e-4"), "bead.radius"), (("--set", "fluid.grid.nz=8"), "fluid.grid.nz")):
         rc, err = bench(*extra)
         assert rc == 2 and key in err and len(err.strip().splitlines()) == 1, err

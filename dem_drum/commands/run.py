@@ -71,7 +71,8 @@ def register(sub) -> None:
                      "fluid_share, fluid_substeps, fluid_dt, fluid_grid, fluid_backend, fluid_device, fluid_energy_start_J (the water's "
                      "kinetic energy in the tube's frame before the warm-up).  --phases (the numba engine) times "
                      "the DEM's phases too, with the same kernels stepped from Python (bit-identical): "
-                     "dem_ms_per_step {kick_drift, neighbour_rebuild, contacts, final_kick}."))
+                     "dem_ms_per_step {kick_drift, neighbour_rebuild, contacts, final_kick} and dem_rebuilds (the "
+                     "neighbour-list rebuilds in the timed steps)."))
     add_config_args(b)
     b.add_argument("--steps", type=int, required=True, metavar="S", help="timed steps")
     b.add_argument("--warmup", type=int, default=None, metavar="W",
@@ -191,6 +192,7 @@ class _PhaseTimer:
         self.on = False
         self.seconds = dict.fromkeys(self.PHASES, 0.0)
         self.steps = 0
+        self.rebuilds = 0
 
     def __getattr__(self, name):
         return getattr(self._eng, name)
@@ -202,6 +204,7 @@ class _PhaseTimer:
         for k in self.PHASES:
             self.seconds[k] += p[k]
         self.steps += int(p["steps"])
+        self.rebuilds += int(p["rebuilds"])
 
 
 def _bench(args) -> int:
@@ -274,6 +277,7 @@ def _bench(args) -> int:
                start="initial state" if ck is None else str(args.start_from), start_t_s=step0 * dt)
     if args.phases:
         res["dem_ms_per_step"] = {k: 1e3 * v / eng.steps for k, v in eng.seconds.items()}
+        res["dem_rebuilds"] = eng.rebuilds
     if hasattr(fluid, "fluid_seconds"):
         res.update(fluid_share=(fluid.fluid_seconds - f0) / sec, fluid_substeps=fluid.substeps,
                    fluid_energy_start_J=e_water,
@@ -290,5 +294,6 @@ def _bench(args) -> int:
               f"setup+warm-up {t_setup:.1f} s; {res['cpu_ns_per_particle_step']:.4g} CPU ns per particle-step, "
               f"load {res['load_1min']}]")
         if args.phases:
-            print("DEM ms per step: " + ", ".join(f"{k} {v:.3f}" for k, v in res["dem_ms_per_step"].items()))
+            print("DEM ms per step: " + ", ".join(f"{k} {v:.3f}" for k, v in res["dem_ms_per_step"].items())
+                  + f"; {res['dem_rebuilds']} neighbour rebuilds")
     return 0
