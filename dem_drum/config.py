@@ -163,6 +163,8 @@ MAX_STEP_TARGET = 0.75
 
 #: the fluid solver's array backends (dem_drum.fluid.solver, dem_drum.fluid.torchflow)
 FLUID_BACKENDS = ("numpy", "torch")
+#: the precisions of the water's advective term (fluid.grid.advection_precision)
+ADVECTION_PRECISIONS = ("f64", "f32")
 
 
 @dataclass(frozen=True)
@@ -178,7 +180,11 @@ class FluidGrid:
     the water between the end plugs and ``plug_cells`` the spacings of the solid slab that closes
     the solver's periodic domain (the two end walls are its faces); ``plug_forcing`` how the faces
     are held at rest: ``implicit`` (exactly, inside every substep) or ``direct`` (masked after each
-    step, a first-order splitting)."""
+    step, a first-order splitting).  ``advection_precision``: ``f64`` (default) or ``f32``, the
+    precision of the advective term u × ω alone (its transforms to and from the grid and the
+    product; the state, the linear terms, the force and the mode solve stay in double): f32 makes
+    the water's step about 1.25× cheaper and changes the field by ~10⁻⁷ of itself per step
+    (docs/fluid.md §2, docs/performance.md §0.17)."""
 
     nr: int = 40
     ntheta: int = 96
@@ -189,6 +195,7 @@ class FluidGrid:
     cfl: float = 0.2
     velocity_scale: float = 0.0
     axis_filter: bool = True
+    advection_precision: str = "f64"
     backend: str = "numpy"
     device: str = "cpu"
 
@@ -208,6 +215,8 @@ class FluidGrid:
         _require(math.isfinite(self.cfl) and 0 < self.cfl <= 1, f"{p}.cfl", f"must be in (0, 1], got {self.cfl!r}")
         _nonneg(self.velocity_scale, f"{p}.velocity_scale")
         _require(isinstance(self.axis_filter, bool), f"{p}.axis_filter", f"must be true or false, got {self.axis_filter!r}")
+        _require(self.advection_precision in ADVECTION_PRECISIONS, f"{p}.advection_precision",
+                 f"must be one of {', '.join(ADVECTION_PRECISIONS)}, got {self.advection_precision!r}")
         _require(self.backend in FLUID_BACKENDS, f"{p}.backend",
                  f"must be one of {', '.join(FLUID_BACKENDS)}, got {self.backend!r}")
         _require(re.fullmatch(r"cpu|cuda(:[0-9]+)?", self.device) is not None, f"{p}.device",

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dem_drum.config import ConfigError, load_config
-from dem_drum.errors import UnstableError
+from dem_drum.errors import InputError, UnstableError
 from dem_drum.fluid import TubeFlow, cart_to_cyl, cyl_to_cart, from_lab, to_lab
 from dem_drum.fluid.solver import auto_dt
 from dem_drum.fluid.theory import kelvin_retrograde, kelvin_viscous, resonant_roots, resonant_wavelengths
@@ -276,6 +276,39 @@ def test_temporal_order():
     assert e[0] > 0 and e[0] / e[1] > 3.6 and e[1] / e[2] > 3.6, e
 
 
+@pytest.mark.parametrize("grid,length,scale", [((10, 8, 8), 0.02, 0.005), ((14, 16, 12), 0.0422, 0.02)])
+def test_single_precision_advection_is_far_below_the_step_error(grid, length, scale):
+    """``advection_precision: f32`` forms u × ω in single precision (the state, the linear terms
+    and the solve stay double).  On a nonlinear rotating flow with a wall-shell force, over 0.08 s
+    the change it makes to the field is below 1e-6 of the field and below 1e-3 of the time step's
+    own error (the field at Δt against Δt/2), on two grids and flow strengths; the field stays
+    divergence-free to 1e-9 and zero at the wall, its state double; a bad value is an error
+    naming the key."""
+    nr, nt, nz = grid
+    dt = 0.08 / 16
+    rng = np.random.default_rng(2)
+    f = np.zeros((3, nr, nt, nz))
+    f[:, -3:] = rng.standard_normal((3, 3, nt, nz)) * 0.02
+
+    def run(prec, n):
+        fl = _random_field(TubeFlow(0.005, length, 1e-6, 998.0, nr, nt, nz, 0.08 / n, omega_max=OM,
+                                    advection_precision=prec), scale, seed=5)
+        for _ in range(n):
+            fl.step(OM, 0.3, force=f)
+        return fl
+    a, b, c = run("f64", 16), run("f32", 16), run("f64", 32)
+    u = a.velocity()
+    d_prec = np.abs(b.velocity() - u).max()
+    d_step = np.abs(c.velocity() - u).max()
+    assert 0 < d_prec < 1e-6 * np.abs(u).max() and d_prec < 1e-3 * d_step, (d_prec, d_step)
+    assert b.uh.dtype == np.complex128 and b.velocity().dtype == np.float64
+    assert b.max_divergence() < 1e-9 * np.abs(u).max() / 0.005 and np.all(b.uh[:, -1] == 0.0)
+    assert b.last_lambda == pytest.approx(a.last_lambda, rel=1e-5)
+    assert dt == a.dt
+    with pytest.raises(InputError, match="advection_precision"):
+        TubeFlow(0.005, length, 1e-6, 998.0, nr, nt, nz, dt, advection_precision="f16")
+
+
 def test_energy_and_quadrature_consistent():
     fl = _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 12, 8, 0.005, omega_max=OM), 0.01)
     u = fl.velocity()
@@ -501,6 +534,7 @@ def test_frames_roundtrip():
     ({"fluid.grid.ntheta": 3}, "fluid.grid.ntheta"),
     ({"fluid.grid.velocity_scale": -1}, "fluid.grid.velocity_scale"),
     ({"fluid.grid.axis_filter": "yes"}, "fluid.grid.axis_filter"),
+    ({"fluid.grid.advection_precision": "f16"}, "fluid.grid.advection_precision"),
     ({"fluid.grid.bogus": 1}, "fluid.grid.bogus"),
     ({"fluid.model": "stokes"}, "fluid.model"),
 ])

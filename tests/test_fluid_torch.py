@@ -55,6 +55,26 @@ def test_same_step_as_the_reference_solver(grid, axis_filter):
     assert b.max_divergence() < 1e-9 and np.all(b.uh[:, -1] == 0.0)
 
 
+def test_single_precision_advection_as_the_reference_solver():
+    """``advection_precision: f32`` on tensors: the same step as the reference solver's f32 path
+    to single-precision round-off (1e-6 relative after 15 steps; the two FFT libraries round
+    differently), and both within 1e-6 of the double-precision step."""
+    nr, nt, nz = 16, 16, 12
+    a, b = _pair(0.011865, 0.0422, 1e-6, 998.2, nr, nt, nz, 2e-3, omega_max=OM, advection_precision="f32")
+    ref = TubeFlow(0.011865, 0.0422, 1e-6, 998.2, nr, nt, nz, 2e-3, omega_max=OM)
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal((3, nr, nt, nz)) * 1e-2
+    f = np.zeros((3, nr, nt, nz))
+    f[:, -4:] = rng.standard_normal((3, 4, nt, nz)) * 1e-2
+    for fl in (a, b, ref):
+        fl.set_velocity(u)
+        for _ in range(15):
+            fl.step(OM, 0.4, force=f)
+    assert 0 < _rel(a.velocity(), b.velocity()) < 1e-6
+    assert _rel(ref.velocity(), a.velocity()) < 1e-6 and _rel(ref.velocity(), b.velocity()) < 1e-6
+    assert b.max_divergence() < 1e-9 and b.uh.dtype == np.complex128
+
+
 def test_change_of_step_and_exact_resume():
     a, b = _pair(0.01, 0.03, 1e-6, 998.0, 12, 12, 8, 0.004, omega_max=OM)
     rng = np.random.default_rng(4)

@@ -24,7 +24,7 @@
    run); anything else is refused with the differing keys named.
 7. ``branch_from=CKPT`` starts a *new* output from another run's checkpoint (at its step k₀,
    t₀ = k₀·dt) under a config that may differ from that run's in the rotation schedule, the
-   water's axis filter and the keys of :data:`RESUME_MUTABLE` (:data:`BRANCH_MUTABLE`): e.g.
+   water's axis filter and advective precision and the keys of :data:`RESUME_MUTABLE` (:data:`BRANCH_MUTABLE`): e.g.
    the state grown at one frequency continued at another (a hysteresis step of the seed's
    sweeps without re-running the first part).  The new
    schedule must agree with the old one up to t₀ — the wall rate of every step before k₀
@@ -74,8 +74,8 @@ log = logging.getLogger(__name__)
 RESUME_MUTABLE = ("time.duration", "output.cadence", "output.snapshot_cadence", "output.checkpoint_cadence",
                   "single_particle", "fluid.coupling.step_rule", "fluid.coupling.step_target")
 #: and those a branch may change besides: the schedule, and the water's step-numerics that leave
-#: the state's layout as it is (the axis filter of its advective term)
-BRANCH_MUTABLE = RESUME_MUTABLE + ("rotation", "fluid.grid.axis_filter")
+#: the state's layout as it is (the axis filter and the precision of its advective term)
+BRANCH_MUTABLE = RESUME_MUTABLE + ("rotation", "fluid.grid.axis_filter", "fluid.grid.advection_precision")
 #: and those a timing from a checkpoint (``dem-drum bench --from``) may change besides: the water
 #: (e.g. a coupled run's bead state timed with the rigid water)
 BENCH_MUTABLE = BRANCH_MUTABLE + ("fluid",)

@@ -165,6 +165,7 @@ class PluggedTubeFlow:
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, plug_cells: int = 8, omega_max: float = 0.0,
                  workers: Optional[int] = None, axis_filter: bool = True, forcing: str = "implicit",
+                 advection_precision: str = "f64",
                  backend: str = "numpy", device: str = "cpu"):
         if int(nz) < 3:
             raise InputError(f"fluid.grid.nz: the closed tube needs at least 3 spacings over the water, got {nz!r}")
@@ -181,7 +182,8 @@ class PluggedTubeFlow:
         self.nw, self.plug_cells = int(nz), int(plug_cells)
         dz = float(length) / self.nw
         self.base = tube_flow(radius, length + self.plug_cells * dz, nu, rho, nr, ntheta, self.nw + self.plug_cells,
-                              dt, omega_max=omega_max, workers=workers, axis_filter=axis_filter, backend=backend,
+                              dt, omega_max=omega_max, workers=workers, axis_filter=axis_filter,
+                              advection_precision=advection_precision, backend=backend,
                               device=device)
         self.water_length = float(length)
         self._inner = slice(1, self.nw)
@@ -206,7 +208,8 @@ class PluggedTubeFlow:
         dt0, om = TubeFlow.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density, cfg.fluid.density,
                    g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, plug_cells=g.plug_cells, omega_max=om,
-                   workers=workers, axis_filter=g.axis_filter, forcing=g.plug_forcing, backend=g.backend,
+                   workers=workers, axis_filter=g.axis_filter, forcing=g.plug_forcing,
+                   advection_precision=g.advection_precision, backend=g.backend,
                    device=g.device)
 
     def __getattr__(self, name):

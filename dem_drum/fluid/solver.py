@@ -224,7 +224,10 @@ class TubeFlow:
     ``dt`` [s], ``omega_max`` the largest |Ω| [rad/s] the run will see (checked against the
     Coriolis limit now; every step checks again), ``workers`` for scipy.fft, ``axis_filter``: the
     advective term u × ω keeps at radius r only the azimuthal modes of :func:`axis_modes` (the
-    polar filter; docs/fluid.md §2), and the step's bound counts only those.
+    polar filter; docs/fluid.md §2), and the step's bound counts only those; ``advection_precision``
+    ``"f64"`` or ``"f32"``: the precision in which u × ω is formed on the grid (the vorticity and the
+    velocity rounded to single precision, their transforms and product in it; the result returned
+    to double before the linear terms and the solve).
 
     Grid: ``r`` ascending with r[-1] = R (the wall, where u = 0), ``theta`` = 2πj/n_θ,
     ``z`` = Lj/n_z.  Arrays of physical values are (3, nr, ntheta, nz), components (r, θ, z).
@@ -232,7 +235,9 @@ class TubeFlow:
 
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None,
-                 axis_filter: bool = True):
+                 axis_filter: bool = True, advection_precision: str = "f64"):
+        if advection_precision not in ("f64", "f32"):
+            raise InputError(f"fluid.grid.advection_precision: must be 'f64' or 'f32', got {advection_precision!r}")
         for name, v in (("radius", radius), ("length", length), ("nu", nu), ("rho", rho), ("dt", dt)):
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"fluid: {name} must be a positive finite number, got {v!r}")
@@ -275,6 +280,9 @@ class TubeFlow:
         self.kn = np.concatenate([np.arange(K + 1), np.arange(-K, 0)])   # compact fft order
         self.kwave = 2.0 * np.pi * self.kn / self.length
         self.axis_filter = bool(axis_filter)
+        self.advection_precision = advection_precision
+        #: (complex, real) dtypes of the advective term's grid work
+        self._adv_dtypes = (np.complex64, np.float32) if advection_precision == "f32" else (np.complex128, np.float64)
         self._m_keep = axis_modes(self.r, M, R) if self.axis_filter else None
         self._axis_mask = ((self.m[None, :] <= self._m_keep[:, None]).astype(float)[None, :, :, None]
                            if self.axis_filter else None)
@@ -337,7 +345,8 @@ class TubeFlow:
         dt0, om = cls.config_dt(cfg, omega_max, u_ref)
         return cls(cfg.tube.radius, cfg.tube.length, cfg.fluid.viscosity / cfg.fluid.density,
                    cfg.fluid.density, g.nr, g.ntheta, g.nz, dt0 if dt is None else dt, omega_max=om,
-                   workers=workers, axis_filter=g.axis_filter, **cls._backend_options(g))
+                   workers=workers, axis_filter=g.axis_filter, advection_precision=g.advection_precision,
+                   **cls._backend_options(g))
 
     @staticmethod
     def _backend_options(grid) -> dict:
@@ -411,7 +420,7 @@ class TubeFlow:
         on the retained m only, in place in the θ-padded array that the θ transform takes whole
         (n_θ/2 + 1 rows, the modes m > M zero)."""
         K, M = self.K, self.M
-        G = np.zeros(fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz), dtype=complex)
+        G = np.zeros(fh.shape[:-2] + (self.ntheta // 2 + 1, self.nz), dtype=np.result_type(fh.dtype, np.complex64))
         Gm = G[..., : M + 1, :]
         Gm[..., : K + 1] = fh[..., : K + 1]                         # the retained k by two slices
         Gm[..., self.nz - K:] = fh[..., K + 1:]
@@ -484,13 +493,16 @@ class TubeFlow:
 
     def _explicit(self, uh: np.ndarray, omega: float, alpha: float, fh, check: bool) -> np.ndarray:
         """N = u×ω − 2Ωẑ×u − αẑ×x + f in spectral space (dealiased; ω = ∇×u).  The rotational form
-        −(u·∇)u = u×ω − ∇(|u|²/2) is used and the gradient is left to the pressure."""
+        −(u·∇)u = u×ω − ∇(|u|²/2) is used and the gradient is left to the pressure.  u×ω is formed
+        in the precision ``advection_precision`` (the spectra of ω (and u) stored in it, transformed,
+        multiplied, transformed back) and returned to complex128 before the linear terms."""
         r = self.r[:, None, None]
         im = 1j * self.m[None, :, None]
         ik = 1j * self.kwave[None, None, :]
         dr = self._apply_r3(self._D1, uh)
         U = self._phys_cache[1] if self._phys_cache[0] is uh else None
-        stack = np.empty((3 if U is not None else 6,) + uh.shape[1:], dtype=complex)
+        cdt, rdt = self._adv_dtypes
+        stack = np.empty((3 if U is not None else 6,) + uh.shape[1:], dtype=cdt)
         stack[0] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
         stack[1] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
         stack[2] = dr[1] + uh[1] / r - im * uh[0] / r            # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
@@ -499,12 +511,16 @@ class TubeFlow:
         P = self._to_phys(stack)
         if U is None:
             U = P[3:6]
-        nl = np.empty((3,) + P.shape[1:])
+        elif U.dtype != rdt:
+            U = U.astype(rdt)
+        nl = np.empty((3,) + P.shape[1:], dtype=rdt)
         mr, kz = self._wavenumbers
         lam = _cross_lambda(U, P[0:3], self._hr, mr, kz, check, nl)
         if check:
             self._check_bound(lam, omega)
         N = self._to_spec(nl)
+        if N.dtype != np.complex128:
+            N = N.astype(np.complex128)
         if self._axis_mask is not None:
             N *= self._axis_mask
         return self._add_linear(N, uh, omega, alpha, fh, self.r)

@@ -72,14 +72,14 @@ class TorchTubeFlow(TubeFlow):
 
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None,
-                 axis_filter: bool = True, device: str = "cpu"):
+                 axis_filter: bool = True, advection_precision: str = "f64", device: str = "cpu"):
         self._tt = _torch()
         self.device = torch_device(device)
         self._uh_t = None
         self._uh_host = None
         self._ops_t = None
         super().__init__(radius, length, nu, rho, nr, ntheta, nz, dt, omega_max=omega_max, workers=workers,
-                         axis_filter=axis_filter)
+                         axis_filter=axis_filter, advection_precision=advection_precision)
         self._upload_grid()
         self._upload_ops()
         self._phys_t = (None, None)          # (the device state, its physical velocity on the device)
@@ -193,15 +193,21 @@ class TorchTubeFlow(TubeFlow):
         parts = [im * uh[2] / r - ik * uh[1],                     # ω_r = (1/r)∂_θu_z − ∂_zu_θ
                  ik * uh[0] - dr[2],                              # ω_θ = ∂_zu_r − ∂_ru_z
                  dr[1] + uh[1] / r - im * uh[0] / r]              # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
-        P = self._to_phys_t(torch.stack(parts if U is not None else parts + [uh[0], uh[1], uh[2]]))
+        single = self.advection_precision == "f32"
+        S = torch.stack(parts if U is not None else parts + [uh[0], uh[1], uh[2]])
+        P = self._to_phys_t(S.to(torch.complex64) if single else S)
         if U is None:
             U = P[3:6]
+        elif single:
+            U = U.to(torch.float32)
         W = P[0:3]
         nl = torch.stack([U[1] * W[2] - U[2] * W[1], U[2] * W[0] - U[0] * W[2], U[0] * W[1] - U[1] * W[0]])
         if check:
             v = U[0].abs() / self._hr_t[:, None, None] + U[1].abs() * self._mr_t[:, None, None] + U[2].abs() * self._kz
             self._check_bound(float(v.max()), omega)
         N = self._to_spec_t(nl)
+        if single:
+            N = N.to(torch.complex128)
         if self._mask_t is not None:
             N = N * self._mask_t
         return self._add_linear(N, uh, omega, alpha, fh, self._r_t)

@@ -157,6 +157,7 @@ def closed(cfg: Config, workers: Optional[int] = None) -> dict:
     def make():
         return PluggedTubeFlow(R, H, nu, cfg.fluid.density, g.nr, g.ntheta, g.nz, dt, plug_cells=g.plug_cells,
                                omega_max=abs(om), workers=workers, axis_filter=g.axis_filter,
+                               advection_precision=g.advection_precision,
                                forcing=g.plug_forcing, backend=g.backend, device=g.device)
 
     t0 = time.perf_counter()
