@@ -180,11 +180,11 @@ class FluidGrid:
     the water between the end plugs and ``plug_cells`` the spacings of the solid slab that closes
     the solver's periodic domain (the two end walls are its faces); ``plug_forcing`` how the faces
     are held at rest: ``implicit`` (exactly, inside every substep) or ``direct`` (masked after each
-    step, a first-order splitting).  ``advection_precision``: ``f64`` (default) or ``f32``, the
+    step, a first-order splitting).  ``advection_precision``: ``f32`` (default) or ``f64``, the
     precision of the advective term u × ω alone (its transforms to and from the grid and the
     product; the state, the linear terms, the force and the mode solve stay in double): f32 makes
-    the water's step about 1.25× cheaper and changes the field by ~10⁻⁷ of itself per step
-    (docs/fluid.md §2, docs/performance.md §0.17)."""
+    the water's step about 1.25× cheaper and changes the field by ~10⁻⁷ of itself per step, far
+    below the step's own error (docs/fluid.md §2, docs/performance.md §0.17)."""
 
     nr: int = 40
     ntheta: int = 96
@@ -195,7 +195,7 @@ class FluidGrid:
     cfl: float = 0.2
     velocity_scale: float = 0.0
     axis_filter: bool = True
-    advection_precision: str = "f64"
+    advection_precision: str = "f32"
     backend: str = "numpy"
     device: str = "cpu"
 

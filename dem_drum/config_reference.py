@@ -105,10 +105,11 @@ KEYS: dict[str, tuple[str, str]] = {
     "fluid.grid.axis_filter": ("", "Drop the advective term's azimuthal modes finer in arc than a quarter of the "
                                    "wall's resolution (m > 4M r/R, only inside r < R/4), so that the axis does not "
                                    "limit the step."),
-    "fluid.grid.advection_precision": ("", "`f64` or `f32`: the precision in which the advective term u × ω is "
+    "fluid.grid.advection_precision": ("", "`f32` or `f64`: the precision in which the advective term u × ω is "
                                            "formed on the grid (state, linear terms and solve stay double); "
                                            "f32 makes the water's step about 1.25× cheaper and changes the field "
-                                           "by ~1e-7 of itself per step (docs/fluid.md §2)."),
+                                           "by ~1e-7 of itself per step, far below the step's own error "
+                                           "(docs/fluid.md §2, docs/performance.md §0.17)."),
     "fluid.grid.backend": ("", "`numpy`: numpy, scipy.fft and numba on the CPU; `torch`: the same scheme on PyTorch "
                                "tensors (needs PyTorch), on `fluid.grid.device`; the two agree to round-off."),
     "fluid.grid.device": ("", "Where the `torch` backend runs: `cpu`, `cuda` or `cuda:N`."),

@@ -484,12 +484,15 @@ def test_transforms_against_the_direct_sum(grid):
     assert np.max(np.abs(fl._to_spec(got) - fh)) <= 1e-13 * np.max(np.abs(fh))
 
 
-def test_cached_velocity_and_shell_force_change_nothing():
+@pytest.mark.parametrize("prec", ["f64", "f32"])
+def test_cached_velocity_and_shell_force_change_nothing(prec):
     """The physical velocity kept with the state (read-only, recomputed after each step) and the
     body force transformed only from its first non-zero radial node: two runs, one reading
-    the velocity before each step (so its steps reuse it) and one not, agree bit for bit, and
-    the shell's spectrum is that of the whole force."""
-    mk = lambda: _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, 1e-3, omega_max=OM), 1e-3, seed=4)
+    the velocity before each step (so its steps reuse it in double; in single precision the
+    velocity is transformed with ω either way) and one not, agree bit for bit, and the shell's
+    spectrum is that of the whole force."""
+    mk = lambda: _random_field(TubeFlow(R0, 0.03, 1e-6, 998.0, 12, 16, 12, 1e-3, omega_max=OM,
+                                        advection_precision=prec), 1e-3, seed=4)
     a, b = mk(), mk()
     rng = np.random.default_rng(8)
     force = 1e-2 * rng.standard_normal((3, 12, 16, 12))

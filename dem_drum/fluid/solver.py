@@ -500,8 +500,10 @@ class TubeFlow:
         im = 1j * self.m[None, :, None]
         ik = 1j * self.kwave[None, None, :]
         dr = self._apply_r3(self._D1, uh)
-        U = self._phys_cache[1] if self._phys_cache[0] is uh else None
         cdt, rdt = self._adv_dtypes
+        # the cached double velocity only in double: in single precision u is always transformed
+        # with ω, so that the result does not depend on whether it was cached (exact resume)
+        U = self._phys_cache[1] if (self._phys_cache[0] is uh and rdt is np.float64) else None
         stack = np.empty((3 if U is not None else 6,) + uh.shape[1:], dtype=cdt)
         stack[0] = im * uh[2] / r - ik * uh[1]                   # ω_r = (1/r)∂_θu_z − ∂_zu_θ
         stack[1] = ik * uh[0] - dr[2]                            # ω_θ = ∂_zu_r − ∂_ru_z
@@ -511,8 +513,6 @@ class TubeFlow:
         P = self._to_phys(stack)
         if U is None:
             U = P[3:6]
-        elif U.dtype != rdt:
-            U = U.astype(rdt)
         nl = np.empty((3,) + P.shape[1:], dtype=rdt)
         mr, kz = self._wavenumbers
         lam = _cross_lambda(U, P[0:3], self._hr, mr, kz, check, nl)

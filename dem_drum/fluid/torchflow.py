@@ -189,17 +189,15 @@ class TorchTubeFlow(TubeFlow):
         im = 1j * self._m_t[None, :, None]
         ik = 1j * self._k_t[None, None, :]
         dr = self._apply_r3_t(self._D1_t, uh)
-        U = self._phys_t[1] if self._phys_t[0] is uh else None
+        single = self.advection_precision == "f32"
+        U = self._phys_t[1] if (self._phys_t[0] is uh and not single) else None   # as TubeFlow._explicit
         parts = [im * uh[2] / r - ik * uh[1],                     # ω_r = (1/r)∂_θu_z − ∂_zu_θ
                  ik * uh[0] - dr[2],                              # ω_θ = ∂_zu_r − ∂_ru_z
                  dr[1] + uh[1] / r - im * uh[0] / r]              # ω_z = ∂_ru_θ + u_θ/r − (1/r)∂_θu_r
-        single = self.advection_precision == "f32"
         S = torch.stack(parts if U is not None else parts + [uh[0], uh[1], uh[2]])
         P = self._to_phys_t(S.to(torch.complex64) if single else S)
         if U is None:
             U = P[3:6]
-        elif single:
-            U = U.to(torch.float32)
         W = P[0:3]
         nl = torch.stack([U[1] * W[2] - U[2] * W[1], U[2] * W[0] - U[0] * W[2], U[0] * W[1] - U[1] * W[0]])
         if check:
