@@ -54,27 +54,32 @@ def main(argv=None) -> int:
             return 2
         dt = auto_dt(R, args.length, nt, nz, om, 0.01, 0.2)
         if args.advection_precision == "both":
-            rows.append(_time_precisions(args, R, nu, rho, om, nr, nt, nz, dt))
-            r = rows[-1]
-            if not args.json:
-                print(f"L = {1e3 * args.length:.1f} mm  {nr}x{nt}x{nz} {args.backend}: ms/step CPU f64 "
-                      f"{r['ms_per_step_cpu_f64']} / f32 {r['ms_per_step_cpu_f32']}: f64/f32 = "
-                      f"{r['ratio_f64_over_f32']:.3f}; fields differ by {r['max_rel_difference']:.2g} after "
-                      f"{r['steps_each']} steps")
-            continue
-        for backend in (("numpy", "torch") if args.backend == "both" else (args.backend,)):
-            rows.append(_time_one(args, backend, R, nu, rho, om, nr, nt, nz, dt))
-            if args.backend == "both" and backend == "torch":
-                rows[-1]["speedup_vs_numpy"] = rows[-2]["ms_per_step_wall"] / rows[-1]["ms_per_step_wall"]
-            r = rows[-1]
-            if not args.json:
-                print(f"L = {1e3 * args.length:.1f} mm  {nr}x{nt}x{nz} (M={r['M']}, K={r['K']}) {r['backend']}: "
-                      f"dt_auto = {dt * 1e3:.2f} ms, set-up {r['build_wall_s']:.1f} s wall / {r['build_cpu_s']:.1f} s "
-                      f"CPU, operators {r['operators_MB']:.0f} MB, {r['ms_per_step_wall']:.1f} ms/step wall, "
-                      f"{r['ms_per_step_cpu']:.1f} ms/step CPU")
+            new = [_time_precisions(args, R, nu, rho, om, nr, nt, nz, dt)]
+        else:
+            new = []
+            for backend in (("numpy", "torch") if args.backend == "both" else (args.backend,)):
+                new.append(_time_one(args, backend, R, nu, rho, om, nr, nt, nz, dt))
+                if args.backend == "both" and backend == "torch":
+                    new[-1]["speedup_vs_numpy"] = new[-2]["ms_per_step_wall"] / new[-1]["ms_per_step_wall"]
+        rows += new
+        if not args.json:
+            for r in new:
+                print(_describe(r, args.length, dt))
     if args.json:
         print(json.dumps(rows))
     return 0
+
+
+def _describe(r: dict, length: float, dt: float) -> str:
+    """One row as a line of text."""
+    head = f"L = {1e3 * length:.1f} mm  {r['nr']}x{r['ntheta']}x{r['nz']}"
+    if "ratio_f64_over_f32" in r:
+        return (f"{head} {r['backend']}: ms/step CPU f64 {r['ms_per_step_cpu_f64']} / f32 {r['ms_per_step_cpu_f32']}: "
+                f"f64/f32 = {r['ratio_f64_over_f32']:.3f}; fields differ by {r['max_rel_difference']:.2g} after "
+                f"{r['steps_each']} steps")
+    return (f"{head} (M={r['M']}, K={r['K']}) {r['backend']}: dt_auto = {dt * 1e3:.2f} ms, set-up "
+            f"{r['build_wall_s']:.1f} s wall / {r['build_cpu_s']:.1f} s CPU, operators {r['operators_MB']:.0f} MB, "
+            f"{r['ms_per_step_wall']:.1f} ms/step wall, {r['ms_per_step_cpu']:.1f} ms/step CPU")
 
 
 def _time_precisions(args, R, nu, rho, om, nr, nt, nz, dt) -> dict:
