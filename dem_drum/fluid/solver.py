@@ -75,6 +75,7 @@ import numba as nb
 import numpy as np
 import scipy.fft as sfft
 
+from ..config import ADVECTION_PRECISIONS
 from ..errors import InputError, StepLimitError, UnstableError
 from .modesolve import ModeOperators, ModeSolver
 from .radial import half_grid, radial_weights
@@ -236,8 +237,9 @@ class TubeFlow:
     def __init__(self, radius: float, length: float, nu: float, rho: float, nr: int, ntheta: int,
                  nz: int, dt: float, omega_max: float = 0.0, workers: Optional[int] = None,
                  axis_filter: bool = True, advection_precision: str = "f64"):
-        if advection_precision not in ("f64", "f32"):
-            raise InputError(f"fluid.grid.advection_precision: must be 'f64' or 'f32', got {advection_precision!r}")
+        if advection_precision not in ADVECTION_PRECISIONS:
+            raise InputError(f"fluid.grid.advection_precision: must be one of {', '.join(ADVECTION_PRECISIONS)}, "
+                             f"got {advection_precision!r}")
         for name, v in (("radius", radius), ("length", length), ("nu", nu), ("rho", rho), ("dt", dt)):
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"fluid: {name} must be a positive finite number, got {v!r}")
