@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "dem_drum.commands.sweep",
     "dem_drum.commands.quench",
     "dem_drum.commands.dispersion",
+    "dem_drum.commands.reseed",
 )
 
 

@@ -35,7 +35,8 @@
    step, is not applied), so the branch is exactly the run that the new config would have given
    from t = 0 with the rigid water, and with the coupled water whenever both configs give the
    same fluid step.  The output starts at k₀ and records the checkpoint it branched from
-   (``branched_from``, ``branched_at_step``, ``branched_at_t``).
+   (``branched_from``, ``branched_at_step``, ``branched_at_t``) and, for a checkpoint written
+   by ``dem-drum reseed`` (:mod:`dem_drum.dem.reseed`), its ``reseed_*`` record.
 8. A fresh run (neither resumed nor branched) with ``fluid.initial_water`` starts its coupled
    water from that checkpoint's (dem_drum.fluid.initial_water; rigid water has no state and
    ignores the key) and records it in the output's attributes (``initial_water``,
@@ -274,6 +275,8 @@ def run(cfg: Config, out_path, *, resume: bool = False, overwrite: bool = False,
         if branch_from is not None:
             state, fluid_state, step0, src = _branch_state(cfg, schedule, branch_from, out)
             extra_attrs = {"branched_from": str(pathlib.Path(branch_from)), "branched_at_step": int(step0)}
+            # a state with an imposed mode (dem_drum.dem.reseed) carries its record on
+            extra_attrs.update({k: v for k, v in src["attrs"].items() if k.startswith("reseed")})
         else:
             state = initial_state(cfg, schedule)
         n = len(state["radius"])
