@@ -86,6 +86,34 @@ def test_relaxation_removes_overlaps_and_keeps_wall_beads_on_their_radius():
         relax_overlaps(pos, rad, R=R, L=L, roughness=0.0, tolerance=tol, max_sweeps=1)
 
 
+def test_a_bead_pressed_beyond_the_wall_is_held_at_its_deepest_starting_contact(tmp_path):
+    """A running contact can press a bead beyond R (found reseeding a 36k-bead state at 3.5 Hz,
+    0.4 µm); the seeded state starts a run, so that bead is put at ρ = R − r (to 1e-12 R), the
+    record counts it, the run's engine accepts the state, and every other wall bead keeps its
+    radius."""
+    cfg, src = _layer_checkpoint(tmp_path, **{"initial.packing_fraction": 0.5})
+    R = cfg.tube.radius
+    with h5py.File(src, "r+") as f:
+        x = f["state/position"][()]
+        r = f["state/radius"][()]
+        rho = np.hypot(x[:, 0], x[:, 1])
+        k = int(np.argmax(rho + r))
+        x[k, :2] *= (R - r[k] + 4e-7) / rho[k]
+        f["state/position"][...] = x
+    rec = reseed_checkpoint(src, tmp_path / "s.ckpt.h5", mode=1, amplitude=0.1)
+    assert rec["reseed_pressed_beads"] == 1
+    sb = read_checkpoint(tmp_path / "s.ckpt.h5")["state"]
+    rho_b = np.hypot(sb["position"][:, 0], sb["position"][:, 1])
+    assert rho_b[k] + r[k] <= R * (1 + 1e-12) and rho_b[k] + r[k] >= R * (1 - 1e-12)
+    wall = rho >= R - cfg.tube.roughness - r * (1 + 1e-3)
+    wall[k] = False
+    assert np.allclose(rho_b[wall], rho[wall], rtol=1e-12)
+    x2 = x.copy()                                   # the relaxation alone, no overlaps to undo
+    out, sweeps, _ = relax_overlaps(x2[[k]], r[[k]], R=R, L=cfg.tube.length, roughness=cfg.tube.roughness,
+                                    tolerance=1e-3 * r[k])
+    assert sweeps == 0 and np.hypot(*out[0, :2]) == pytest.approx(R - r[k], rel=1e-13)
+
+
 def test_reseed_checkpoint_keeps_the_state_but_the_axial_positions(tmp_path):
     """On a dilute wall layer (50 % of close packing, where the relaxation has little to undo)
     the imposed a = 0.1 at the state's own phase raises the mode by a within 0.015; the new

@@ -31,7 +31,9 @@ on, by Jacobi sweeps of the projection of Jakobsen's position-based relaxation (
 et al., J. Vis. Commun. Image R. 18, 109 (2007)): each sweep moves both beads of every pair
 whose overlap δ = rᵢ + rⱼ − |xᵢ − xⱼ| exceeds the tolerance apart by δ/2 each along their line
 of centres; a bead in wall contact (ρ ≥ R − δ_w − r − 10⁻³ r, δ_w the roughness) is then put
-back on its own radius ρ, so that it slides along the wall and its wall contact is unchanged;
+back on its own radius ρ, so that it slides along the wall and its wall contact is unchanged
+(a bead that a running contact has pressed beyond the wall, ρ + r > R, is held at ρ = R − r:
+the new state starts a run, and a starting state lies within the wall);
 any other bead is kept inside the wall's contact radius R − δ_w − r.  The sweeps stop when no
 pair overlaps by more than the tolerance: the largest pair overlap of the state before the
 map, or 10⁻³ of the smallest radius, whichever is larger — the new state is no more compressed
@@ -136,7 +138,20 @@ def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, r
     rho0 = np.hypot(x[:, 0], x[:, 1])
     contact = R - roughness - r
     on_wall = rho0 >= contact - WALL_CONTACT_TOL * r
-    rho_cap = np.where(on_wall, rho0, np.maximum(contact, 0.0))
+    # a running contact may press a bead beyond R (its overlap with the wall above the
+    # roughness); the new state is a starting state (|x_perp| + r <= R): such a bead is
+    # held at R - r, the deepest wall contact a starting state may have
+    rho_keep = np.minimum(rho0, R - r)
+    rho_cap = np.where(on_wall, rho_keep, np.maximum(contact, 0.0))
+
+    def onto_radii(x):
+        rho = np.hypot(x[:, 0], x[:, 1])
+        scale = np.where(on_wall, rho_keep / np.maximum(rho, 1e-300),
+                         np.minimum(1.0, rho_cap / np.maximum(rho, 1e-300)))
+        x[:, 0] *= scale
+        x[:, 1] *= scale
+
+    onto_radii(x)
     worst = math.inf
     for sweep in range(max_sweeps + 1):
         p = _pairs(x, rmax, R, L)
@@ -159,11 +174,7 @@ def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, r
         np.add.at(dx, i, -push)
         np.add.at(dx, j, push)
         x += dx
-        rho = np.hypot(x[:, 0], x[:, 1])
-        scale = np.where(on_wall, rho0 / np.maximum(rho, 1e-300),
-                         np.minimum(1.0, rho_cap / np.maximum(rho, 1e-300)))
-        x[:, 0] *= scale
-        x[:, 1] *= scale
+        onto_radii(x)
         z = np.mod(x[:, 2], L)
         z[z >= L] = 0.0
         x[:, 2] = z
@@ -206,6 +217,7 @@ def reseed_state(cfg, ck: dict, *, q: float, amplitude: float, phase=None, max_s
     new[:, 2] = seed_map(z0, L, q, amplitude, phi)
     shift = new[:, 2] - z0
     shift -= L * np.round(shift / L)
+    pressed = int(np.count_nonzero(np.hypot(pos[:, 0], pos[:, 1]) + radius > R))
     ov_before = max_pair_overlap(pos, radius, R, L)
     tol = max(ov_before, OVERLAP_FLOOR * float(radius.min()))
     ov_mapped = max_pair_overlap(new, radius, R, L)
@@ -238,6 +250,7 @@ def reseed_state(cfg, ck: dict, *, q: float, amplitude: float, phase=None, max_s
         "reseed_max_shift_m": float(np.max(np.abs(shift))),
         "reseed_overlap_before_m": ov_before, "reseed_overlap_mapped_m": ov_mapped,
         "reseed_overlap_after_m": ov_after, "reseed_overlap_tolerance_m": tol, "reseed_sweeps": int(sweeps),
+        "reseed_pressed_beads": pressed,
     }
     log.info("mode %d (q = %.6g 1/m): A %.4g -> %.4g (requested +%.4g), %d relaxation sweeps, largest "
              "overlap %.3g -> %.3g m", record["reseed_mode"], q, a0, a1, amplitude, sweeps, ov_mapped, ov_after)
