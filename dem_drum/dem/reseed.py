@@ -129,8 +129,8 @@ def max_pair_overlap(pos: np.ndarray, radius: np.ndarray, R: float, L: float) ->
 def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, roughness: float,
                    tolerance: float, max_sweeps: int = 2000) -> tuple[np.ndarray, int, float]:
     """(positions, sweeps, largest pair overlap left) after the Jacobi projection of the
-    module docstring; beads in wall contact keep their radius ρ, the others stay inside the
-    wall's contact radius.  InputError naming ``--amplitude`` when ``max_sweeps`` do not bring
+    module docstring; beads in wall contact keep their radius ρ (at most R − r), the others
+    stay inside the wall's contact radius.  InputError naming ``--amplitude`` when ``max_sweeps`` do not bring
     every overlap under ``tolerance``."""
     x = np.array(pos, dtype=np.float64)
     r = np.asarray(radius, dtype=np.float64)
