@@ -62,7 +62,7 @@ import numpy as np
 
 from ..config import Config, ConfigError
 
-__all__ = ["initial_state", "bead_count", "hcp_capacity", "monolayer_sites", "check_state", "GAP", "RANDOM_CLOSE_PACKING"]
+__all__ = ["initial_state", "bead_count", "hcp_capacity", "monolayer_sites", "check_state", "close_pairs", "GAP", "RANDOM_CLOSE_PACKING"]
 
 log = logging.getLogger(__name__)
 
@@ -448,12 +448,36 @@ def bead_count(cfg: Config) -> int:
     return n
 
 
-def check_state(cfg: Config, position: np.ndarray, radius: np.ndarray, tol: float = 1e-12) -> dict:
-    """Overlap and containment check (k-d tree, periodic in z when the tube is).  Returns
-    ``dict(max_pair_overlap, max_wall_overlap, max_plug_overlap, n_pair_overlaps)`` [m]
-    (0 when none)."""
+def close_pairs(position: np.ndarray, radius: np.ndarray, R: float, L: float, periodic: bool,
+                reach_tol: float = 0.0):
+    """The bead pairs of a tube of radius R and length L closer than 2·max(radius) − reach_tol
+    (scipy's k-d tree, periodic in z with period L when ``periodic``): ``(i, j, d, dist)`` with
+    d = x_j − x_i (the periodic axis folded to the nearest image) and its length [m]."""
     from scipy.spatial import cKDTree
 
+    pts = np.array(position, dtype=np.float64)
+    pts[:, 0] += R
+    pts[:, 1] += R
+    if periodic:
+        big = 10.0 * R
+        pts[:, 2] = np.mod(pts[:, 2], L)
+        box = [big, big, L]
+        pts = np.clip(pts, 0.0, np.nextafter(np.array(box), 0))
+        tree = cKDTree(pts, boxsize=box)
+    else:
+        tree = cKDTree(pts)
+    pairs = tree.query_pairs(2.0 * float(np.max(radius)) - reach_tol, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = pts[j] - pts[i]
+    if periodic:
+        d[:, 2] -= L * np.round(d[:, 2] / L)
+    return i, j, d, np.linalg.norm(d, axis=1)
+
+
+def check_state(cfg: Config, position: np.ndarray, radius: np.ndarray, tol: float = 1e-12) -> dict:
+    """Overlap and containment check (:func:`close_pairs`).  Returns
+    ``dict(max_pair_overlap, max_wall_overlap, max_plug_overlap, n_pair_overlaps)`` [m]
+    (0 when none)."""
     R, L = cfg.tube.radius, cfg.tube.length
     n = len(position)
     rho = np.hypot(position[:, 0], position[:, 1])
@@ -465,25 +489,9 @@ def check_state(cfg: Config, position: np.ndarray, radius: np.ndarray, tol: floa
                          np.max(position[:, 2] + radius - L, initial=0.0)))
     pair, npairs = 0.0, 0
     if n > 1:
-        rmax = float(radius.max())
-        pts = position.copy()
-        pts[:, 0] += R
-        pts[:, 1] += R
-        if cfg.tube.periodic:
-            big = 10.0 * R
-            pts[:, 2] = np.mod(pts[:, 2], L)
-            box = [big, big, L]
-            pts = np.clip(pts, 0.0, np.nextafter(np.array(box), 0))
-            tree = cKDTree(pts, boxsize=box)
-        else:
-            tree = cKDTree(pts)
-        pairs = tree.query_pairs(2.0 * rmax - tol, output_type="ndarray")
-        if len(pairs):
-            d = pts[pairs[:, 0]] - pts[pairs[:, 1]]
-            if cfg.tube.periodic:
-                d[:, 2] -= L * np.round(d[:, 2] / L)
-            dist = np.linalg.norm(d, axis=1)
-            ov = radius[pairs[:, 0]] + radius[pairs[:, 1]] - dist
+        i, j, _d, dist = close_pairs(position, radius, R, L, cfg.tube.periodic, reach_tol=tol)
+        if len(i):
+            ov = radius[i] + radius[j] - dist
             bad = ov > tol
             npairs = int(bad.sum())
             pair = float(ov.max()) if npairs else 0.0

@@ -64,6 +64,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
+from .initial import close_pairs
 
 log = logging.getLogger(__name__)
 
@@ -100,30 +101,11 @@ def seed_map(z: np.ndarray, length: float, q: float, amplitude: float, phase: fl
     return out
 
 
-def _pairs(pos: np.ndarray, rmax: float, R: float, L: float):
-    """Index pairs closer than 2·rmax, the periodic axis folded (scipy's periodic k-d tree)."""
-    from scipy.spatial import cKDTree
-
-    shift = R + rmax
-    data = np.column_stack([pos[:, 0] + shift, pos[:, 1] + shift, pos[:, 2]])
-    tree = cKDTree(data, boxsize=[4.0 * shift, 4.0 * shift, L])
-    return tree.query_pairs(2.0 * rmax, output_type="ndarray")
-
-
-def _separations(pos, i, j, L):
-    d = pos[j] - pos[i]
-    d[:, 2] -= L * np.round(d[:, 2] / L)
-    return d, np.sqrt(np.einsum("ij,ij->i", d, d))
-
-
 def max_pair_overlap(pos: np.ndarray, radius: np.ndarray, R: float, L: float) -> float:
-    """The largest rᵢ + rⱼ − |xᵢ − xⱼ| over all bead pairs (0 when none overlaps)."""
-    p = _pairs(pos, float(radius.max()), R, L)
-    if not len(p):
-        return 0.0
-    i, j = p[:, 0], p[:, 1]
-    _, dist = _separations(pos, i, j, L)
-    return float(max(0.0, np.max(radius[i] + radius[j] - dist)))
+    """The largest rᵢ + rⱼ − |xᵢ − xⱼ| over all bead pairs of the periodic section (0 when none
+    overlaps)."""
+    i, j, _, dist = close_pairs(pos, radius, R, L, periodic=True)
+    return float(max(0.0, np.max(radius[i] + radius[j] - dist, initial=0.0)))
 
 
 def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, roughness: float,
@@ -134,7 +116,6 @@ def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, r
     every overlap under ``tolerance``."""
     x = np.array(pos, dtype=np.float64)
     r = np.asarray(radius, dtype=np.float64)
-    rmax = float(r.max())
     rho0 = np.hypot(x[:, 0], x[:, 1])
     contact = R - roughness - r
     on_wall = rho0 >= contact - WALL_CONTACT_TOL * r
@@ -154,15 +135,10 @@ def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, r
     onto_radii(x)
     worst = math.inf
     for sweep in range(max_sweeps + 1):
-        p = _pairs(x, rmax, R, L)
-        if len(p):
-            i, j = p[:, 0], p[:, 1]
-            d, dist = _separations(x, i, j, L)
-            ov = r[i] + r[j] - dist
-            bad = ov > tolerance
-        else:
-            bad = np.zeros(0, bool)
-        worst = float(max(0.0, ov.max())) if len(p) else 0.0
+        i, j, d, dist = close_pairs(x, r, R, L, periodic=True)
+        ov = r[i] + r[j] - dist
+        bad = ov > tolerance
+        worst = float(max(0.0, np.max(ov, initial=0.0)))
         if not bad.any():
             return x, sweep, worst
         if sweep == max_sweeps:
