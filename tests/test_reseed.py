@@ -82,8 +82,9 @@ def test_relaxation_removes_overlaps_and_keeps_wall_beads_on_their_radius():
     assert np.allclose(rho[:-2], rho0[:-2], rtol=1e-13)
     assert np.all(rho[-2:] <= rho_c * (1 + 1e-12))
     assert np.all((x[:, 2] >= 0) & (x[:, 2] < L))
-    with pytest.raises(InputError, match="--amplitude"):
+    with pytest.raises(InputError, match="--amplitude") as err:
         relax_overlaps(pos, rad, R=R, L=L, roughness=0.0, tolerance=tol, max_sweeps=1)
+    assert "--max-sweeps" in str(err.value)
 
 
 def test_a_bead_pressed_beyond_the_wall_is_held_at_its_deepest_starting_contact(tmp_path):

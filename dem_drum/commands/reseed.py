@@ -9,6 +9,8 @@ import math
 
 
 def register(sub) -> None:
+    from ..dem.reseed import MAX_SWEEPS
+
     p = sub.add_parser(
         "reseed", help="impose an axial density mode 1 + a cos(qz + phi) on a run's checkpoint",
         description=("Move every bead of the periodic section's checkpoint CKPT.h5 along the axis by the monotone "
@@ -30,8 +32,8 @@ def register(sub) -> None:
                    help="phase phi [rad] (default: the state's own phase of the mode, so that the seed adds to it)")
     p.add_argument("-o", "--output", metavar="NEW.ckpt.h5", required=True, help="the new checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an existing NEW.ckpt.h5")
-    p.add_argument("--max-sweeps", type=int, default=2000, metavar="K",
-                   help="the relaxation's sweeps before it gives up (2000)")
+    p.add_argument("--max-sweeps", type=int, default=MAX_SWEEPS, metavar="K",
+                   help=f"the relaxation's sweeps before it gives up ({MAX_SWEEPS})")
     p.add_argument("--json", action="store_true", help="print the record as one JSON object")
     p.set_defaults(func=_reseed)
 

@@ -72,6 +72,9 @@ log = logging.getLogger(__name__)
 WALL_CONTACT_TOL = 1e-3
 #: floor of the overlap tolerance, as a fraction of the smallest radius
 OVERLAP_FLOOR = 1e-3
+# the relaxation's default sweep budget: a state whose own overlap is 1 µm took 2,673 sweeps
+# (36,264 beads, a = 0.1); one sweep costs about 45 ms there
+MAX_SWEEPS = 5000
 
 
 def mode_of(z: np.ndarray, q: float) -> tuple[float, float]:
@@ -109,7 +112,7 @@ def max_pair_overlap(pos: np.ndarray, radius: np.ndarray, R: float, L: float) ->
 
 
 def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, roughness: float,
-                   tolerance: float, max_sweeps: int = 2000) -> tuple[np.ndarray, int, float]:
+                   tolerance: float, max_sweeps: int = MAX_SWEEPS) -> tuple[np.ndarray, int, float]:
     """(positions, sweeps, largest pair overlap left) after the Jacobi projection of the
     module docstring; beads in wall contact keep their radius ρ (at most R − r), the others
     stay inside the wall's contact radius.  InputError naming ``--amplitude`` when ``max_sweeps`` do not bring
@@ -155,8 +158,8 @@ def relax_overlaps(pos: np.ndarray, radius: np.ndarray, *, R: float, L: float, r
         z[z >= L] = 0.0
         x[:, 2] = z
     raise InputError(f"--amplitude: the seeded layer's overlaps did not relax within {max_sweeps} sweeps "
-                     f"(largest {worst:.3g} m against a tolerance of {tolerance:.3g} m); the compressed "
-                     "parts are too dense: give a smaller amplitude")
+                     f"(largest {worst:.3g} m against a tolerance of {tolerance:.3g} m): give a smaller "
+                     "amplitude, or more sweeps (--max-sweeps) when the largest overlap is still falling")
 
 
 def _eval_config(cfg, t: float):
@@ -167,7 +170,7 @@ def _eval_config(cfg, t: float):
     return cfg.replace(**{"rotation.kind": "constant", "rotation.frequency": f})
 
 
-def reseed_state(cfg, ck: dict, *, q: float, amplitude: float, phase=None, max_sweeps: int = 2000):
+def reseed_state(cfg, ck: dict, *, q: float, amplitude: float, phase=None, max_sweeps: int = MAX_SWEEPS):
     """(new full state, record) for the checkpoint dict ``ck`` (``dem_drum.dem.io.read_checkpoint``)
     of a run with config ``cfg``: the mode q [1/m] imposed with relative amplitude ``amplitude``
     and phase ``phase`` (default: the state's own phase of q), as the module docstring says.
@@ -234,7 +237,7 @@ def reseed_state(cfg, ck: dict, *, q: float, amplitude: float, phase=None, max_s
 
 
 def reseed_checkpoint(src, out, *, q: float | None = None, mode: int | None = None, amplitude: float,
-                      phase=None, overwrite: bool = False, max_sweeps: int = 2000) -> dict:
+                      phase=None, overwrite: bool = False, max_sweeps: int = MAX_SWEEPS) -> dict:
     """Read the checkpoint ``src``, impose the mode (``mode`` n, q = 2πn/L, or ``q`` [1/m]) and
     write the new checkpoint ``out`` atomically (never over ``src``; over an existing ``out``
     only with ``overwrite``).  Returns the record of :func:`reseed_state` plus ``reseeded_from``."""
