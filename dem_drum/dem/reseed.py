@@ -72,8 +72,8 @@ log = logging.getLogger(__name__)
 WALL_CONTACT_TOL = 1e-3
 #: floor of the overlap tolerance, as a fraction of the smallest radius
 OVERLAP_FLOOR = 1e-3
-# the relaxation's default sweep budget: a state whose own overlap is 1 µm took 2,673 sweeps
-# (36,264 beads, a = 0.1); one sweep costs about 45 ms there
+#: the relaxation's default sweep budget: a state whose own overlap is 1 µm took 2,673 sweeps
+#: (36,264 beads, a = 0.1); one sweep costs about 45 ms there
 MAX_SWEEPS = 5000
 
 
